@@ -1,0 +1,10 @@
+"""Control laws as numba functions ``control(theta, e, de, ie, Jy, u)``.
+
+Convention: the controller's gains are the *last* entries of the design's kernel
+parameter vector ``theta``, as ``[kp1, ki1, kd1, kp2, ki2, kd2, ...]`` (one triple per
+controlled output), so any plant can be paired with any controller.
+"""
+
+from mechatron.controllers.pid import joint_pid, operational_space_pid, pid_gain_names
+
+__all__ = ["joint_pid", "operational_space_pid", "pid_gain_names"]

@@ -1,0 +1,300 @@
+"""3-DOF serial-parallel manipulator of seed 000 (Villarreal-Cervantes 2017, Fig. 1).
+
+Five links in the vertical X-Z plane, three actuated joints ``q = [q1, q2, q3]``:
+link 1 and link 3 turn with ``q1``, link 2 and link 4 with ``q2`` (a parallelogram
+between them), link 5 (the end effector) with ``q2 + q3`` at the end of link 4.
+The centre of mass of each body, read off the printed energies (5)-(6), is a sum of
+rotating vectors ``sum_t c_t [cos, sin](A_t . q + offset_t)``:
+
+====  ==========================================================  ===============
+body  centre-of-mass position                                     rotates with
+====  ==========================================================  ===============
+1     lc1 e(q1 + g1)                                              q1
+2     lc2 e(q2 + g2)                                              q2
+3     l2 e(q2) + lc3 e(q1 + g3)                                   q1
+4     l1 e(q1) - lc4 e(q2 + g4)                                   q2
+5     l1 e(q1) - l4 e(q2) - lc5 e(q2 + q3 + g5)                   q2 + q3
+====  ==========================================================  ===============
+
+with ``e(a) = [cos a, sin a]`` and gravity along ``-z``. The equations of motion are
+``M(q) ddq + C(q, dq) dq + G(q) = tau``.
+
+Two implementations live here:
+
+- the *clear* one (public functions :func:`mass_matrix`, :func:`coriolis_matrix`,
+  :func:`gravity_vector`, :func:`forward_kinematics`, :func:`jacobian`): numpy, built
+  from the body table above by the generic rotating-vector formulas; it is the
+  reference the tests hold the fast kernel against (and the SymPy derivation holds it);
+- the *fast* one (:func:`dynamics_kernel`, :func:`output_kernel`): numba, closed forms
+  with trigonometric identities, six ``sin``/``cos`` per call, used by the simulator.
+
+The printed mass matrix, Coriolis matrix and Jacobian contain errors; see
+``docs/printed-equations.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+GRAVITY = 9.81  # m/s^2
+N_LINKS = 5
+N_JOINTS = 3
+
+# Layout of the flat per-design parameter vector ``theta`` used by the kernels.
+MASS, COM_DISTANCE, COM_ANGLE, INERTIA, LENGTH, COS_ANGLE, SIN_ANGLE = (
+    slice(5 * k, 5 * k + 5) for k in range(7)
+)
+N_PHYSICAL = 35
+GAINS = slice(N_PHYSICAL, N_PHYSICAL + 9)  # kp1, ki1, kd1, kp2, ki2, kd2, kp3, ki3, kd3
+N_THETA = N_PHYSICAL + 9
+
+
+@dataclass(frozen=True)
+class Parameters:
+    """Physical parameters of the five links (SI units), each an array of shape (5,).
+
+    Attributes
+    ----------
+    mass : kg
+    com_distance : m, distance from the link's joint to its centre of mass (l_ci)
+    com_angle : rad, angle of the centre of mass from the link axis (gamma_i)
+    inertia : kg m^2, about the centre of mass (I_i)
+    length : m, kinematic length (l_i, the ``a`` geometry parameter)
+    """
+
+    mass: np.ndarray
+    com_distance: np.ndarray
+    com_angle: np.ndarray
+    inertia: np.ndarray
+    length: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("mass", "com_distance", "com_angle", "inertia", "length"):
+            value = np.asarray(getattr(self, name), dtype=float)
+            if value.shape[-1:] != (N_LINKS,):
+                raise ValueError(f"Parameters.{name} must have last dimension 5 (links 1..5), got shape {value.shape}")
+            object.__setattr__(self, name, value)
+
+
+def pack_theta(mass, com_distance, com_angle, inertia, length, gains) -> np.ndarray:
+    """Pack physical parameters and PID gains into the kernel layout.
+
+    All arguments have shape (N, 5) except ``gains`` (N, 9); returns (N, 44).
+    """
+    mass, com_distance, com_angle, inertia, length = (
+        np.atleast_2d(np.asarray(v, dtype=float)) for v in (mass, com_distance, com_angle, inertia, length)
+    )
+    gains = np.atleast_2d(np.asarray(gains, dtype=float))
+    with np.errstate(invalid="ignore"):
+        cos_angle, sin_angle = np.cos(com_angle), np.sin(com_angle)
+    n = max(len(mass), len(gains))
+    parts = [mass, com_distance, com_angle, inertia, length, cos_angle, sin_angle, gains]
+    return np.ascontiguousarray(np.concatenate([np.broadcast_to(p, (n, p.shape[1])) for p in parts], axis=1))
+
+
+def parameters_from_theta(theta: np.ndarray) -> Parameters:
+    """The :class:`Parameters` stored in one kernel parameter vector (44,)."""
+    theta = np.asarray(theta, dtype=float)
+    return Parameters(theta[MASS], theta[COM_DISTANCE], theta[COM_ANGLE], theta[INERTIA], theta[LENGTH])
+
+
+# --------------------------------------------------------------------------------------
+# Clear implementation: the body table and the generic rotating-vector formulas.
+# --------------------------------------------------------------------------------------
+
+
+def _bodies(p: Parameters):
+    """Body table: per body a list of (coefficient, angle row A (3,), offset) and rotation row B (3,)."""
+    m, lc, g, l = p.mass, p.com_distance, p.com_angle, p.length
+    e1, e2, e23 = np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 1.0, 1.0])
+    return [
+        (m[0], p.inertia[0], [(lc[0], e1, g[0])], e1),
+        (m[1], p.inertia[1], [(lc[1], e2, g[1])], e2),
+        (m[2], p.inertia[2], [(l[1], e2, 0.0), (lc[2], e1, g[2])], e1),
+        (m[3], p.inertia[3], [(l[0], e1, 0.0), (-lc[3], e2, g[3])], e2),
+        (m[4], p.inertia[4], [(l[0], e1, 0.0), (-l[3], e2, 0.0), (-lc[4], e23, g[4])], e23),
+    ]
+
+
+def mass_matrix(params: Parameters, q) -> np.ndarray:
+    """Inertia matrix M(q), shape (3, 3), kg m^2: sum over bodies of m Jv^T Jv + I B B^T."""
+    q = np.asarray(q, dtype=float)
+    M = np.zeros((3, 3))
+    for mass, inertia, terms, rotation in _bodies(params):
+        Jv = np.zeros((2, 3))
+        for c, A, offset in terms:
+            angle = A @ q + offset
+            Jv += c * np.outer([-np.sin(angle), np.cos(angle)], A)
+        M += mass * Jv.T @ Jv + inertia * np.outer(rotation, rotation)
+    return M
+
+
+def coriolis_matrix(params: Parameters, q, dq) -> np.ndarray:
+    """Coriolis/centrifugal matrix C(q, dq), shape (3, 3), from the Christoffel symbols.
+
+    ``C dq`` is the velocity-product force and ``dM/dt - 2 C`` is skew-symmetric.
+    For a rotating-vector body, ``C_ij = m sum_{t,s} c_t c_s sin(a_t - a_s) (A_s . dq) A_ti A_sj``.
+    """
+    q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+    C = np.zeros((3, 3))
+    for mass, _, terms, _ in _bodies(params):
+        for ct, At, ot in terms:
+            for cs, As, os_ in terms:
+                diff = (At @ q + ot) - (As @ q + os_)
+                C += mass * ct * cs * np.sin(diff) * (As @ dq) * np.outer(At, As)
+    return C
+
+
+def gravity_vector(params: Parameters, q) -> np.ndarray:
+    """Gravity torques G(q) = dP/dq, shape (3,), N m."""
+    q = np.asarray(q, dtype=float)
+    G = np.zeros(3)
+    for mass, _, terms, _ in _bodies(params):
+        for c, A, offset in terms:
+            G += GRAVITY * mass * c * np.cos(A @ q + offset) * A
+    return G
+
+
+def forward_kinematics(params: Parameters, q) -> tuple[float, float, float]:
+    """End-effector pose (x, z, phi) in m, m, rad (eq. 10)."""
+    q1, q2, q3 = np.asarray(q, dtype=float)
+    l1, l4, l5 = params.length[0], params.length[3], params.length[4]
+    x = l1 * np.cos(q1) - l4 * np.cos(q2) - l5 * np.cos(q2 + q3)
+    z = l1 * np.sin(q1) - l4 * np.sin(q2) - l5 * np.sin(q2 + q3)
+    return float(x), float(z), float(q2 + q3 - np.pi)
+
+
+def jacobian(params: Parameters, q) -> np.ndarray:
+    """Analytic Jacobian d(x, z, phi)/dq, shape (3, 3), the derivative of :func:`forward_kinematics`."""
+    q1, q2, q3 = np.asarray(q, dtype=float)
+    l1, l4, l5 = params.length[0], params.length[3], params.length[4]
+    s23, c23 = np.sin(q2 + q3), np.cos(q2 + q3)
+    return np.array(
+        [
+            [-l1 * np.sin(q1), l4 * np.sin(q2) + l5 * s23, l5 * s23],
+            [l1 * np.cos(q1), -l4 * np.cos(q2) - l5 * c23, -l5 * c23],
+            [0.0, 1.0, 1.0],
+        ]
+    )
+
+
+def energy(params: Parameters, q, dq) -> float:
+    """Total mechanical energy K + P (J), for the energy-balance check."""
+    q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+    kinetic = 0.5 * dq @ mass_matrix(params, q) @ dq
+    potential = 0.0
+    for mass, _, terms, _ in _bodies(params):
+        potential += GRAVITY * mass * sum(c * np.sin(A @ q + offset) for c, A, offset in terms)
+    return float(kinetic + potential)
+
+
+# Clear per-part callables in the simulator's signatures (see mechatron.simulation).
+
+
+def dynamics_reference(theta, q, dq, u, ddq) -> bool:
+    """Clear version of :func:`dynamics_kernel`: ``ddq = M^-1 (u - C dq - G)``."""
+    p = parameters_from_theta(theta)
+    M = mass_matrix(p, q)
+    rhs = u - coriolis_matrix(p, q, dq) @ dq - gravity_vector(p, q)
+    if not (np.all(np.isfinite(M)) and np.all(np.isfinite(rhs))) or np.linalg.det(M) <= 1e-300:
+        return False
+    ddq[:] = np.linalg.solve(M, rhs)
+    return True
+
+
+def output_reference(theta, q, dq, y, dy, Jy) -> bool:
+    """Clear version of :func:`output_kernel`: pose, its rate ``J dq`` and ``J``."""
+    p = parameters_from_theta(theta)
+    y[:] = forward_kinematics(p, q)
+    Jy[:, :] = jacobian(p, q)
+    dy[:] = Jy @ dq
+    return bool(np.all(np.isfinite(y)))
+
+
+# --------------------------------------------------------------------------------------
+# Fast implementation (numba): closed forms with angle-addition identities.
+# --------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True, fastmath=False, inline="always")
+def dynamics_kernel(theta, q, dq, u, ddq):
+    """Joint accelerations ``ddq`` (3,) for torques ``u`` (3,); False if M is singular or non-finite."""
+    m1, m2, m3, m4, m5 = theta[0], theta[1], theta[2], theta[3], theta[4]
+    lc1, lc2, lc3, lc4, lc5 = theta[5], theta[6], theta[7], theta[8], theta[9]
+    I1, I2, I3, I4, I5 = theta[15], theta[16], theta[17], theta[18], theta[19]
+    l1, l2, l4 = theta[20], theta[21], theta[23]
+    cg1, cg2, cg3, cg4, cg5 = theta[25], theta[26], theta[27], theta[28], theta[29]
+    sg1, sg2, sg3, sg4, sg5 = theta[30], theta[31], theta[32], theta[33], theta[34]
+    s1, c1 = np.sin(q[0]), np.cos(q[0])
+    s2, c2 = np.sin(q[1]), np.cos(q[1])
+    s3, c3 = np.sin(q[2]), np.cos(q[2])
+    w1, w2, w23 = dq[0], dq[1], dq[1] + dq[2]
+    c12, s12 = c1 * c2 + s1 * s2, s1 * c2 - c1 * s2  # q1 - q2
+    c23, s23 = c2 * c3 - s2 * s3, s2 * c3 + c2 * s3  # q2 + q3
+    c35, s35 = c3 * cg5 - s3 * sg5, s3 * cg5 + c3 * sg5  # q3 + g5
+    cA, sA = c12 * cg3 - s12 * sg3, s12 * cg3 + c12 * sg3  # q1 - q2 + g3
+    cB, sB = c12 * cg4 + s12 * sg4, s12 * cg4 - c12 * sg4  # q1 - q2 - g4
+    cC, sC = c12 * c35 + s12 * s35, s12 * c35 - c12 * s35  # q1 - q2 - q3 - g5
+    k3, k4, k5, k6, k7 = m3 * l2 * lc3, m4 * l1 * lc4, m5 * l1 * l4, m5 * l1 * lc5, m5 * l4 * lc5
+    M11 = m1 * lc1 * lc1 + I1 + m3 * lc3 * lc3 + I3 + (m4 + m5) * l1 * l1
+    M33 = m5 * lc5 * lc5 + I5
+    M23 = M33 + k7 * c35
+    M22 = m2 * lc2 * lc2 + I2 + m3 * l2 * l2 + m4 * lc4 * lc4 + I4 + m5 * l4 * l4 + M33 + 2.0 * k7 * c35
+    M12 = k3 * cA - k4 * cB - k5 * c12 - k6 * cC
+    M13 = -k6 * cC
+    a1, a2 = w1 * w1, w2 * w2
+    a23 = w23 * w23
+    h1 = (k3 * sA - k4 * sB - k5 * s12) * a2 - k6 * sC * a23
+    h2 = (-k3 * sA + k4 * sB + k5 * s12 + k6 * sC) * a1 + k7 * s35 * (a2 - a23)
+    h3 = k6 * sC * a1 + k7 * s35 * a2
+    cq1g1 = c1 * cg1 - s1 * sg1
+    cq2g2 = c2 * cg2 - s2 * sg2
+    cq1g3 = c1 * cg3 - s1 * sg3
+    cq2g4 = c2 * cg4 - s2 * sg4
+    cq23g5 = c23 * cg5 - s23 * sg5
+    G1 = GRAVITY * (m1 * lc1 * cq1g1 + m3 * lc3 * cq1g3 + (m4 + m5) * l1 * c1)
+    G3 = -GRAVITY * m5 * lc5 * cq23g5
+    G2 = GRAVITY * (m2 * lc2 * cq2g2 + (m3 * l2 - m5 * l4) * c2 - m4 * lc4 * cq2g4) + G3
+    r1, r2, r3 = u[0] - h1 - G1, u[1] - h2 - G2, u[2] - h3 - G3
+    # Cramer's rule on the symmetric 3 x 3 system.
+    A11 = M22 * M33 - M23 * M23
+    A12 = M13 * M23 - M12 * M33
+    A13 = M12 * M23 - M13 * M22
+    det = M11 * A11 + M12 * A12 + M13 * A13
+    if not (det > 1e-300) or not np.isfinite(det):
+        return False
+    A22 = M11 * M33 - M13 * M13
+    A23 = M12 * M13 - M11 * M23
+    A33 = M11 * M22 - M12 * M12
+    inv = 1.0 / det
+    ddq[0] = (A11 * r1 + A12 * r2 + A13 * r3) * inv
+    ddq[1] = (A12 * r1 + A22 * r2 + A23 * r3) * inv
+    ddq[2] = (A13 * r1 + A23 * r2 + A33 * r3) * inv
+    return True
+
+
+@numba.njit(cache=True, fastmath=False, inline="always")
+def output_kernel(theta, q, dq, y, dy, Jy):
+    """Pose ``y = (x, z, phi)`` (3,), its rate ``dy = J dq`` and the Jacobian ``Jy`` (3, 3)."""
+    l1, l4, l5 = theta[20], theta[23], theta[24]
+    s1, c1 = np.sin(q[0]), np.cos(q[0])
+    s2, c2 = np.sin(q[1]), np.cos(q[1])
+    s23, c23 = np.sin(q[1] + q[2]), np.cos(q[1] + q[2])
+    y[0] = l1 * c1 - l4 * c2 - l5 * c23
+    y[1] = l1 * s1 - l4 * s2 - l5 * s23
+    y[2] = q[1] + q[2] - np.pi
+    Jy[0, 0] = -l1 * s1
+    Jy[0, 1] = l4 * s2 + l5 * s23
+    Jy[0, 2] = l5 * s23
+    Jy[1, 0] = l1 * c1
+    Jy[1, 1] = -l4 * c2 - l5 * c23
+    Jy[1, 2] = -l5 * c23
+    Jy[2, 0] = 0.0
+    Jy[2, 1] = 1.0
+    Jy[2, 2] = 1.0
+    for i in range(3):
+        dy[i] = Jy[i, 0] * dq[0] + Jy[i, 1] * dq[1] + Jy[i, 2] * dq[2]
+    return True

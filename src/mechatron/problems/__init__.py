@@ -1,0 +1,41 @@
+"""Co-design problems in the pymoo ``Problem`` convention, registered by name.
+
+>>> from mechatron.problems import get_problem
+>>> problem = get_problem("serial-parallel-3dof", variant="corrected")
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from mechatron.problems.base import CoDesignProblem, SimulationResult
+
+_REGISTRY: dict[str, Callable[..., CoDesignProblem]] = {}
+
+
+def register_problem(name: str, factory: Callable[..., CoDesignProblem]) -> None:
+    """Register ``factory(**options)`` under ``name`` (a user's own study case, say)."""
+    _REGISTRY[name] = factory
+
+
+def problem_names() -> list[str]:
+    """Names accepted by :func:`get_problem`."""
+    return sorted(_REGISTRY)
+
+
+def get_problem(name: str, **options) -> CoDesignProblem:
+    """The problem registered as ``name``, built with ``options`` (e.g. ``variant``, ``executor``)."""
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown problem {name!r}; valid names: {', '.join(problem_names())}")
+    return _REGISTRY[name](**options)
+
+
+def _serial_parallel_3dof(**options):
+    from mechatron.problems.serial_parallel_3dof import SerialParallel3DOF
+
+    return SerialParallel3DOF(**options)
+
+
+register_problem("serial-parallel-3dof", _serial_parallel_3dof)
+
+__all__ = ["CoDesignProblem", "SimulationResult", "get_problem", "problem_names", "register_problem"]

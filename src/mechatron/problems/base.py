@@ -1,0 +1,229 @@
+"""The co-design problem base: a vectorised pymoo ``Problem`` over a closed loop.
+
+A study case subclasses :class:`CoDesignProblem` and supplies
+
+- ``closed_loop`` (:class:`mechatron.simulation.ClosedLoop`) and ``settings``
+  (:class:`mechatron.simulation.SimulationSettings`),
+- :meth:`design_map`: design vectors ``X`` (N, n_var) -> kernel parameters ``theta`` (N, n_theta),
+- :meth:`static_constraints`: ``X`` -> (N, n_static) values, ``<= 0`` feasible, with
+  ``static_constraint_names`` and positive normalisers ``static_constraint_scale``,
+- :meth:`objectives_from_costs`: cost integrals (N, n_costs) -> objectives (N, n_obj).
+
+Outcome tiers and constraint measures (SPEC section 2), for every design:
+
+- ``violation_count``: number of violated constraints among the input limits (one per
+  actuator, violated if violated at any sample), the box bounds (one per variable) and
+  the static constraints;
+- ``constraint_distance``: zeta = sum over input limits of sum over samples of
+  ``max(0, |u_j| - u_max_j) / u_max_j`` (normaliser g_jMAX = the limit itself), plus
+  each box violation divided by the variable's range, plus each static violation divided
+  by its normaliser;
+- ``status``: "failed" when the simulation could not finish (divergence, singularity,
+  unreachable reference, non-finite design); else "infeasible" when
+  ``violation_count > 0``; else "feasible".
+
+pymoo sees ``F`` (objectives) and ``G``: ``[peak |u_j| / u_max_j - 1 (n_inputs),
+box violation (1), static constraints (n_static), failure (1)]``. Every value is finite:
+completed objectives and constraint values are clipped at ``CLIP``, a failed design has
+objectives ``FAILED_OBJECTIVE`` and failure column ``FAILED_CONSTRAINT``, which is larger
+than any sum of the other columns, so pymoo's constraint violation ranks failed designs
+below every infeasible one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pymoo.core.problem import Problem
+
+from mechatron.simulation import (
+    COMPLETED,
+    FAILURE_NAMES,
+    INVALID_DESIGN,
+    ClosedLoop,
+    RawSimulation,
+    SimulationSettings,
+    simulate_batch,
+)
+
+CLIP = 1e200
+FAILED_OBJECTIVE = 1e300
+FAILED_CONSTRAINT = 1e250
+STATUSES = ("feasible", "infeasible", "failed")
+
+
+@dataclass
+class SimulationResult:
+    """Evaluation of N designs; every attribute is an array with the batch axis first.
+
+    Attributes
+    ----------
+    status : (N,) str, "feasible" | "infeasible" | "failed"
+    failure : (N,) str, why a failed design failed ("" otherwise)
+    objectives : (N, n_obj) finite; ``FAILED_OBJECTIVE`` for failed designs
+    violation_count : (N,) int
+    constraint_distance : (N,) float, finite
+    max_abs_torque : (N, n_inputs) peak |u_j| over the completed samples (N m)
+    G : (N, n_ieq_constr) pymoo inequality constraints (<= 0 feasible), finite
+    samples : (N,) samples simulated before stopping
+    time : (T,) s, with ``record=True``; path, reference : (N, T, n_outputs);
+    torque : (N, T, n_inputs); state : (N, T, n_states) — NaN after a failure.
+    """
+
+    status: np.ndarray
+    failure: np.ndarray
+    objectives: np.ndarray
+    violation_count: np.ndarray
+    constraint_distance: np.ndarray
+    max_abs_torque: np.ndarray
+    G: np.ndarray
+    samples: np.ndarray
+    time: np.ndarray | None = None
+    path: np.ndarray | None = None
+    reference: np.ndarray | None = None
+    torque: np.ndarray | None = None
+    state: np.ndarray | None = None
+
+    @property
+    def tier(self) -> np.ndarray:
+        """(N,) int: 0 feasible, 1 infeasible, 2 failed."""
+        return np.array([STATUSES.index(s) for s in self.status], dtype=int)
+
+    def __len__(self) -> int:
+        return len(self.status)
+
+
+class CoDesignProblem(Problem):
+    """Base of every co-design problem (see the module docstring).
+
+    Parameters
+    ----------
+    xl, xu : (n_var,) box bounds
+    variable_names, objective_names, static_constraint_names : labels
+    static_constraint_scale : (n_static,) positive normalisers of the static constraints
+    closed_loop, settings : what :func:`mechatron.simulation.simulate_batch` runs
+    executor : None (in-process, parallel over the cores) or a ``distributed.Client``
+    """
+
+    closed_loop: ClosedLoop
+    settings: SimulationSettings
+
+    def __init__(self, *, xl, xu, variable_names, objective_names, static_constraint_names,
+                 static_constraint_scale, closed_loop, settings, executor=None):
+        xl, xu = np.asarray(xl, dtype=float), np.asarray(xu, dtype=float)
+        if xl.shape != xu.shape or xl.ndim != 1 or np.any(xl > xu):
+            raise ValueError("xl and xu must be 1-d of equal length with xl <= xu")
+        self.variable_names = list(variable_names)
+        self.objective_names = list(objective_names)
+        self.static_constraint_names = list(static_constraint_names)
+        self.static_constraint_scale = np.asarray(static_constraint_scale, dtype=float)
+        self.closed_loop = closed_loop
+        self.settings = settings
+        self.constraint_names = (
+            [f"input_limit_{j + 1}" for j in range(closed_loop.n_inputs)]
+            + ["box_bounds"] + self.static_constraint_names + ["simulation_failed"]
+        )
+        super().__init__(n_var=len(xl), n_obj=len(self.objective_names),
+                         n_ieq_constr=len(self.constraint_names), xl=xl, xu=xu)
+        self.executor = executor
+
+    # -- hooks for a study case ------------------------------------------------------
+    def design_map(self, X: np.ndarray) -> np.ndarray:
+        """Design vectors (N, n_var) -> kernel parameters theta (N, n_theta)."""
+        raise NotImplementedError
+
+    def static_constraints(self, X: np.ndarray) -> np.ndarray:
+        """Static constraints (N, n_static), <= 0 feasible (default: none)."""
+        return np.zeros((len(X), 0))
+
+    def objectives_from_costs(self, costs: np.ndarray) -> np.ndarray:
+        """Cost integrals (N, n_costs) -> objectives (N, n_obj); default: time averages."""
+        return costs / self.settings.final_time
+
+    # -- evaluation -------------------------------------------------------------------
+    def check_designs(self, X) -> np.ndarray:
+        """``X`` as a float (N, n_var) array; ValueError naming the expected width."""
+        X = np.asarray(X, dtype=float)
+        if X.ndim == 1:
+            X = X[None, :]
+        if X.ndim != 2 or X.shape[1] != self.n_var:
+            raise ValueError(f"designs must have shape (N, {self.n_var}) (n_var = {self.n_var}), got {X.shape}")
+        return X
+
+    def simulate(self, X, record: bool = False) -> SimulationResult:
+        """Evaluate designs ``X`` (N, n_var); never raises for bad values in ``X``."""
+        X = self.check_designs(X)
+        with np.errstate(all="ignore"):
+            theta = self.design_map(X)
+            static = np.asarray(self.static_constraints(X), dtype=float).reshape(len(X), -1)
+            span = np.where(self.xu > self.xl, self.xu - self.xl, 1.0)
+            box = np.maximum(0.0, np.maximum(self.xl - X, X - self.xu)) / span
+        raw = self._run(theta, record)
+        return self._assemble(X, raw, static, box, record)
+
+    def simulate_theta(self, theta, record: bool = False) -> SimulationResult:
+        """Evaluate kernel parameter vectors directly (N, n_theta), bypassing the design map.
+
+        Box bounds and static constraints are not evaluated (counted as satisfied).
+        """
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        raw = self._run(theta, record)
+        n = len(theta)
+        return self._assemble(None, raw, np.zeros((n, len(self.static_constraint_names))),
+                              np.zeros((n, self.n_var)), record)
+
+    def _run(self, theta: np.ndarray, record: bool) -> RawSimulation:
+        if self.executor is None:
+            return simulate_batch(self.closed_loop, theta, self.settings, record=record)
+        from mechatron.executors import simulate_distributed
+
+        return simulate_distributed(self.executor, self.closed_loop, theta, self.settings, record=record)
+
+    def _assemble(self, X, raw: RawSimulation, static, box, record) -> SimulationResult:
+        code = raw.status.copy()
+        if X is not None:
+            code[~np.all(np.isfinite(X), axis=1)] = INVALID_DESIGN
+        failed = code != COMPLETED
+        static = np.nan_to_num(static, nan=CLIP, posinf=CLIP, neginf=-CLIP)
+        box = np.nan_to_num(box, nan=CLIP, posinf=CLIP)
+        u_max = np.asarray(self.settings.input_limit, dtype=float)
+        with np.errstate(all="ignore"):
+            objectives = np.clip(np.nan_to_num(self.objectives_from_costs(raw.costs), nan=CLIP, posinf=CLIP,
+                                               neginf=-CLIP), -CLIP, CLIP)
+            input_g = np.clip(np.nan_to_num(raw.peak_input / u_max - 1.0, nan=CLIP, posinf=CLIP), -CLIP, CLIP)
+        static_violation = np.clip(np.maximum(0.0, static) / self.static_constraint_scale, 0.0, CLIP)
+        violation_count = (input_g > 0).sum(axis=1) + (box > 0).sum(axis=1) + (static > 0).sum(axis=1)
+        distance = (np.clip(np.nan_to_num(raw.input_excess, nan=CLIP, posinf=CLIP), 0, CLIP).sum(axis=1)
+                    + np.clip(box, 0, CLIP).sum(axis=1) + static_violation.sum(axis=1))
+        distance = np.minimum(distance, CLIP)
+        objectives[failed] = FAILED_OBJECTIVE
+        status = np.where(failed, "failed", np.where(violation_count > 0, "infeasible", "feasible"))
+        G = np.concatenate(
+            [input_g, np.minimum(box.sum(axis=1, keepdims=True), CLIP), np.clip(static, -CLIP, CLIP),
+             np.where(failed, FAILED_CONSTRAINT, 0.0)[:, None]], axis=1)
+        result = SimulationResult(
+            status=status,
+            failure=np.array([FAILURE_NAMES[int(c)] for c in code], dtype=object).astype(str),
+            objectives=objectives,
+            violation_count=violation_count.astype(int),
+            constraint_distance=distance,
+            max_abs_torque=raw.peak_input,
+            G=G,
+            samples=raw.samples,
+        )
+        if record:
+            result.time = self.settings.time
+            result.path, result.reference = raw.output, raw.reference
+            result.torque, result.state = raw.input, raw.state
+        return result
+
+    def _evaluate(self, X, out, *args, **kwargs):
+        result = self.simulate(X)
+        out["F"] = result.objectives
+        out["G"] = result.G
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["executor"] = None  # a client does not travel; workers evaluate in-process
+        return state

@@ -1,0 +1,52 @@
+"""Reference trajectories (tasks).
+
+A reference is a numba function ``reference(theta, t, r, dr) -> bool`` that writes the
+desired output ``r`` and its time derivative ``dr`` (both shape ``(n_outputs,)``) at time
+``t`` (s); it returns False where the reference cannot be realised by the design
+(e.g. a point out of reach), which the simulator counts as a failed evaluation.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+# Seed 000, eq. (16)-(18): hypocycloid in the X-Z plane and a cosine in phi.
+_W1, _W2 = 1.2566, 5.6548  # rad/s
+_X0, _Z0, _R1, _R2, _PHI = 0.32, 0.2, 0.0801, 0.0178, 0.4363
+
+
+@numba.njit(cache=True, inline="always")
+def hypocycloid_reference(theta, t, r, dr):
+    """Seed 000 task: ``(x, z, phi)`` in m, m, rad and their exact rates (eq. 16-18)."""
+    c1, s1 = np.cos(_W1 * t), np.sin(_W1 * t)
+    c2, s2 = np.cos(_W2 * t), np.sin(_W2 * t)
+    r[0] = _X0 + _R1 * c1 + _R2 * c2
+    r[1] = _Z0 + _R1 * s1 - _R2 * s2
+    r[2] = _PHI * c1
+    dr[0] = -_R1 * _W1 * s1 - _R2 * _W2 * s2
+    dr[1] = _R1 * _W1 * c1 - _R2 * _W2 * c2
+    dr[2] = -_PHI * _W1 * s1
+    return True
+
+
+def hypocycloid(t) -> tuple[np.ndarray, np.ndarray]:
+    """Vectorised seed 000 reference: ``(r, dr)``, each of shape ``t.shape + (3,)``."""
+    t = np.asarray(t, dtype=float)
+    r = np.stack(
+        [
+            _X0 + _R1 * np.cos(_W1 * t) + _R2 * np.cos(_W2 * t),
+            _Z0 + _R1 * np.sin(_W1 * t) - _R2 * np.sin(_W2 * t),
+            _PHI * np.cos(_W1 * t),
+        ],
+        axis=-1,
+    )
+    dr = np.stack(
+        [
+            -_R1 * _W1 * np.sin(_W1 * t) - _R2 * _W2 * np.sin(_W2 * t),
+            _R1 * _W1 * np.cos(_W1 * t) - _R2 * _W2 * np.cos(_W2 * t),
+            -_PHI * _W1 * np.sin(_W1 * t),
+        ],
+        axis=-1,
+    )
+    return r, dr

@@ -1,0 +1,385 @@
+"""Batched closed-loop simulation: one compiled kernel for a whole population.
+
+A closed loop is assembled from five parts, each a numba function over one design's
+flat parameter vector ``theta`` (the plant's physical parameters followed by the
+controller's gains):
+
+=============  ============================================  ===========================
+part           signature                                     writes
+=============  ============================================  ===========================
+reference      ``(theta, t, r, dr) -> bool``                 desired output, its rate
+output         ``(theta, q, dq, y, dy, Jy) -> bool``         output, its rate, Jacobian
+control        ``(theta, e, de, ie, Jy, u) -> None``         actuator inputs
+dynamics       ``(theta, q, dq, u, ddq) -> bool``            joint accelerations
+running_cost   ``(theta, t, q, dq, e, u, cost) -> None``     cost integrands (n_costs,)
+=============  ============================================  ===========================
+
+A part returning False stops that design's simulation (a *failed* evaluation). The
+state is ``x = [q, dq, int e]`` (n_joints, n_joints, n_outputs). At each of the
+``n_steps + 1`` samples ``t_i = i dt`` the simulator evaluates the loop, checks the
+input limits ``|u_j(t_i)| <= u_max_j``, and (for ``i < n_steps``) adds
+``cost(t_i) dt`` to the cost integrals (left Riemann sum, as the explicit Euler scheme
+implies) before stepping with explicit Euler or classical RK4. A state component that
+is non-finite or reaches ``divergence_limit`` (seed 000's ``Tol_Max = 1e100``) is a
+failure too.
+
+:func:`compile_closed_loop` builds the parallel kernel for a :class:`ClosedLoop`;
+:func:`simulate_reference` is the slow, plain-Python twin the tests hold it against.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numba
+import numpy as np
+
+# Per-design outcome codes written by the kernel.
+COMPLETED = 0
+DIVERGED = 1
+DYNAMICS_FAILED = 2  # e.g. singular mass matrix
+OUTPUT_FAILED = 3  # e.g. kinematic singularity
+REFERENCE_FAILED = 4  # e.g. reference out of reach (assembly failure)
+INVALID_DESIGN = 5  # non-finite parameters
+FAILURE_NAMES = {
+    COMPLETED: "",
+    DIVERGED: "diverged",
+    DYNAMICS_FAILED: "dynamics-singular",
+    OUTPUT_FAILED: "kinematic-singularity",
+    REFERENCE_FAILED: "reference-unreachable",
+    INVALID_DESIGN: "invalid-design",
+}
+INTEGRATORS = ("euler", "rk4")
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """The parts of a closed loop and its dimensions (see the module docstring)."""
+
+    reference: Callable
+    output: Callable
+    control: Callable
+    dynamics: Callable
+    running_cost: Callable
+    n_joints: int
+    n_outputs: int
+    n_inputs: int
+    n_costs: int
+
+    @property
+    def n_states(self) -> int:
+        return 2 * self.n_joints + self.n_outputs
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """Time grid, integrator, initial state and limits of a simulation.
+
+    Attributes
+    ----------
+    initial_state : (n_states,) ``[q, dq, int e]`` at t = 0
+    input_limit : (n_inputs,) actuator limits u_max (N m)
+    dt : step (s); final_time : horizon (s); the grid has ``round(final_time / dt) + 1`` samples
+    integrator : "euler" or "rk4"
+    divergence_limit : a state component reaching it is a failure
+    """
+
+    initial_state: tuple
+    input_limit: tuple
+    dt: float = 0.005
+    final_time: float = 10.0
+    integrator: str = "euler"
+    divergence_limit: float = 1e100
+
+    def __post_init__(self) -> None:
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {INTEGRATORS}, got {self.integrator!r}")
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"dt must be a positive number of seconds, got {self.dt!r}")
+        if not (np.isfinite(self.final_time) and self.final_time >= self.dt):
+            raise ValueError(f"final_time must be >= dt ({self.dt}), got {self.final_time!r}")
+        if not self.divergence_limit > 0:
+            raise ValueError(f"divergence_limit must be > 0, got {self.divergence_limit!r}")
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.final_time / self.dt))
+
+    @property
+    def time(self) -> np.ndarray:
+        """Sample times (n_steps + 1,), s."""
+        return np.arange(self.n_steps + 1) * self.dt
+
+
+@dataclass
+class RawSimulation:
+    """Per-design kernel outputs (arrays with the batch axis first).
+
+    status (N,) outcome code; costs (N, n_costs) cost integrals; peak_input (N, n_inputs)
+    max |u_j| over the samples; input_excess (N, n_inputs) sum over samples of
+    max(0, |u_j| - u_max_j) / u_max_j; samples (N,) samples completed; and with
+    ``record``: output/reference (N, T, n_outputs), input (N, T, n_inputs), state (N, T, n_states).
+    """
+
+    status: np.ndarray
+    costs: np.ndarray
+    peak_input: np.ndarray
+    input_excess: np.ndarray
+    samples: np.ndarray
+    output: np.ndarray | None = None
+    reference: np.ndarray | None = None
+    input: np.ndarray | None = None
+    state: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
+
+
+_KERNELS: dict = {}
+
+
+def compile_closed_loop(loop: ClosedLoop):
+    """The compiled, parallel kernel of ``loop`` (cached per loop).
+
+    The kernel's signature is ``kernel(thetas, x0, dt, n_steps, use_rk4, u_max, tol,
+    record, costs, status, peak, excess, samples, rec_y, rec_r, rec_u, rec_x)``.
+    """
+    key = (loop.reference, loop.output, loop.control, loop.dynamics, loop.running_cost,
+           loop.n_joints, loop.n_outputs, loop.n_inputs, loop.n_costs)
+    if key in _KERNELS:
+        return _KERNELS[key]
+    reference, output, control = loop.reference, loop.output, loop.control
+    dynamics, running_cost = loop.dynamics, loop.running_cost
+    nq, ny, nu, nc = loop.n_joints, loop.n_outputs, loop.n_inputs, loop.n_costs
+    nx = 2 * nq + ny
+
+    @numba.njit(inline="always")
+    def derivative(theta, t, x, dx, r, dr, y, dy, Jy, e, de, u, ddq):
+        q, dq, ie = x[:nq], x[nq : 2 * nq], x[2 * nq :]
+        if not reference(theta, t, r, dr):
+            return REFERENCE_FAILED
+        if not output(theta, q, dq, y, dy, Jy):
+            return OUTPUT_FAILED
+        for i in range(ny):
+            e[i] = r[i] - y[i]
+            de[i] = dr[i] - dy[i]
+        control(theta, e, de, ie, Jy, u)
+        for j in range(nu):
+            if not np.isfinite(u[j]):
+                return DIVERGED
+        if not dynamics(theta, q, dq, u, ddq):
+            return DYNAMICS_FAILED
+        for i in range(nq):
+            dx[i] = dq[i]
+            dx[nq + i] = ddq[i]
+        for i in range(ny):
+            dx[2 * nq + i] = e[i]
+        return COMPLETED
+
+    @numba.njit(parallel=True)
+    def kernel(thetas, x0, dt, n_steps, use_rk4, u_max, tol, record,
+               costs, status, peak, excess, samples, rec_y, rec_r, rec_u, rec_x):
+        for n in numba.prange(thetas.shape[0]):
+            theta = thetas[n]
+            x = x0.copy()
+            dx = np.empty(nx)
+            k_sum = np.empty(nx)
+            x_stage = np.empty(nx)
+            r, dr = np.empty(ny), np.empty(ny)
+            y, dy = np.empty(ny), np.empty(ny)
+            Jy = np.empty((ny, nq))
+            e, de = np.empty(ny), np.empty(ny)
+            u, u_stage = np.empty(nu), np.empty(nu)
+            ddq = np.empty(nq)
+            cost = np.empty(nc)
+            for c in range(nc):
+                costs[n, c] = 0.0
+            for j in range(nu):
+                peak[n, j] = 0.0
+                excess[n, j] = 0.0
+            code = COMPLETED
+            for p in range(theta.size):
+                if not np.isfinite(theta[p]):
+                    code = INVALID_DESIGN
+            done = 0
+            i = 0
+            while code == COMPLETED and i <= n_steps:
+                t = i * dt
+                code = derivative(theta, t, x, dx, r, dr, y, dy, Jy, e, de, u, ddq)
+                if code != COMPLETED:
+                    break
+                for j in range(nu):
+                    a = abs(u[j])
+                    if a > peak[n, j]:
+                        peak[n, j] = a
+                    if a > u_max[j]:
+                        excess[n, j] += (a - u_max[j]) / u_max[j]
+                if record:
+                    for k in range(ny):
+                        rec_y[n, i, k] = y[k]
+                        rec_r[n, i, k] = r[k]
+                    for k in range(nu):
+                        rec_u[n, i, k] = u[k]
+                    for k in range(nx):
+                        rec_x[n, i, k] = x[k]
+                done = i + 1
+                if i == n_steps:
+                    break
+                running_cost(theta, t, x[:nq], x[nq : 2 * nq], e, u, cost)
+                for c in range(nc):
+                    costs[n, c] += cost[c] * dt
+                    if not np.isfinite(costs[n, c]):
+                        code = DIVERGED
+                if use_rk4:
+                    # classical RK4: k1 = dx (already evaluated at t_i)
+                    for k in range(nx):
+                        k_sum[k] = dx[k]
+                        x_stage[k] = x[k] + 0.5 * dt * dx[k]
+                    for stage in range(3):
+                        h = 0.5 * dt if stage < 2 else dt
+                        code = derivative(theta, t + h, x_stage, dx, r, dr, y, dy, Jy, e, de, u_stage, ddq)
+                        if code != COMPLETED:
+                            break
+                        w = 2.0 if stage < 2 else 1.0
+                        step_next = 0.5 * dt if stage == 0 else dt
+                        for k in range(nx):
+                            k_sum[k] += w * dx[k]
+                            x_stage[k] = x[k] + step_next * dx[k]
+                    if code != COMPLETED:
+                        break
+                    for k in range(nx):
+                        x[k] += dt / 6.0 * k_sum[k]
+                else:
+                    for k in range(nx):
+                        x[k] += dt * dx[k]
+                for k in range(nx):
+                    if not (abs(x[k]) < tol):  # also catches NaN
+                        code = DIVERGED
+                i += 1
+            status[n] = code
+            samples[n] = done
+
+    _KERNELS[key] = kernel
+    return kernel
+
+
+def _check_thetas(thetas, settings: SimulationSettings, loop: ClosedLoop):
+    thetas = np.ascontiguousarray(np.atleast_2d(np.asarray(thetas, dtype=float)))
+    x0 = np.asarray(settings.initial_state, dtype=float)
+    u_max = np.asarray(settings.input_limit, dtype=float)
+    if x0.shape != (loop.n_states,):
+        raise ValueError(f"initial_state must have {loop.n_states} entries [q, dq, int e], got {x0.shape}")
+    if u_max.shape != (loop.n_inputs,) or not np.all(u_max > 0):
+        raise ValueError(f"input_limit must be {loop.n_inputs} positive values, got {u_max}")
+    return thetas, x0, u_max
+
+
+def simulate_batch(loop: ClosedLoop, thetas, settings: SimulationSettings, record: bool = False) -> RawSimulation:
+    """Simulate every design of ``thetas`` (N, n_theta) with the compiled kernel."""
+    thetas, x0, u_max = _check_thetas(thetas, settings, loop)
+    n, n_samples = thetas.shape[0], settings.n_steps + 1
+    kernel = compile_closed_loop(loop)
+    shape_t = (n, n_samples) if record else (1, 1)
+    out = RawSimulation(
+        status=np.empty(n, dtype=np.int64),
+        costs=np.empty((n, loop.n_costs)),
+        peak_input=np.empty((n, loop.n_inputs)),
+        input_excess=np.empty((n, loop.n_inputs)),
+        samples=np.empty(n, dtype=np.int64),
+        output=np.full(shape_t + (loop.n_outputs,), np.nan),
+        reference=np.full(shape_t + (loop.n_outputs,), np.nan),
+        input=np.full(shape_t + (loop.n_inputs,), np.nan),
+        state=np.full(shape_t + (loop.n_states,), np.nan),
+    )
+    kernel(thetas, x0, settings.dt, settings.n_steps, settings.integrator == "rk4", u_max,
+           settings.divergence_limit, record, out.costs, out.status, out.peak_input,
+           out.input_excess, out.samples, out.output, out.reference, out.input, out.state)
+    if not record:
+        out.output = out.reference = out.input = out.state = None
+    return out
+
+
+def simulate_reference(loop: ClosedLoop, theta, settings: SimulationSettings) -> dict:
+    """Slow, plain-Python simulation of one design ``theta`` (n_theta,).
+
+    ``loop``'s parts may be any Python callables with the part signatures (the clear
+    numpy versions, or the numba ones called from Python). Returns a dict with
+    ``status, costs, peak_input, input_excess, samples`` and the recorded
+    ``output, reference, input, state`` (samples, ...) arrays.
+    """
+    theta = np.asarray(theta, dtype=float)
+    x = np.asarray(settings.initial_state, dtype=float).copy()
+    u_max = np.asarray(settings.input_limit, dtype=float)
+    nq, ny, nu = loop.n_joints, loop.n_outputs, loop.n_inputs
+    dt, n_steps = settings.dt, settings.n_steps
+
+    def evaluate(t, state):
+        """Closed-loop derivative at (t, state): returns (code, dx, e, u, y, r)."""
+        q, dq, ie = state[:nq], state[nq : 2 * nq], state[2 * nq :]
+        r, dr, y, dy = np.zeros(ny), np.zeros(ny), np.zeros(ny), np.zeros(ny)
+        Jy, u, ddq = np.zeros((ny, nq)), np.zeros(nu), np.zeros(nq)
+        if not loop.reference(theta, t, r, dr):
+            return REFERENCE_FAILED, None, None, None, None, None
+        if not loop.output(theta, q, dq, y, dy, Jy):
+            return OUTPUT_FAILED, None, None, None, None, None
+        e, de = r - y, dr - dy
+        loop.control(theta, e, de, ie, Jy, u)
+        if not np.all(np.isfinite(u)):
+            return DIVERGED, None, None, None, None, None
+        if not loop.dynamics(theta, q, dq, u, ddq):
+            return DYNAMICS_FAILED, None, None, None, None, None
+        return COMPLETED, np.concatenate([dq, ddq, e]), e, u, y, r
+
+    result = dict(status=COMPLETED, costs=np.zeros(loop.n_costs), peak_input=np.zeros(nu),
+                  input_excess=np.zeros(nu), samples=0, output=[], reference=[], input=[], state=[])
+    if not np.all(np.isfinite(theta)):
+        result["status"] = INVALID_DESIGN
+    for i in range(n_steps + 1):
+        if result["status"] != COMPLETED:
+            break
+        t = i * dt
+        code, dx, e, u, y, r = evaluate(t, x)
+        if code != COMPLETED:
+            result["status"] = code
+            break
+        result["peak_input"] = np.maximum(result["peak_input"], np.abs(u))
+        result["input_excess"] += np.maximum(0.0, np.abs(u) - u_max) / u_max
+        for name, value in (("output", y), ("reference", r), ("input", u), ("state", x.copy())):
+            result[name].append(value)
+        result["samples"] = i + 1
+        if i == n_steps:
+            break
+        cost = np.zeros(loop.n_costs)
+        loop.running_cost(theta, t, x[:nq], x[nq : 2 * nq], e, u, cost)
+        result["costs"] = result["costs"] + cost * dt
+        if not np.all(np.isfinite(result["costs"])):
+            result["status"] = DIVERGED
+            break
+        if settings.integrator == "euler":
+            x = x + dt * dx
+        else:
+            k1 = dx
+            code2, k2, *_ = evaluate(t + dt / 2, x + dt / 2 * k1)
+            code3, k3, *_ = (code2, None) if code2 else evaluate(t + dt / 2, x + dt / 2 * k2)
+            code4, k4, *_ = (code3, None) if code3 else evaluate(t + dt, x + dt * k3)
+            if code2 or code3 or code4:
+                result["status"] = code2 or code3 or code4
+                break
+            x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if not np.all(np.abs(x) < settings.divergence_limit):
+            result["status"] = DIVERGED
+    for name in ("output", "reference", "input", "state"):
+        result[name] = np.array(result[name])
+    return result
+
+
+@numba.njit(cache=True, inline="always")
+def tracking_and_effort_cost(theta, t, q, dq, e, u, cost):
+    """Running cost ``[sum_i e_i^2, sum_j u_j^2]`` (seed 000 eq. 14-15 integrands)."""
+    s = 0.0
+    for i in range(e.size):
+        s += e[i] * e[i]
+    w = 0.0
+    for j in range(u.size):
+        w += u[j] * u[j]
+    cost[0] = s
+    cost[1] = w
