@@ -1,0 +1,39 @@
+"""Evaluation backends: in-process (default, parallel over the cores) and Dask distributed.
+
+:func:`simulate_distributed` splits a population into one chunk per worker thread, runs
+:func:`mechatron.simulation.simulate_batch` on each worker and stitches the chunks back in
+order, so the result is identical to an in-process evaluation (every design's
+simulation is independent and deterministic).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mechatron.simulation import ClosedLoop, RawSimulation, SimulationSettings, simulate_batch
+
+_FIELDS = ("status", "costs", "peak_input", "input_excess", "samples", "output", "reference", "input", "state")
+
+
+def _chunk(loop: ClosedLoop, theta: np.ndarray, settings: SimulationSettings, record: bool) -> RawSimulation:
+    return simulate_batch(loop, theta, settings, record=record)
+
+
+def simulate_distributed(client, loop: ClosedLoop, theta, settings: SimulationSettings,
+                         record: bool = False, chunks: int | None = None) -> RawSimulation:
+    """Evaluate ``theta`` (N, n_theta) on a ``distributed.Client``; same result as in-process.
+
+    ``chunks`` defaults to the number of worker threads of the cluster.
+    """
+    theta = np.atleast_2d(np.asarray(theta, dtype=float))
+    if chunks is None:
+        chunks = max(1, sum(client.nthreads().values()))
+    parts = [p for p in np.array_split(theta, min(chunks, len(theta))) if len(p)]
+    futures = client.map(_chunk, [loop] * len(parts), parts, [settings] * len(parts), [record] * len(parts),
+                         pure=False)
+    results = client.gather(futures)
+    merged = {}
+    for name in _FIELDS:
+        values = [getattr(r, name) for r in results]
+        merged[name] = None if values[0] is None else np.concatenate(values, axis=0)
+    return RawSimulation(**merged)

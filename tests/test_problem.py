@@ -1,0 +1,164 @@
+"""The serial-parallel-3dof problem as a pymoo Problem: conformance, tiers, bad input."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from mechatron.problems import get_problem, problem_names
+from mechatron.problems.base import FAILED_CONSTRAINT, STATUSES
+from mechatron.problems.serial_parallel_3dof import CORRECTIONS, N_VAR, VARIABLE_NAMES, bounds
+
+
+def test_registry_and_shape(problem):
+    assert "serial-parallel-3dof" in problem_names()
+    assert (problem.n_var, problem.n_obj) == (64, 2)
+    assert len(VARIABLE_NAMES) == N_VAR == 64
+    assert VARIABLE_NAMES[:6] == ["a1", "a2", "a3", "a4", "a5", "b1"] and VARIABLE_NAMES[55:58] == ["kp1", "ki1", "kd1"]
+    assert problem.n_ieq_constr == len(problem.constraint_names) == 3 + 1 + 20 + 1
+
+
+def test_variants_differ_by_the_listed_corrections():
+    printed, corrected = bounds("as-printed"), bounds("corrected")
+    changed = {VARIABLE_NAMES[i] for side in (0, 1) for i in np.flatnonzero(printed[side] != corrected[side])}
+    assert changed == {w.split()[0] for w, *_ in CORRECTIONS}
+    assert np.all(printed[0][:5] == 0.35) and np.all(corrected[0][:5] == 0.035)
+    # the corrected box contains Table 6's gains, the printed one does not
+    tm_gains = np.array([12589.11, 54987.95, 165.46, 14996.48, 1002.54, 108.39, 649.91, 125.73, 1.41])
+    assert np.all(tm_gains <= corrected[1][55:]) and not np.all(tm_gains <= printed[1][55:])
+
+
+def test_as_printed_cannot_start_on_the_reference():
+    """SPEC 4 (i): with every a >= 0.35 the start pose is far from the reference start."""
+    p = get_problem("serial-parallel-3dof", variant="as-printed")
+    rng = np.random.default_rng(0)
+    X = rng.uniform(p.xl, p.xu, (200, 64))
+    l1, l4, l5 = X[:, 0], X[:, 3], X[:, 4]
+    x0 = l1 * np.cos(1.6) - l4 * np.cos(2.76) - l5 * np.cos(3.58)
+    assert np.all(x0 >= 0.63) and 0.32 + 0.0801 + 0.0178 < 0.42
+
+
+def test_pymoo_evaluate_and_minimize(problem):
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+    from pymoo.optimize import minimize
+
+    rng = np.random.default_rng(1)
+    X = rng.uniform(problem.xl, problem.xu, (30, 64))
+    F, G = problem.evaluate(X, return_values_of=["F", "G"])
+    assert F.shape == (30, 2) and G.shape == (30, problem.n_ieq_constr)
+    assert np.all(np.isfinite(F)) and np.all(np.isfinite(G))
+    res = minimize(problem, NSGA2(pop_size=20), ("n_gen", 3), seed=1)
+    assert np.all(np.isfinite(res.pop.get("F")))
+
+
+def test_result_fields_and_tiers(problem, moderate_design):
+    rng = np.random.default_rng(2)
+    X = np.vstack([moderate_design, rng.uniform(problem.xl, problem.xu, (40, 64))])
+    r = problem.simulate(X)
+    assert set(r.status) <= set(STATUSES) and r.status[0] != "failed"
+    assert r.objectives.shape == (41, 2) and r.max_abs_torque.shape == (41, 3)
+    feasible = r.status == "feasible"
+    assert np.all(r.violation_count[feasible] == 0) and np.all(r.constraint_distance[feasible] == 0)
+    infeasible = r.status == "infeasible"
+    assert np.all(r.violation_count[infeasible] > 0)
+    assert np.all(r.max_abs_torque[feasible] <= 10.0)
+    # the torque constraint distance counts per-sample excess over the limit
+    over = r.max_abs_torque[0] > 10
+    assert over.any() == (r.constraint_distance[0] > 0)
+    cv = np.maximum(0, r.G).sum(axis=1)
+    failed = r.status == "failed"
+    assert failed.any() and infeasible.any()  # random designs of this seed give both tiers
+    assert cv[failed].min() > cv[infeasible].max()
+
+
+def test_record(problem, moderate_design):
+    r = problem.simulate(moderate_design, record=True)
+    assert r.time.shape == (2001,) and r.time[-1] == pytest.approx(10.0)
+    assert r.path.shape == (1, 2001, 3) and r.reference.shape == (1, 2001, 3) and r.torque.shape == (1, 2001, 3)
+    assert r.reference[0, 0] == pytest.approx([0.4179, 0.2, 0.4363], abs=1e-9)
+    np.testing.assert_allclose(np.abs(r.torque[0]).max(axis=0), r.max_abs_torque[0])
+    # J1 is the time average of the squared error: recompute it from the record (left Riemann sum)
+    err = ((r.reference[0] - r.path[0])[:-1] ** 2).sum(axis=1)
+    assert r.objectives[0, 0] == pytest.approx(err.sum() * 0.005 / 10.0, rel=1e-12)
+
+
+def test_physical_design_table6(problem, tm_design):
+    r = problem.simulate_physical(**tm_design, record=True)
+    assert r.status[0] == "feasible"
+    # SPEC 4: expect the paper's J1 = 5.22e-8, J2 = 0.231 in kind (our probe: J1 ~ 4.7e-7, J2 ~ 1)
+    assert 1e-8 < r.objectives[0, 0] < 1e-5 and 0.05 < r.objectives[0, 1] < 2.0
+
+
+def test_physical_design_matches_geometric_path(problem, moderate_design):
+    """A geometric design and its physical parameters give the same result."""
+    p = problem.physical_parameters(moderate_design)
+    a = problem.simulate(moderate_design)
+    b = problem.simulate_physical(**{k: v[0] for k, v in p.items()})
+    np.testing.assert_array_equal(a.objectives, b.objectives)
+
+
+def test_clear_errors(problem):
+    with pytest.raises(ValueError, match=r"\(N, 64\)"):
+        problem.simulate(np.zeros((2, 63)))
+    with pytest.raises(ValueError, match="variant must be one of"):
+        get_problem("serial-parallel-3dof", variant="printed")
+    with pytest.raises(ValueError, match="valid names: .*serial-parallel-3dof"):
+        get_problem("serial-parallel-5dof")
+    with pytest.raises(TypeError, match="integrater"):
+        get_problem("serial-parallel-3dof", integrater="rk4")
+    with pytest.raises(ValueError, match="integrator must be one of"):
+        get_problem("serial-parallel-3dof", integrator="rk45")
+    with pytest.raises(ValueError, match="gains must have last dimension 9"):
+        problem.simulate_physical(**{"mass": np.ones(5), "com_distance": np.ones(5), "com_angle": np.ones(5),
+                                     "inertia": np.ones(5), "length": np.ones(5), "gains": np.ones(8)})
+
+
+special = st.sampled_from([np.nan, np.inf, -np.inf, 1e308, -1e308, 1e30, -5.0, 0.0])
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_bad_values_give_a_status_and_finite_keys(problem, data):
+    n = data.draw(st.integers(1, 4))
+    base = data.draw(arrays(np.float64, (n, 64), elements=st.floats(0, 1)))
+    X = problem.xl + base * (problem.xu - problem.xl)
+    k = data.draw(st.integers(0, 6))
+    for _ in range(k):
+        i, j = data.draw(st.integers(0, n - 1)), data.draw(st.integers(0, 63))
+        X[i, j] = data.draw(special | st.floats(-1e6, 1e6, allow_nan=False))
+    r = problem.simulate(X)
+    assert set(r.status) <= set(STATUSES)
+    for key in (r.objectives, r.G, r.constraint_distance, r.violation_count):
+        assert np.all(np.isfinite(key))
+    bad = ~np.all(np.isfinite(X), axis=1)
+    assert np.all(r.status[bad] == "failed")
+    outside = np.any((X < problem.xl) | (X > problem.xu), axis=1)
+    assert not np.any(r.status[outside] == "feasible")
+    assert np.all(r.G[r.status == "failed", -1] == FAILED_CONSTRAINT)
+
+
+def test_same_input_same_result(problem):
+    rng = np.random.default_rng(5)
+    X = rng.uniform(problem.xl, problem.xu, (64, 64))
+    a, b = problem.simulate(X), problem.simulate(X)
+    np.testing.assert_array_equal(a.objectives, b.objectives)
+    np.testing.assert_array_equal(a.constraint_distance, b.constraint_distance)
+
+
+@pytest.mark.slow
+def test_dask_executor_matches_in_process(problem, moderate_design):
+    distributed = pytest.importorskip("distributed")
+    rng = np.random.default_rng(7)
+    X = np.vstack([moderate_design, rng.uniform(problem.xl, problem.xu, (19, 64))])
+    expected = problem.simulate(X, record=True)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        remote = get_problem("serial-parallel-3dof", executor=client)
+        got = remote.simulate(X, record=True)
+        F = remote.evaluate(X, return_values_of=["F"])
+    np.testing.assert_array_equal(got.objectives, expected.objectives)
+    np.testing.assert_array_equal(got.G, expected.G)
+    np.testing.assert_array_equal(got.status, expected.status)
+    np.testing.assert_array_equal(got.path, expected.path)
+    np.testing.assert_array_equal(F, expected.objectives)

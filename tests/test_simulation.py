@@ -1,0 +1,116 @@
+"""The compiled kernel against the slow reference simulator, energy balance, tiers."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from mechatron.plants import serial_parallel_3dof as plant
+from mechatron.problems.serial_parallel_3dof import CLOSED_LOOP
+from mechatron.simulation import (
+    COMPLETED,
+    DIVERGED,
+    SimulationSettings,
+    simulate_batch,
+    simulate_reference,
+)
+
+CLEAR_LOOP = dataclasses.replace(CLOSED_LOOP, dynamics=plant.dynamics_reference, output=plant.output_reference)
+
+
+def _theta(d):
+    return plant.pack_theta(d["mass"], d["com_distance"], d["com_angle"], d["inertia"], d["length"], d["gains"])
+
+
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+def test_kernel_matches_clear_reference(problem, moderate_design, tm_design, integrator):
+    settings = dataclasses.replace(problem.settings, integrator=integrator, final_time=2.0)
+    thetas = np.concatenate([problem.design_map(moderate_design[None]), _theta(tm_design)])
+    fast = simulate_batch(CLOSED_LOOP, thetas, settings, record=True)
+    for n, theta in enumerate(thetas):
+        slow = simulate_reference(CLEAR_LOOP, theta, settings)
+        assert fast.status[n] == slow["status"] == COMPLETED
+        assert fast.samples[n] == slow["samples"] == settings.n_steps + 1
+        np.testing.assert_allclose(fast.costs[n], slow["costs"], rtol=1e-8)
+        np.testing.assert_allclose(fast.peak_input[n], slow["peak_input"], rtol=1e-8)
+        np.testing.assert_allclose(fast.state[n], slow["state"], rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(fast.input[n], slow["input"], rtol=1e-7, atol=1e-7)  # N m, peaks of ~3-10
+
+
+def test_kernel_matches_reference_on_failures(problem):
+    """Diverging designs stop at the same sample with the same outcome in both."""
+    rng = np.random.default_rng(3)
+    X = rng.uniform(problem.xl, problem.xu, (6, problem.n_var))
+    thetas = problem.design_map(X)
+    settings = dataclasses.replace(problem.settings, final_time=1.0)
+    fast = simulate_batch(CLOSED_LOOP, thetas, settings)
+    assert np.any(fast.status != COMPLETED)
+    for n, theta in enumerate(thetas):
+        slow = simulate_reference(CLEAR_LOOP, theta, settings)
+        assert fast.status[n] == slow["status"]
+        assert abs(int(fast.samples[n]) - slow["samples"]) <= 1 or fast.status[n] == COMPLETED
+
+
+def _drift(theta, dt):
+    settings = SimulationSettings(initial_state=(1.6, 2.76, 0.82, 0.5, -0.3, 0.8, 0, 0, 0),
+                                  input_limit=(10.0,) * 3, dt=dt, final_time=2.0, integrator="rk4")
+    raw = simulate_batch(CLOSED_LOOP, theta, settings, record=True)
+    assert raw.status[0] == COMPLETED
+    params = plant.parameters_from_theta(theta[0])
+    states = raw.state[0]
+    energies = np.array([plant.energy(params, s[:3], s[3:6]) for s in states])
+    kinetic = np.array([0.5 * s[3:6] @ plant.mass_matrix(params, s[:3]) @ s[3:6] for s in states])
+    return np.max(np.abs(energies - energies[0])) / np.max(kinetic)
+
+
+def test_energy_is_conserved_without_input(tm_design):
+    """Zero gains: no input, no damping, so K + P stays constant to integrator accuracy."""
+    d = dict(tm_design, gains=np.zeros(9))
+    theta = _theta(d)
+    assert _drift(theta, 5e-3) < 1e-8  # the paper's step
+    # fourth-order integrator: halving the step divides the drift by about 16
+    coarse, fine = _drift(theta, 4e-2), _drift(theta, 2e-2)
+    assert 8 < coarse / fine < 40, (coarse, fine)
+
+
+def test_euler_drift_is_first_order(tm_design):
+    theta = _theta(dict(tm_design, gains=np.zeros(9)))
+    settings = lambda dt: SimulationSettings(initial_state=(1.6, 2.76, 0.82, 0, 0, 0, 0, 0, 0),
+                                             input_limit=(10.0,) * 3, dt=dt, final_time=0.5)
+    ref = simulate_batch(CLOSED_LOOP, theta, dataclasses.replace(settings(1e-4), integrator="rk4"), record=True)
+    errors = []
+    for dt in (2e-3, 1e-3):
+        raw = simulate_batch(CLOSED_LOOP, theta, settings(dt), record=True)
+        errors.append(np.abs(raw.state[0, -1, :3] - ref.state[0, -1, :3]).max())
+    assert 1.6 < errors[0] / errors[1] < 2.5
+
+
+def test_divergence_is_a_failure_not_an_exception(tm_design):
+    d = dict(tm_design, gains=np.asarray(tm_design["gains"]) * 50)
+    settings = SimulationSettings(initial_state=(1.6, 2.76, 0.82, 0, 0, 0, 0, 0, 0), input_limit=(10.0,) * 3)
+    raw = simulate_batch(CLOSED_LOOP, _theta(d), settings)
+    assert raw.status[0] == DIVERGED
+    assert raw.samples[0] < settings.n_steps + 1
+    assert np.all(np.isfinite(raw.costs))
+
+
+def test_batch_rows_are_independent(problem, moderate_design, tm_design):
+    """A design's result does not depend on its neighbours in the batch."""
+    one = _theta(tm_design)
+    rng = np.random.default_rng(0)
+    others = problem.design_map(rng.uniform(problem.xl, problem.xu, (7, problem.n_var)))
+    batch = np.concatenate([others[:3], one, others[3:]])
+    a = simulate_batch(CLOSED_LOOP, one, problem.settings)
+    b = simulate_batch(CLOSED_LOOP, batch, problem.settings)
+    np.testing.assert_array_equal(a.costs[0], b.costs[3])
+    np.testing.assert_array_equal(a.peak_input[0], b.peak_input[3])
+
+
+def test_settings_validation():
+    with pytest.raises(ValueError, match="integrator must be one of"):
+        SimulationSettings(initial_state=(0,) * 9, input_limit=(1,) * 3, integrator="rk45")
+    with pytest.raises(ValueError, match="dt must be"):
+        SimulationSettings(initial_state=(0,) * 9, input_limit=(1,) * 3, dt=-1)
+    with pytest.raises(ValueError, match="initial_state must have 9"):
+        simulate_batch(CLOSED_LOOP, np.zeros((1, plant.N_THETA)),
+                       SimulationSettings(initial_state=(0,) * 8, input_limit=(1,) * 3))
