@@ -114,3 +114,9 @@ def test_settings_validation():
     with pytest.raises(ValueError, match="initial_state must have 9"):
         simulate_batch(CLOSED_LOOP, np.zeros((1, plant.N_THETA)),
                        SimulationSettings(initial_state=(0,) * 8, input_limit=(1,) * 3))
+
+
+def test_theta_width_is_checked():
+    settings = SimulationSettings(initial_state=(0,) * 9, input_limit=(1,) * 3)
+    with pytest.raises(ValueError, match=r"theta must have shape \(N, 44\)"):
+        simulate_batch(CLOSED_LOOP, np.zeros((2, 43)), settings)

@@ -55,7 +55,11 @@ INTEGRATORS = ("euler", "rk4")
 
 @dataclass(frozen=True)
 class ClosedLoop:
-    """The parts of a closed loop and its dimensions (see the module docstring)."""
+    """The parts of a closed loop and its dimensions (see the module docstring).
+
+    ``n_parameters`` is the width of ``theta`` the parts read (plant parameters, then
+    the controller's gains last); the simulator refuses other widths.
+    """
 
     reference: Callable
     output: Callable
@@ -66,6 +70,7 @@ class ClosedLoop:
     n_outputs: int
     n_inputs: int
     n_costs: int
+    n_parameters: int
 
     @property
     def n_states(self) -> int:
@@ -266,6 +271,8 @@ def _check_thetas(thetas, settings: SimulationSettings, loop: ClosedLoop):
     thetas = np.ascontiguousarray(np.atleast_2d(np.asarray(thetas, dtype=float)))
     x0 = np.asarray(settings.initial_state, dtype=float)
     u_max = np.asarray(settings.input_limit, dtype=float)
+    if thetas.ndim != 2 or thetas.shape[1] != loop.n_parameters:
+        raise ValueError(f"theta must have shape (N, {loop.n_parameters}) (n_parameters), got {thetas.shape}")
     if x0.shape != (loop.n_states,):
         raise ValueError(f"initial_state must have {loop.n_states} entries [q, dq, int e], got {x0.shape}")
     if u_max.shape != (loop.n_inputs,) or not np.all(u_max > 0):

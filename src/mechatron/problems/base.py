@@ -118,6 +118,13 @@ class CoDesignProblem(Problem):
         self.objective_names = list(objective_names)
         self.static_constraint_names = list(static_constraint_names)
         self.static_constraint_scale = np.asarray(static_constraint_scale, dtype=float)
+        if self.static_constraint_scale.shape != (len(self.static_constraint_names),) or np.any(
+                ~(self.static_constraint_scale > 0)):
+            raise ValueError(f"static_constraint_scale must be {len(self.static_constraint_names)} positive "
+                             f"values (one per static constraint), got {self.static_constraint_scale}")
+        if len(settings.initial_state) != closed_loop.n_states:
+            raise ValueError(f"initial_state must have {closed_loop.n_states} entries [q, dq, int e], "
+                             f"got {len(settings.initial_state)}")
         self.closed_loop = closed_loop
         self.settings = settings
         self.constraint_names = (
@@ -141,6 +148,13 @@ class CoDesignProblem(Problem):
         """Cost integrals (N, n_costs) -> objectives (N, n_obj); default: time averages."""
         return costs / self.settings.final_time
 
+    def describe(self) -> dict:
+        """Configuration for result files (a study case adds its name, variant, corrections)."""
+        s = self.settings
+        return {"problem": type(self).__name__, "integrator": s.integrator, "dt": s.dt,
+                "final_time": s.final_time, "initial_state": list(s.initial_state),
+                "input_limit": list(s.input_limit)}
+
     # -- evaluation -------------------------------------------------------------------
     def check_designs(self, X) -> np.ndarray:
         """``X`` as a float (N, n_var) array; ValueError naming the expected width."""
@@ -156,7 +170,11 @@ class CoDesignProblem(Problem):
         X = self.check_designs(X)
         with np.errstate(all="ignore"):
             theta = self.design_map(X)
-            static = np.asarray(self.static_constraints(X), dtype=float).reshape(len(X), -1)
+            static = np.asarray(self.static_constraints(X), dtype=float)
+        if static.shape != (len(X), len(self.static_constraint_names)):
+            raise ValueError(f"{type(self).__name__}.static_constraints must return shape "
+                             f"(N, {len(self.static_constraint_names)}), got {static.shape}")
+        with np.errstate(all="ignore"):
             span = np.where(self.xu > self.xl, self.xu - self.xl, 1.0)
             box = np.maximum(0.0, np.maximum(self.xl - X, X - self.xu)) / span
         raw = self._run(theta, record)

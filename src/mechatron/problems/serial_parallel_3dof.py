@@ -101,6 +101,7 @@ CLOSED_LOOP = ClosedLoop(
     n_outputs=3,
     n_inputs=3,
     n_costs=2,
+    n_parameters=plant.N_THETA,
 )
 
 

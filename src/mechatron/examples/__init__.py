@@ -1,0 +1,1 @@
+"""Worked examples: study cases built from the library's parts, outside the core."""

@@ -1,0 +1,331 @@
+"""Design files (JSON) and result summaries.
+
+A design file holds one design in one of two forms:
+
+- *design vector*: ``{"problem": "serial-parallel-3dof", "variant": "corrected", "x": [64 numbers]}``,
+  evaluated through the problem's design map (geometry -> inertial parameters);
+- *physical*: ``{"problem": ..., "parameters": {"mass": [5], "com_distance": [5],
+  "com_angle": [5], "inertia": [5], "length": [5]}, "gains": [9]}``, evaluated with
+  ``problem.simulate_physical`` (bypasses the geometry, the box and the static constraints).
+
+``problem`` and ``variant`` are optional (the caller then chooses), and so is ``note``
+(free text, e.g. where the values come from). Any other top-level key is an error.
+
+>>> from mechatron.io import example_design_path, load_design, evaluate_design
+>>> from mechatron.problems import get_problem
+>>> design = load_design(example_design_path("tm"))
+>>> result = evaluate_design(get_problem("serial-parallel-3dof"), design)
+
+This module imports no plotting library.
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import importlib.resources
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mechatron.problems import get_problem, problem_names
+from mechatron.problems.base import CoDesignProblem, SimulationResult
+
+__all__ = [
+    "DESIGN_KEYS",
+    "EXAMPLE_DESIGNS",
+    "PHYSICAL_FIELDS",
+    "evaluate_design",
+    "example_design_path",
+    "load_design",
+    "replicate_design",
+    "resolve_design_path",
+    "result_summary",
+    "save_design",
+    "validate_design",
+    "write_json_atomic",
+]
+
+DESIGN_KEYS = ("problem", "variant", "x", "parameters", "gains", "note")
+"""Top-level keys accepted in a design file."""
+
+PHYSICAL_FIELDS = {"mass": 5, "com_distance": 5, "com_angle": 5, "inertia": 5, "length": 5}
+"""Fields of ``parameters`` in the physical form and their lengths (one value per link)."""
+
+N_GAINS = 9
+"""Length of ``gains`` in the physical form (``kp1, ki1, kd1, ..., kd3``)."""
+
+EXAMPLE_DESIGNS = {
+    "tm": "tm_design.json",  # seed 000 Table 6, triangle marker
+    "sm": "sm_design.json",  # seed 000 Table 6, square marker
+}
+"""Bundled example designs (package data under ``mechatron/data``), by short name."""
+
+_RESOURCES = contextlib.ExitStack()
+atexit.register(_RESOURCES.close)
+
+
+# -- paths ------------------------------------------------------------------------------
+def example_design_path(name: str) -> Path:
+    """Filesystem path of a bundled example design: ``"tm"`` or ``"sm"``."""
+    if name not in EXAMPLE_DESIGNS:
+        raise ValueError(f"unknown example design {name!r}; valid names: {', '.join(EXAMPLE_DESIGNS)}")
+    ref = importlib.resources.files("mechatron") / "data" / EXAMPLE_DESIGNS[name]
+    # A regular install gives a real path; a zipped one is extracted until exit.
+    return Path(_RESOURCES.enter_context(importlib.resources.as_file(ref)))
+
+
+def resolve_design_path(spec: str | os.PathLike) -> Path:
+    """``spec`` as a path: a bundled example's name (``"tm"``, ``"sm"``) unless a file of
+    that name exists, else the path itself."""
+    if isinstance(spec, str) and spec in EXAMPLE_DESIGNS and not Path(spec).exists():
+        return example_design_path(spec)
+    return Path(spec)
+
+
+# -- validation -------------------------------------------------------------------------
+def _numbers(where: str, field: str, value: Any, length: int) -> list[float]:
+    """``value`` as a list of ``length`` finite floats, or a ValueError naming ``field``."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if not isinstance(value, (list, tuple)):
+        raise ValueError(f"{where}: {field} must be a list of {length} numbers, got {type(value).__name__}")
+    if len(value) != length:
+        raise ValueError(f"{where}: {field} must have {length} values, got {len(value)}")
+    out = []
+    for k, v in enumerate(value):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise ValueError(f"{where}: {field}[{k}] must be a number, got {v!r}")
+        if not math.isfinite(float(v)):
+            raise ValueError(f"{where}: {field}[{k}] must be finite, got {v!r}")
+        out.append(float(v))
+    return out
+
+
+def _n_var(problem: CoDesignProblem | None, name: str | None) -> int:
+    """Design vector length: ``problem``'s, else that of the problem named (building it is cheap)."""
+    if problem is not None:
+        return int(problem.n_var)
+    return int(get_problem(name or "serial-parallel-3dof").n_var)
+
+
+def validate_design(design: Any, where: str = "design", problem: CoDesignProblem | None = None) -> dict:
+    """Check a design mapping and return it normalised (lists of floats).
+
+    ``where`` prefixes every error message (the file name). The length of ``x`` is
+    ``problem.n_var`` when ``problem`` is given, else that of the problem the design
+    names (default ``"serial-parallel-3dof"``).
+    """
+    if not isinstance(design, dict):
+        raise ValueError(f"{where}: a design must be a JSON object, got {type(design).__name__}")
+    unknown = [k for k in design if k not in DESIGN_KEYS]
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {', '.join(map(repr, unknown))}; "
+                         f"valid keys: {', '.join(DESIGN_KEYS)}")
+    out: dict[str, Any] = {}
+    for key in ("problem", "variant", "note"):
+        if key in design:
+            if not isinstance(design[key], str):
+                raise ValueError(f"{where}: '{key}' must be a string, got {design[key]!r}")
+            out[key] = design[key]
+    if "problem" in out and out["problem"] not in problem_names():
+        raise ValueError(f"{where}: 'problem': unknown problem {out['problem']!r}; "
+                         f"valid names: {', '.join(problem_names())}")
+    has_x = "x" in design
+    has_physical = "parameters" in design or "gains" in design
+    if has_x and has_physical:
+        raise ValueError(f"{where}: give either 'x' (design vector) or 'parameters' + 'gains' "
+                         "(physical form), not both")
+    if not has_x and not has_physical:
+        raise ValueError(f"{where}: missing the design: give 'x' (design vector) or "
+                         "'parameters' + 'gains' (physical form)")
+    if has_x:
+        n_var = _n_var(problem, out.get("problem"))
+        out["x"] = _numbers(where, "'x'", design["x"], n_var)
+        return out
+    for key in ("parameters", "gains"):
+        if key not in design:
+            raise ValueError(f"{where}: the physical form needs both 'parameters' and 'gains'; '{key}' is missing")
+    parameters = design["parameters"]
+    if not isinstance(parameters, dict):
+        raise ValueError(f"{where}: 'parameters' must be an object with keys {', '.join(PHYSICAL_FIELDS)}")
+    missing = [k for k in PHYSICAL_FIELDS if k not in parameters]
+    extra = [k for k in parameters if k not in PHYSICAL_FIELDS]
+    if missing or extra:
+        raise ValueError(f"{where}: 'parameters' must have exactly the keys {', '.join(PHYSICAL_FIELDS)}"
+                         + (f"; missing {', '.join(missing)}" if missing else "")
+                         + (f"; unknown {', '.join(extra)}" if extra else ""))
+    out["parameters"] = {k: _numbers(where, f"'parameters.{k}'", parameters[k], n)
+                         for k, n in PHYSICAL_FIELDS.items()}
+    out["gains"] = _numbers(where, "'gains'", design["gains"], N_GAINS)
+    return out
+
+
+def load_design(path: str | os.PathLike, problem: CoDesignProblem | None = None) -> dict:
+    """Read and validate a design file; returns the normalised design (see the module docstring).
+
+    Raises ValueError naming the file and the offending field (e.g.
+    ``"design.json: 'x' must have 64 values, got 63"``); FileNotFoundError if absent.
+    """
+    where = os.fspath(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError as error:
+        raise ValueError(f"{where}: not a UTF-8 text file ({error})") from None
+    try:
+        design = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{where}: invalid JSON at line {error.lineno}, column {error.colno}: {error.msg}") from None
+    return validate_design(design, where, problem)
+
+
+def save_design(path: str | os.PathLike, *, problem: str = "serial-parallel-3dof", x=None,
+                variant: str | None = None, parameters: dict | None = None, gains=None,
+                note: str | None = None) -> dict:
+    """Validate and write a design file atomically; returns the design written.
+
+    Give ``x`` (design vector form, with an optional ``variant``) or ``parameters`` and
+    ``gains`` (physical form). Arrays are accepted.
+    """
+    design: dict[str, Any] = {"problem": problem}
+    if variant is not None:
+        design["variant"] = variant
+    if note is not None:
+        design["note"] = note
+    if x is not None:
+        design["x"] = np.asarray(x, dtype=float).tolist()
+    if parameters is not None:
+        design["parameters"] = {k: np.asarray(v, dtype=float).tolist() for k, v in parameters.items()}
+    if gains is not None:
+        design["gains"] = np.asarray(gains, dtype=float).tolist()
+    design = validate_design(design, os.fspath(path))
+    write_json_atomic(path, design)
+    return design
+
+
+def write_json_atomic(path: str | os.PathLike, obj: Any, *, indent: int = 2) -> None:
+    """Write ``obj`` as strict JSON to ``path`` atomically.
+
+    Writes a temporary file in the same directory, fsyncs it and ``os.replace``s it onto
+    ``path``, so readers see the old file or the new one, never a partial one.
+    """
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            json.dump(obj, handle, indent=indent, allow_nan=False)
+            handle.write("\n")
+            handle.flush()
+            os.fsync(handle.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    with contextlib.suppress(OSError):  # make the rename durable where the OS allows it
+        dir_fd = os.open(directory, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)
+        finally:
+            os.close(dir_fd)
+
+
+# -- evaluation -------------------------------------------------------------------------
+def evaluate_design(problem: CoDesignProblem, design: dict, record: bool = False) -> SimulationResult:
+    """Simulate a design (a dict from :func:`load_design`) on ``problem``.
+
+    The values may also be batched arrays (``x`` (N, n_var); ``parameters`` (N, 5) and
+    ``gains`` (N, 9)), e.g. from :func:`replicate_design`; the result has N designs.
+
+    The design vector form goes through ``problem.simulate(x)``, the physical form
+    through ``problem.simulate_physical(**parameters, gains=...)``. The variant, the
+    integrator etc. are those ``problem`` was built with; a ``"problem"`` named in the
+    design must match ``problem`` (ValueError otherwise).
+    """
+    named = design.get("problem")
+    describe = getattr(problem, "describe", None)
+    if named is not None and callable(describe):
+        actual = describe().get("problem")
+        if actual is not None and actual != named:
+            raise ValueError(f"the design is for problem {named!r}, not {actual!r}")
+    if "x" in design:
+        return problem.simulate(np.atleast_2d(np.asarray(design["x"], dtype=float)), record=record)
+    if "parameters" in design:
+        simulate_physical = getattr(problem, "simulate_physical", None)
+        if simulate_physical is None:
+            raise ValueError(f"{type(problem).__name__} does not accept designs in physical form")
+        parameters = {k: np.asarray(v, dtype=float) for k, v in design["parameters"].items()}
+        return simulate_physical(**parameters, gains=np.asarray(design["gains"], dtype=float), record=record)
+    raise ValueError("a design needs 'x' or 'parameters' + 'gains'")
+
+
+def replicate_design(design: dict, n: int, gain_jitter: float = 1e-3, seed: int = 0) -> dict:
+    """A batch of ``n`` copies of ``design`` whose gains are scaled by independent factors
+    uniform in ``[1 - gain_jitter, 1 + gain_jitter]`` (e.g. for benchmarks: nearly the
+    same closed loop, so every copy runs as long as the original).
+
+    Returns a design dict with batched arrays (``x`` (n, n_var), or ``parameters``
+    (n, 5) and ``gains`` (n, 9)), accepted by :func:`evaluate_design`. For the design
+    vector form the gains are taken to be the last nine variables.
+    """
+    if n < 1:
+        raise ValueError(f"n must be >= 1, got {n}")
+    if not (0 <= gain_jitter < 1):
+        raise ValueError(f"gain_jitter must be in [0, 1), got {gain_jitter}")
+    rng = np.random.default_rng(seed)
+    batch = {k: v for k, v in design.items() if k in ("problem", "variant", "note")}
+    if "x" in design:
+        x = np.tile(np.asarray(design["x"], dtype=float), (n, 1))
+        x[:, -N_GAINS:] *= rng.uniform(1 - gain_jitter, 1 + gain_jitter, (n, N_GAINS))
+        batch["x"] = x
+        return batch
+    gains = np.asarray(design["gains"], dtype=float)
+    batch["parameters"] = {k: np.tile(np.asarray(v, dtype=float), (n, 1)) for k, v in design["parameters"].items()}
+    batch["gains"] = gains * rng.uniform(1 - gain_jitter, 1 + gain_jitter, (n, gains.size))
+    return batch
+
+
+def _float(value) -> float | None:
+    """A JSON-safe float (None for NaN or infinity)."""
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def result_summary(problem: CoDesignProblem, result: SimulationResult, i: int = 0) -> dict:
+    """Plain-python (JSON-able) summary of design ``i`` of ``result``.
+
+    Keys: one per objective name (e.g. ``J1``, ``J2``), ``status``, ``failure``,
+    ``violation_count``, ``constraint_distance``, ``max_abs_torque`` (per joint, N m),
+    ``torque_limit`` (per joint, N m), ``samples`` (completed) and ``n_samples`` (of the
+    time grid), and ``problem`` (``problem.describe()`` where available). Non-finite
+    numbers become ``None``.
+    """
+    n = len(result)
+    if not -n <= i < n:
+        raise IndexError(f"design index {i} out of range for {n} designs")
+    summary: dict[str, Any] = {}
+    for name, value in zip(problem.objective_names, result.objectives[i]):
+        summary[str(name)] = _float(value)
+    summary.update(
+        status=str(result.status[i]),
+        failure=str(result.failure[i]),
+        violation_count=int(result.violation_count[i]),
+        constraint_distance=_float(result.constraint_distance[i]),
+        max_abs_torque=[_float(v) for v in result.max_abs_torque[i]],
+        torque_limit=[float(v) for v in problem.settings.input_limit],
+        samples=int(result.samples[i]),
+        n_samples=int(problem.settings.n_steps + 1),
+    )
+    describe = getattr(problem, "describe", None)
+    if callable(describe):
+        summary["problem"] = json.loads(json.dumps(describe(), default=float))
+    return summary

@@ -1,0 +1,165 @@
+"""Figures: closed-loop tracking (seed 000 Figs. 5-6 style) and link outlines.
+
+Figures are built as :class:`matplotlib.figure.Figure` objects, never through
+``pyplot``: no global figure state, no GUI backend needed (safe under Agg and in
+threads). Save with ``path=`` (format from the extension: ``.png``, ``.pdf``, ``.svg``)
+or with ``fig.savefig``.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Sequence
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from mechatron.geometry import LinkShape, outline
+
+__all__ = ["plot_tracking", "plot_link_shapes"]
+
+_DEFAULT_OUTPUTS = (("X", "m"), ("Z", "m"), (r"$\phi$", "rad"))
+_JOINT_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+
+
+def _save(fig: Figure, path) -> None:
+    if path is not None:
+        fig.savefig(os.fspath(path), dpi=200, bbox_inches="tight")
+
+
+def _title(problem, result, i: int) -> str:
+    parts = []
+    for name, value in zip(getattr(problem, "objective_names", []), result.objectives[i]):
+        parts.append(f"{name} = {value:.4g}" if str(result.status[i]) != "failed" else f"{name} = n/a")
+    status = str(result.status[i])
+    if result.failure[i]:
+        status += f" ({result.failure[i]})"
+    parts.append(status)
+    return ",  ".join(parts)
+
+
+def plot_tracking(result, problem, i: int = 0, path=None) -> Figure:
+    """Tracking figure of design ``i`` of a recorded ``result`` (``record=True``).
+
+    Panels: (a) the end-effector path in the X-Z plane against the reference, (b) the
+    orientation ``phi(t)`` against its reference, (c) the joint torques ``u_j(t)`` with
+    the limits ``+-u_max`` dashed. Samples after a failure are NaN and not drawn; the
+    failure time is marked. Returns the figure; writes it to ``path`` if given.
+    """
+    if result.time is None or result.path is None or result.torque is None:
+        raise ValueError("plot_tracking needs a result simulated with record=True")
+    n = len(result)
+    if not -n <= i < n:
+        raise IndexError(f"design index {i} out of range for {n} designs")
+    t = np.asarray(result.time, dtype=float)
+    y = np.asarray(result.path[i], dtype=float)
+    r = np.asarray(result.reference[i], dtype=float)
+    u = np.asarray(result.torque[i], dtype=float)
+    u_max = np.broadcast_to(np.asarray(problem.settings.input_limit, dtype=float), (u.shape[1],))
+    labels = getattr(problem, "output_labels", _DEFAULT_OUTPUTS)
+    if y.shape[1] < 3 or len(labels) < 3:
+        labels = [(f"$y_{k + 1}$", "") for k in range(y.shape[1])]
+
+    def axis_label(k):
+        name, unit = labels[k]
+        return f"{name} ({unit})" if unit else name
+
+    fig = Figure(figsize=(10.0, 7.5))
+    grid = fig.add_gridspec(2, 2, height_ratios=(1.15, 1.0))
+    ax_path = fig.add_subplot(grid[0, 0])
+    ax_phi = fig.add_subplot(grid[0, 1])
+    ax_u = fig.add_subplot(grid[1, :])
+
+    # (a) path in the plane of the first two outputs
+    ax_path.plot(r[:, 0], r[:, 1], color="black", lw=1.2, ls="--", label="reference")
+    ax_path.plot(y[:, 0], y[:, 1], color="tab:red", lw=1.0, label="end effector")
+    finite = np.flatnonzero(np.all(np.isfinite(y[:, :2]), axis=1))
+    if finite.size:
+        ax_path.plot(*y[finite[0], :2], "o", color="tab:red", ms=4, label="start")
+    ax_path.set_xlabel(axis_label(0))
+    ax_path.set_ylabel(axis_label(1))
+    ax_path.set_aspect("equal", adjustable="datalim")
+    ax_path.set_title(f"(a) path in the {labels[0][0]}-{labels[1][0]} plane", fontsize=10)
+    ax_path.legend(fontsize=8, loc="best")
+    ax_path.grid(True, alpha=0.3)
+
+    # (b) the third output against time
+    if y.shape[1] >= 3:
+        ax_phi.plot(t, r[:, 2], color="black", lw=1.2, ls="--", label="reference")
+        ax_phi.plot(t, y[:, 2], color="tab:red", lw=1.0, label="end effector")
+        ax_phi.set_ylabel(axis_label(2))
+        ax_phi.set_title(f"(b) orientation {labels[2][0]}(t)", fontsize=10)
+        ax_phi.legend(fontsize=8, loc="best")
+    ax_phi.set_xlabel("time (s)")
+    ax_phi.set_xlim(t[0], t[-1])
+    ax_phi.grid(True, alpha=0.3)
+
+    # (c) torques and limits
+    same_limit = np.allclose(u_max, u_max[0])
+    for j in range(u.shape[1]):
+        colour = _JOINT_COLOURS[j % len(_JOINT_COLOURS)]
+        ax_u.plot(t, u[:, j], color=colour, lw=0.9, label=f"$u_{j + 1}$")
+        if not same_limit:
+            ax_u.axhline(u_max[j], color=colour, ls="--", lw=0.9)
+            ax_u.axhline(-u_max[j], color=colour, ls="--", lw=0.9)
+    if same_limit:
+        ax_u.axhline(u_max[0], color="0.35", ls="--", lw=1.0, label=rf"$\pm u_{{max}}$ = {u_max[0]:g} N m")
+        ax_u.axhline(-u_max[0], color="0.35", ls="--", lw=1.0)
+    samples = int(result.samples[i])
+    if str(result.status[i]) == "failed" and 0 < samples <= len(t):
+        for ax in (ax_phi, ax_u):
+            ax.axvline(t[samples - 1], color="tab:red", ls=":", lw=1.0,
+                       label=f"failure ({result.failure[i]})" if ax is ax_u else None)
+    ax_u.set_xlabel("time (s)")
+    ax_u.set_ylabel("torque (N m)")
+    ax_u.set_title("(c) joint torques", fontsize=10)
+    ax_u.set_xlim(t[0], t[-1])
+    finite_u = np.abs(u[np.isfinite(u)])
+    top = max(float(u_max.max()), float(finite_u.max()) if finite_u.size else 0.0)
+    ax_u.set_ylim(-1.15 * top, 1.35 * top)  # room for the legend above the +u_max line
+    ax_u.legend(fontsize=8, loc="upper right", ncol=u.shape[1] + 2)
+    ax_u.grid(True, alpha=0.3)
+
+    fig.suptitle(_title(problem, result, i), fontsize=11)
+    fig.tight_layout()
+    _save(fig, path)
+    return fig
+
+
+def plot_link_shapes(shapes: Sequence[LinkShape], path=None, i: int = 0, labels: Sequence[str] | None = None) -> Figure:
+    """Outlines of links (:func:`mechatron.geometry.outline`), stacked top to bottom.
+
+    ``shapes``: one :class:`LinkShape` per link; batched fields (shape ``(N,)``) are
+    drawn for design ``i``. Holes C (origin) and B (``(a, 0)``) are marked. Returns the
+    figure; writes it to ``path`` if given.
+    """
+    shapes = list(shapes)
+    if not shapes:
+        raise ValueError("plot_link_shapes needs at least one LinkShape")
+    labels = list(labels) if labels is not None else [f"link {k + 1}" for k in range(len(shapes))]
+    fig = Figure(figsize=(8.0, 1.2 + 1.1 * len(shapes)))
+    ax = fig.add_subplot(1, 1, 1)
+    offset = 0.0
+    ticks = []
+    for k, shape in enumerate(shapes):
+        pts = np.asarray(outline(shape), dtype=float)
+        if pts.ndim > 2:
+            pts = pts.reshape(-1, 8, 2)[i]
+        a = float(np.asarray(shape.a, dtype=float).reshape(-1)[i if np.ndim(shape.a) else 0])
+        top, bottom = np.nanmax(pts[:, 1]), np.nanmin(pts[:, 1])
+        shift = offset - top
+        closed = np.vstack([pts, pts[:1]])
+        colour = _JOINT_COLOURS[k % len(_JOINT_COLOURS)]
+        ax.fill(closed[:, 0], closed[:, 1] + shift, color=colour, alpha=0.25, lw=0)
+        ax.plot(closed[:, 0], closed[:, 1] + shift, color=colour, lw=1.2)
+        ax.plot([0.0, a], [shift, shift], "o", color="black", ms=3.5, mfc="white")
+        ticks.append((shift, labels[k]))
+        offset = shift + bottom - 0.25 * max(top - bottom, 0.01)
+    ax.set_yticks([s for s, _ in ticks], [name for _, name in ticks])
+    ax.set_xlabel("x in the link frame (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    ax.set_title("link outlines (holes C at x = 0 and B at x = a)", fontsize=10)
+    fig.tight_layout()
+    _save(fig, path)
+    return fig
