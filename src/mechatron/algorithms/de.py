@@ -1,0 +1,59 @@
+"""Differential-evolution operators: rand/1 mutation, binomial crossover, bound handling."""
+
+from __future__ import annotations
+
+import numpy as np
+
+BOUND_HANDLING = ("midpoint", "reinitialize", "reflect", "clip")
+
+
+def distinct_indices(rng: np.random.Generator, n: int, k: int, exclude=None) -> np.ndarray:
+    """``k`` distinct indices in ``range(n)`` for each row of ``exclude`` (rows, never drawn).
+
+    Returns (len(exclude), k) ints (or (1, k) when ``exclude`` is None).
+    """
+    exclude = np.full(1, -1) if exclude is None else np.asarray(exclude)
+    if n - (exclude >= 0).any() < k:
+        raise ValueError(f"need at least {k + 1} members to draw {k} distinct partners, got {n}")
+    keys = rng.random((len(exclude), n))
+    rows = np.flatnonzero(exclude >= 0)
+    keys[rows, exclude[rows]] = np.inf  # never drawn
+    return np.argsort(keys, axis=1)[:, :k]
+
+
+def binomial_crossover(target, mutant, crossover_rate: float, rng: np.random.Generator) -> np.ndarray:
+    """Take ``mutant[i, j]`` where ``rand < CR`` or ``j == j_rand``, else ``target[i, j]``; (N, D)."""
+    n, d = target.shape
+    take = rng.random((n, d)) < crossover_rate
+    take[np.arange(n), rng.integers(0, d, n)] = True
+    return np.where(take, mutant, target)
+
+
+def handle_bounds(trial, xl, xu, method: str, rng: np.random.Generator, parent=None) -> np.ndarray:
+    """Bring trial vectors (N, D) back into ``[xl, xu]``.
+
+    ``"midpoint"``: a component outside the box goes half-way between the parent's
+    value (``parent`` (N, D), the base vector) and the violated bound, so optima on a
+    bound stay reachable; ``"reinitialize"``: a component outside the box is redrawn uniformly inside it;
+    ``"reflect"``: mirrored at the violated bound (then clipped); ``"clip"``: projected.
+    """
+    out = trial.copy()
+    low, high = out < xl, out > xu
+    bad = low | high
+    if method == "midpoint":
+        if parent is None:
+            raise ValueError("bound_handling 'midpoint' needs the parent vectors")
+        out = np.where(low, (parent + xl) / 2, out)
+        out = np.where(high, (parent + xu) / 2, out)
+    elif method == "reinitialize":
+        redraw = xl + rng.random(out.shape) * (xu - xl)
+        out[bad] = redraw[bad]
+    elif method == "reflect":
+        out = np.where(low, 2 * xl - out, out)
+        out = np.where(high, 2 * xu - out, out)
+        out = np.clip(out, xl, xu)
+    elif method == "clip":
+        out = np.clip(out, xl, xu)
+    else:
+        raise ValueError(f"bound_handling must be one of {BOUND_HANDLING}, got {method!r}")
+    return out

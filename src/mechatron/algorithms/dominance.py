@@ -1,0 +1,106 @@
+"""One constraint convention and one constrained-dominance rule for every algorithm.
+
+An :class:`Evaluation` holds, per design, the objectives and the three ranking keys of
+seed 000 Def. 2.7 extended with the failed tier (SPEC section 2):
+
+1. both feasible: Pareto dominance of the objectives;
+2. feasible beats infeasible and failed; infeasible beats failed;
+3. both infeasible: fewer violated constraints wins; equal counts: smaller constraint
+   distance ``zeta`` wins;
+4. both failed: a fair coin (seed 001 section 3.1), drawn from the caller's generator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+FEASIBLE, INFEASIBLE, FAILED = 0, 1, 2
+
+
+@dataclass
+class Evaluation:
+    """Objectives and ranking keys of N designs (batch axis first).
+
+    F (N, n_obj) finite where not failed; violation_count (N,) int; constraint_distance
+    (N,) float; tier (N,) int: 0 feasible, 1 infeasible, 2 failed.
+    """
+
+    F: np.ndarray
+    violation_count: np.ndarray
+    constraint_distance: np.ndarray
+    tier: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.tier)
+
+    def take(self, index) -> "Evaluation":
+        return Evaluation(self.F[index], self.violation_count[index], self.constraint_distance[index],
+                          self.tier[index])
+
+    @staticmethod
+    def concatenate(parts: list["Evaluation"]) -> "Evaluation":
+        return Evaluation(*(np.concatenate([getattr(p, k) for p in parts]) for k in
+                            ("F", "violation_count", "constraint_distance", "tier")))
+
+    @classmethod
+    def from_constraints(cls, F, G=None, H=None, equality_tolerance: float = 1e-4) -> "Evaluation":
+        """From pymoo's ``F``, ``G`` (<= 0 feasible) and ``H`` (== 0): counts and summed violations.
+
+        Rows with a non-finite objective or constraint are *failed*.
+        """
+        F = np.asarray(F, dtype=float)
+        n = len(F)
+        parts = []
+        if G is not None and np.size(G):
+            parts.append(np.maximum(0.0, np.asarray(G, dtype=float).reshape(n, -1)))
+        if H is not None and np.size(H):
+            h = np.abs(np.asarray(H, dtype=float).reshape(n, -1))
+            parts.append(np.where(h > equality_tolerance, h, 0.0))
+        violation = np.concatenate(parts, axis=1) if parts else np.zeros((n, 0))
+        with np.errstate(invalid="ignore"):
+            failed = ~np.all(np.isfinite(F), axis=1) | ~np.all(np.isfinite(violation), axis=1)
+            count = (violation > 0).sum(axis=1)
+            distance = np.where(failed, np.inf, np.nan_to_num(violation, posinf=0.0).sum(axis=1))
+        tier = np.where(failed, FAILED, np.where(count > 0, INFEASIBLE, FEASIBLE))
+        return cls(np.where(failed[:, None], np.inf, F), count, distance, tier)
+
+
+def evaluate(problem, X) -> Evaluation:
+    """Evaluate designs ``X`` (N, n_var) on any pymoo problem.
+
+    A :class:`mechatron.problems.CoDesignProblem` supplies its own violation counts,
+    constraint distances and failed tier; any other problem is ranked from its ``G``/``H``.
+    """
+    from mechatron.problems.base import CoDesignProblem
+
+    if isinstance(problem, CoDesignProblem):
+        r = problem.simulate(X)
+        return Evaluation(r.objectives, r.violation_count, r.constraint_distance, r.tier)
+    out = problem.evaluate(np.asarray(X, dtype=float), return_values_of=["F", "G", "H"], return_as_dictionary=True)
+    return Evaluation.from_constraints(out["F"], out.get("G"), out.get("H"))
+
+
+def pareto_dominates(A, B) -> np.ndarray:
+    """Row-wise Pareto dominance of ``A`` (N, m) over ``B`` (N, m) for minimisation: (N,) bool."""
+    return np.all(A <= B, axis=1) & np.any(A < B, axis=1)
+
+
+def constrained_dominates(a: Evaluation, b: Evaluation, rng: np.random.Generator) -> np.ndarray:
+    """Row-wise constrained dominance ``a[i] [<=] b[i]`` (module docstring): (N,) bool.
+
+    ``rng`` draws the coin for pairs where both designs failed.
+    """
+    both_feasible = (a.tier == FEASIBLE) & (b.tier == FEASIBLE)
+    both_infeasible = (a.tier == INFEASIBLE) & (b.tier == INFEASIBLE)
+    both_failed = (a.tier == FAILED) & (b.tier == FAILED)
+    fewer = a.violation_count < b.violation_count
+    closer = (a.violation_count == b.violation_count) & (a.constraint_distance < b.constraint_distance)
+    coin = rng.random(len(a)) < 0.5
+    return (
+        (both_feasible & pareto_dominates(a.F, b.F))
+        | (a.tier < b.tier)
+        | (both_infeasible & (fewer | closer))
+        | (both_failed & coin)
+    )

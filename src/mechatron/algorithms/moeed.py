@@ -1,0 +1,314 @@
+"""MOEED (seed 000 Algorithms 1-3) and its MODE baseline, as ask/tell engines and pymoo algorithms.
+
+Phase 1 (generations ``1 .. round(eef * max_generations)``): DE/rand/1/bin on the base
+population (``pop_size`` = BP); a trial replaces its target when it constrained-dominates
+it, and each replacing trial is offered to the external archive.
+
+Phase 2 (the remaining generations, the exhaustive exploitation): ``second_pop_size`` (BP2)
+trials per generation are bred from the archive, ``n_iog = BP2 // n_oe`` per occupied grid
+cell (the ``BP2 mod n_oe`` left over go one each to cells drawn at random). With 3 or more
+members in the cell, ``r1, r2, r3`` all come from the cell; else ``r1`` comes from the cell
+and ``r2, r3`` from the whole archive (Def. 2.9); with fewer than 3 archive members in all,
+``r2, r3`` come from the base population, and with an empty archive the generation is a
+phase-1 generation. The crossover's other parent is the base vector ``z^r1``. A trial is
+offered to the archive when it constrained-dominates ``z^r1`` (``phase2_selection=
+"dominates-base"``, the paper's rule) or, as an option, when it is feasible
+(``"feasible"``: the archive's own acceptance rule then decides).
+
+``F`` is drawn per generation from ``U[F_low, F_high]`` (paper: U[0.3, 0.9]), ``CR`` likewise
+from an interval or fixed (paper: 0.85). The feasible members of the initial population are
+offered to the archive (``archive_initial=True``; the paper's Algorithm 1 leaves the archive
+empty until the first successful trial). Trial components outside the box are clipped to
+it (``bound_handling="clip"``; the paper is silent; ``"midpoint"``, ``"reflect"`` and
+``"reinitialize"`` are options: on ZDT1-3, whose optima lie on a bound, clipping converged
+best and reinitialising worst). MODE is MOEED with ``eef = 1`` (no phase 2).
+
+The engine's state is a plain picklable value (:class:`EngineState`, holding its own
+``numpy.random.Generator``), so a checkpoint is the state itself and a resumed run is
+bit-identical to an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+from pymoo.core.algorithm import Algorithm
+from pymoo.core.evaluator import Evaluator
+from pymoo.core.population import Population
+from pymoo.termination.max_gen import MaximumGenerationTermination
+
+from mechatron.algorithms.archive import Archive, accept, grid_cells
+from mechatron.algorithms.de import BOUND_HANDLING, binomial_crossover, distinct_indices, handle_bounds
+from mechatron.algorithms.dominance import FEASIBLE, Evaluation, constrained_dominates, pareto_dominates
+
+PHASE2_SELECTION = ("non-dominated", "dominates-base")
+
+
+def _interval(name: str, value, low: float, high: float) -> tuple[float, float]:
+    pair = (float(value), float(value)) if np.isscalar(value) else tuple(float(v) for v in value)
+    if len(pair) != 2 or not (low <= pair[0] <= pair[1] <= high):
+        raise ValueError(f"{name} must be a number or an interval (low, high) within [{low}, {high}], got {value!r}")
+    return pair
+
+
+@dataclass(frozen=True)
+class MOEEDConfig:
+    """Frozen hyper-parameters (paper defaults); see the module docstring."""
+
+    pop_size: int = 100
+    second_pop_size: int = 200
+    archive_size: int = 1000
+    grid_divisions: int = 10
+    cell_capacity: int = 40
+    eef: float = 0.54
+    max_generations: int = 6000
+    F: tuple = (0.3, 0.9)
+    CR: tuple = (0.85, 0.85)
+    bound_handling: str = "clip"
+    phase2_selection: str = "non-dominated"
+    archive_initial: bool = True
+
+    def __post_init__(self) -> None:
+        def positive_int(name, minimum=1):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= minimum):
+                raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+
+        positive_int("pop_size", 4)  # rand/1: r1, r2, r3 distinct and distinct from the target
+        for name in ("second_pop_size", "archive_size", "grid_divisions", "cell_capacity", "max_generations"):
+            positive_int(name)
+        if not (0.0 < self.eef <= 1.0):
+            raise ValueError(f"eef must be in (0, 1] (1 = MODE, no exhaustive exploitation), got {self.eef!r}")
+        object.__setattr__(self, "F", _interval("F", self.F, 0.0, 2.0))
+        object.__setattr__(self, "CR", _interval("CR", self.CR, 0.0, 1.0))
+        if self.bound_handling not in BOUND_HANDLING:
+            raise ValueError(f"bound_handling must be one of {BOUND_HANDLING}, got {self.bound_handling!r}")
+        if self.phase2_selection not in PHASE2_SELECTION:
+            raise ValueError(f"phase2_selection must be one of {PHASE2_SELECTION}, got {self.phase2_selection!r}")
+
+    @property
+    def phase1_generations(self) -> int:
+        return int(round(self.eef * self.max_generations))
+
+    def evaluations(self, generations: int | None = None) -> int:
+        """Evaluations after ``generations`` (default: all), the initial population included."""
+        g = self.max_generations if generations is None else generations
+        g1 = min(g, self.phase1_generations)
+        return self.pop_size * (1 + g1) + self.second_pop_size * (g - g1)
+
+    @classmethod
+    def for_budget(cls, evaluations: int, **options) -> "MOEEDConfig":
+        """The configuration whose ``max_generations`` is the fewest reaching ``evaluations``."""
+        if not (isinstance(evaluations, (int, np.integer)) and evaluations > 0):
+            raise ValueError(f"evaluations must be a positive integer, got {evaluations!r}")
+        probe = cls(**{**options, "max_generations": 1})
+        per_gen = probe.pop_size * probe.eef + probe.second_pop_size * (1 - probe.eef)
+        g = max(1, math.ceil((evaluations - probe.pop_size) / per_gen) - 2)
+        while cls(**{**options, "max_generations": g}).evaluations() < evaluations:
+            g += 1
+        return cls(**{**options, "max_generations": g})
+
+
+@dataclass
+class EngineState:
+    """Evolving state of a run (picklable; holds its generator)."""
+
+    rng: np.random.Generator
+    xl: np.ndarray
+    xu: np.ndarray
+    generation: int = 0  # completed DE generations (0: initial population evaluated)
+    n_evaluations: int = 0
+    n_failed: int = 0
+    X: np.ndarray | None = None  # base population (BP, n_var)
+    evaluation: Evaluation | None = None
+    archive: Archive | None = None
+    pending: dict = field(default_factory=dict)  # what the last ask produced
+    last: dict = field(default_factory=dict)  # statistics of the last tell
+
+
+class MOEEDEngine:
+    """Ask/tell engine over a :class:`MOEEDConfig`; all randomness from ``state.rng``."""
+
+    def __init__(self, config: MOEEDConfig):
+        self.config = config
+
+    def start(self, xl, xu, rng: np.random.Generator) -> EngineState:
+        xl, xu = np.asarray(xl, dtype=float), np.asarray(xu, dtype=float)
+        return EngineState(rng=rng, xl=xl, xu=xu, archive=Archive.empty(len(xl), 0))
+
+    def finished(self, state: EngineState) -> bool:
+        return state.generation >= self.config.max_generations and state.X is not None
+
+    def phase(self, state: EngineState) -> int:
+        """Phase of the *next* generation: 1 or 2."""
+        return 1 if state.generation + 1 <= self.config.phase1_generations else 2
+
+    def ask(self, state: EngineState) -> np.ndarray:
+        """Designs to evaluate next: the initial population, or one generation of trials."""
+        c, rng = self.config, state.rng
+        if state.X is None:
+            X = state.xl + rng.random((c.pop_size, len(state.xl))) * (state.xu - state.xl)
+            state.pending = {"kind": "initial"}
+            return X
+        F = rng.uniform(*c.F)
+        CR = rng.uniform(*c.CR)
+        if self.phase(state) == 1 or len(state.archive) == 0:
+            r = distinct_indices(rng, c.pop_size, 3, exclude=np.arange(c.pop_size))
+            P = state.X
+            mutant = P[r[:, 0]] + F * (P[r[:, 1]] - P[r[:, 2]])
+            trial = binomial_crossover(P, mutant, CR, rng)
+            parent = P[r[:, 0]]
+            state.pending = {"kind": "phase1"}
+        else:
+            base, r2, r3 = self._phase2_parents(state)
+            mutant = base + F * (r2 - r3)
+            trial = binomial_crossover(base, mutant, CR, rng)
+            parent = base
+        return handle_bounds(trial, state.xl, state.xu, c.bound_handling, rng, parent=parent)
+
+    def _phase2_parents(self, state: EngineState):
+        c, rng, A = self.config, state.rng, state.archive
+        cells = grid_cells(A.F, c.grid_divisions)
+        occupied, counts = np.unique(cells, return_counts=True)
+        n_oe = len(occupied)
+        per_cell = np.full(n_oe, c.second_pop_size // n_oe)
+        extra = rng.choice(n_oe, size=c.second_pop_size - per_cell.sum(), replace=False)
+        per_cell[extra] += 1
+        base_idx, r2_rows, r3_rows = [], [], []
+        pool = A.X if len(A) >= 3 else state.X
+        for cell, count, k in zip(occupied, counts, per_cell):
+            if k == 0:
+                continue
+            members = np.flatnonzero(cells == cell)
+            if count >= 3:
+                pick = members[distinct_indices(rng, count, 3, exclude=np.full(k, -1))]
+                base_idx.append(pick[:, 0])
+                r2_rows.append(A.X[pick[:, 1]])
+                r3_rows.append(A.X[pick[:, 2]])
+            else:
+                b = members[rng.integers(0, count, k)]
+                others = distinct_indices(rng, len(pool), 2, exclude=b if pool is A.X else np.full(k, -1))
+                base_idx.append(b)
+                r2_rows.append(pool[others[:, 0]])
+                r3_rows.append(pool[others[:, 1]])
+        base_idx = np.concatenate(base_idx)
+        state.pending = {"kind": "phase2", "base": base_idx, "base_F": A.F[base_idx]}
+        return A.X[base_idx], np.concatenate(r2_rows), np.concatenate(r3_rows)
+
+    def tell(self, state: EngineState, X: np.ndarray, evaluation: Evaluation) -> None:
+        """Selection and archive update for the designs from the last :meth:`ask`."""
+        c, rng, kind = self.config, state.rng, state.pending.get("kind")
+        state.n_evaluations += len(X)
+        state.n_failed += int(np.sum(evaluation.tier == 2))
+        feasible = evaluation.tier == FEASIBLE
+        if kind == "initial":
+            state.X, state.evaluation = X, evaluation
+            state.archive = Archive.empty(X.shape[1], evaluation.F.shape[1])
+            offered = feasible if c.archive_initial else np.zeros(len(X), dtype=bool)
+        elif kind == "phase1":
+            wins = constrained_dominates(evaluation, state.evaluation, rng)
+            state.X = np.where(wins[:, None], X, state.X)
+            state.evaluation = Evaluation(*(np.where(wins[:, None] if v.ndim == 2 else wins, v, w) for v, w in
+                                            ((evaluation.F, state.evaluation.F),
+                                             (evaluation.violation_count, state.evaluation.violation_count),
+                                             (evaluation.constraint_distance, state.evaluation.constraint_distance),
+                                             (evaluation.tier, state.evaluation.tier))))
+            offered = wins & feasible
+            state.generation += 1
+        elif kind == "phase2":
+            base_F = state.pending["base_F"]
+            if c.phase2_selection == "dominates-base":
+                offered = feasible & pareto_dominates(evaluation.F, base_F)
+            else:
+                offered = feasible & ~pareto_dominates(base_F, evaluation.F)
+            state.generation += 1
+        else:
+            raise RuntimeError("tell() without a matching ask()")
+        before = len(state.archive)
+        state.archive = accept(state.archive, X[offered], evaluation.F[offered], c.archive_size,
+                               c.grid_divisions, c.cell_capacity)
+        state.last = {"phase": 0 if kind == "initial" else (1 if kind == "phase1" else 2),
+                      "evaluated": len(X), "feasible_fraction": float(feasible.mean()),
+                      "failed_fraction": float(np.mean(evaluation.tier == 2)),
+                      "offered": int(offered.sum()), "archive_before": before}
+        state.pending = {}
+
+    def history_row(self, state: EngineState) -> dict:
+        """Per-generation record: generation, evaluations, archive size, occupied cells, shares."""
+        A = state.archive
+        cells = len(np.unique(grid_cells(A.F, self.config.grid_divisions))) if len(A) else 0
+        row = {"generation": state.generation, "evaluations": state.n_evaluations, "failed_evaluations": state.n_failed,
+               **state.last, "archive_size": len(A), "occupied_cells": cells}
+        for k in range(A.F.shape[1] if len(A) else 0):
+            row[f"min_f{k + 1}"] = float(A.F[:, k].min())
+        return row
+
+
+_CONFIG_FIELDS = [f.name for f in fields(MOEEDConfig)]
+
+
+class MOEED(Algorithm):
+    """Multi-objective exhaustive-exploitation DE as a pymoo algorithm.
+
+    ``minimize(problem, MOEED(eef=0.54, max_generations=6000), seed=1)`` runs it on any
+    pymoo problem; ``res.X``/``res.F`` are the final external archive. Options are the
+    fields of :class:`MOEEDConfig`; the default termination is ``max_generations``
+    generations after the initial population.
+    """
+
+    def __init__(self, pop_size=100, second_pop_size=200, archive_size=1000, grid_divisions=10, cell_capacity=40,
+                 eef=0.54, max_generations=6000, F=(0.3, 0.9), CR=0.85, bound_handling="clip",
+                 phase2_selection="non-dominated", archive_initial=True, termination=None, **kwargs):
+        if type(self) is MOEED and not (isinstance(eef, (int, float)) and 0.0 < eef < 1.0):
+            raise ValueError(f"eef must be in (0, 1) (the share of generations before exhaustive exploitation), "
+                             f"got {eef!r}; use MODE for no exhaustive exploitation")
+        self.config = MOEEDConfig(pop_size=pop_size, second_pop_size=second_pop_size, archive_size=archive_size,
+                                  grid_divisions=grid_divisions, cell_capacity=cell_capacity, eef=eef,
+                                  max_generations=max_generations, F=F, CR=CR, bound_handling=bound_handling,
+                                  phase2_selection=phase2_selection, archive_initial=archive_initial)
+        if termination is None:
+            termination = MaximumGenerationTermination(max_generations + 1)  # pymoo counts the initial population
+        super().__init__(termination=termination, **kwargs)
+        self.engine = MOEEDEngine(self.config)
+        self.state: EngineState | None = None
+
+    def _setup(self, problem, **kwargs):
+        from mechatron.problems.base import CoDesignProblem
+
+        if isinstance(problem, CoDesignProblem):
+            self.evaluator = Evaluator(evaluate_values_of=["F", "G", "violation_count", "constraint_distance", "tier"])
+
+    def _evaluation(self, pop: Population) -> Evaluation:
+        if "tier" in self.evaluator.evaluate_values_of:
+            return Evaluation(pop.get("F"), pop.get("violation_count").astype(int), pop.get("constraint_distance"),
+                              pop.get("tier").astype(int))
+        return Evaluation.from_constraints(pop.get("F"), pop.get("G"), pop.get("H"))
+
+    def _initialize_infill(self):
+        self.state = self.engine.start(self.problem.xl, self.problem.xu, self.random_state)
+        return Population.new(X=self.engine.ask(self.state))
+
+    def _initialize_advance(self, infills=None, **kwargs):
+        self.engine.tell(self.state, infills.get("X"), self._evaluation(infills))
+
+    def _infill(self):
+        return Population.new(X=self.engine.ask(self.state))
+
+    def _advance(self, infills=None, **kwargs):
+        self.engine.tell(self.state, infills.get("X"), self._evaluation(infills))
+
+    def _set_optimum(self):
+        A = self.state.archive
+        n_ieq = getattr(self.problem, "n_ieq_constr", 0)
+        self.opt = Population.new(X=A.X, F=A.F, G=np.zeros((len(A), n_ieq)))
+
+
+class MODE(MOEED):
+    """The MODE baseline (seed 000 experiment 5): MOEED without exhaustive exploitation (``eef = 1``)."""
+
+    def __init__(self, pop_size=100, max_generations=9600, **kwargs):
+        if "eef" in kwargs:
+            raise TypeError("MODE has no eef option (it is MOEED with eef = 1)")
+        super().__init__(pop_size=pop_size, max_generations=max_generations, eef=1.0, **kwargs)
