@@ -240,6 +240,10 @@ class CoDesignProblem(Problem):
         result = self.simulate(X)
         out["F"] = result.objectives
         out["G"] = result.G
+        # ranking keys for algorithms that use them (mechatron.algorithms); pymoo ignores them
+        out["violation_count"] = result.violation_count
+        out["constraint_distance"] = result.constraint_distance
+        out["tier"] = result.tier
 
     def __getstate__(self):
         state = self.__dict__.copy()

@@ -1,0 +1,243 @@
+"""MOEED / MODE: operators, constrained dominance, archive, engine bookkeeping, pymoo runs."""
+
+import numpy as np
+import pytest
+from pymoo.optimize import minimize
+from pymoo.problems import get_problem as pymoo_problem
+
+from mechatron.algorithms import MODE, MOEED, Evaluation, MOEEDConfig, MOEEDEngine, evaluate, get_algorithm
+from mechatron.algorithms.archive import Archive, accept, crowding_distance, grid_cells
+from mechatron.algorithms.de import binomial_crossover, distinct_indices, handle_bounds
+from mechatron.algorithms.dominance import FAILED, FEASIBLE, INFEASIBLE, constrained_dominates
+from mechatron.metrics import igd, non_dominated
+
+
+# -- DE operators ----------------------------------------------------------------------
+
+def test_distinct_indices_exclude_the_target():
+    rng = np.random.default_rng(0)
+    r = distinct_indices(rng, 5, 3, exclude=np.arange(5).repeat(200))
+    target = np.arange(5).repeat(200)
+    assert np.all(r != target[:, None])
+    assert np.all((r[:, 0] != r[:, 1]) & (r[:, 0] != r[:, 2]) & (r[:, 1] != r[:, 2]))
+    assert set(np.unique(r)) == set(range(5))
+    with pytest.raises(ValueError, match="at least"):
+        distinct_indices(rng, 3, 3, exclude=np.arange(3))
+
+
+def test_binomial_crossover_arithmetic():
+    rng = np.random.default_rng(1)
+    target, mutant = np.zeros((50, 8)), np.ones((50, 8))
+    assert np.all(binomial_crossover(target, mutant, 0.0, rng).sum(axis=1) == 1)  # only j_rand
+    assert np.all(binomial_crossover(target, mutant, 1.0, rng) == 1)
+    share = binomial_crossover(np.zeros((4000, 10)), np.ones((4000, 10)), 0.85, rng).mean()
+    assert 0.85 < share < 0.88  # CR plus the forced j_rand component: 0.85 + 0.15 / 10
+
+
+def test_rand1_mutation_on_a_hand_made_population():
+    """Phase 1 of MODE: trial = x_r1 + F (x_r2 - x_r3) where crossed, target elsewhere."""
+    config = MOEEDConfig(pop_size=4, eef=1.0, max_generations=1, F=0.5, CR=1.0)
+    engine = MOEEDEngine(config)
+    xl, xu = np.full(2, -100.0), np.full(2, 100.0)
+    state = engine.start(xl, xu, np.random.default_rng(0))
+    state.X = np.array([[0.0, 0.0], [1.0, 2.0], [3.0, 5.0], [10.0, 20.0]])
+    state.evaluation = Evaluation(np.zeros((4, 2)), np.zeros(4, int), np.zeros(4), np.zeros(4, int))
+    probe = np.random.default_rng(0)
+    probe.uniform(0.5, 0.5), probe.uniform(1.0, 1.0)
+    r = distinct_indices(probe, 4, 3, exclude=np.arange(4))
+    trial = engine.ask(state)
+    P = state.X
+    np.testing.assert_allclose(trial, P[r[:, 0]] + 0.5 * (P[r[:, 1]] - P[r[:, 2]]))
+
+
+@pytest.mark.parametrize("method", ["midpoint", "reinitialize", "reflect", "clip"])
+def test_bound_handling_stays_in_the_box(method):
+    rng = np.random.default_rng(2)
+    xl, xu = np.zeros(6), np.ones(6)
+    trial = rng.normal(0.5, 2.0, (500, 6))
+    parent = rng.random((500, 6))
+    out = handle_bounds(trial, xl, xu, method, rng, parent=parent)
+    assert np.all((out >= xl) & (out <= xu))
+    inside = (trial >= xl) & (trial <= xu)
+    np.testing.assert_array_equal(out[inside], trial[inside])
+    if method == "midpoint":
+        low = trial < 0
+        np.testing.assert_allclose(out[low], parent[low] / 2)
+
+
+# -- constrained dominance ----------------------------------------------------------------
+
+def _ev(F, count, distance, tier):
+    return Evaluation(np.atleast_2d(np.asarray(F, float)), np.asarray(count), np.asarray(distance, float),
+                      np.asarray(tier))
+
+
+def test_constrained_dominance_truth_table():
+    rng = np.random.default_rng(0)
+    a = _ev([[1, 1], [5, 5], [9, 9], [9, 9], [9, 9], [1, 1], [1, 2]],
+            [0, 0, 1, 2, 2, 1, 0], [0, 0, 5.0, 0.1, 0.2, 1, 0],
+            [FEASIBLE, FEASIBLE, INFEASIBLE, INFEASIBLE, INFEASIBLE, INFEASIBLE, FEASIBLE])
+    b = _ev([[2, 2], [1, 9], [0, 0], [0, 0], [0, 0], [0, 0], [2, 1]],
+            [0, 0, 2, 2, 2, 0, 0], [0, 0, 0.1, 0.2, 0.1, 0, 0],
+            [FEASIBLE, INFEASIBLE, INFEASIBLE, INFEASIBLE, INFEASIBLE, FAILED, FEASIBLE])
+    expected = [True,   # both feasible, Pareto-dominates
+                True,   # feasible beats infeasible whatever the objectives
+                True,   # fewer violated constraints
+                True,   # same count, smaller distance
+                False,  # same count, larger distance
+                True,   # infeasible beats failed
+                False]  # mutually non-dominated
+    np.testing.assert_array_equal(constrained_dominates(a, b, rng), expected)
+    np.testing.assert_array_equal(constrained_dominates(b, a, rng)[[0, 1, 5]], [False, False, False])
+
+
+def test_failed_pairs_are_a_fair_coin():
+    rng = np.random.default_rng(3)
+    n = 4000
+    a = _ev(np.zeros((n, 2)), np.zeros(n, int), np.zeros(n), np.full(n, FAILED))
+    share = constrained_dominates(a, a, rng).mean()
+    assert 0.47 < share < 0.53
+
+
+def test_evaluation_from_pymoo_constraints():
+    F = np.array([[1.0, 2.0], [1.0, 2.0], [np.nan, 1.0]])
+    G = np.array([[-1.0, 0.0], [0.5, 2.0], [0.0, 0.0]])
+    ev = Evaluation.from_constraints(F, G)
+    np.testing.assert_array_equal(ev.tier, [FEASIBLE, INFEASIBLE, FAILED])
+    np.testing.assert_array_equal(ev.violation_count[:2], [0, 2])
+    assert ev.constraint_distance[1] == pytest.approx(2.5)
+
+
+# -- archive -------------------------------------------------------------------------------
+
+def test_archive_accepts_only_non_dominated_and_respects_capacities():
+    rng = np.random.default_rng(4)
+    archive = Archive.empty(3, 2)
+    for _ in range(20):
+        t = rng.random(300)
+        F = np.stack([t, 1 - t], axis=1) + rng.random((300, 1)) * 0.05  # a noisy linear front
+        archive = accept(archive, rng.random((300, 3)), F, archive_size=150, divisions=10, cell_capacity=12)
+        assert len(archive) <= 150
+        assert np.all(non_dominated(archive.F))
+        assert np.bincount(grid_cells(archive.F, 10)).max() <= 12
+    # an empty archive takes a first feasible point; a dominated candidate is refused
+    one = accept(Archive.empty(1, 2), [[0.0]], [[1.0, 1.0]], 10, 10, 5)
+    assert len(one) == 1 and len(accept(one, [[1.0]], [[2.0, 2.0]], 10, 10, 5)) == 1
+    # a dominating candidate removes the member it dominates
+    better = accept(one, [[2.0]], [[0.5, 0.5]], 10, 10, 5)
+    np.testing.assert_array_equal(better.F, [[0.5, 0.5]])
+
+
+def test_pruning_keeps_the_ends_of_a_cell():
+    F = np.stack([np.linspace(0, 0.05, 30), np.linspace(0.05, 0, 30)], axis=1)
+    F = np.vstack([F, [[1.0, -1.0]], [[-1.0, 1.0]]])  # stretch the grid: the 30 share one cell
+    archive = accept(Archive.empty(1, 2), np.zeros((32, 1)), F, archive_size=100, divisions=10, cell_capacity=5)
+    assert len(archive) == 2 + 5
+    kept = {tuple(f) for f in archive.F}
+    assert tuple(F[0]) in kept and tuple(F[29]) in kept
+    assert np.isinf(crowding_distance(F[:30])[[0, 29]]).all()
+
+
+# -- engine bookkeeping ----------------------------------------------------------------------
+
+def _run_engine(problem, config, seed):
+    engine = MOEEDEngine(config)
+    state = engine.start(problem.xl, problem.xu, np.random.default_rng(seed))
+    phases = []
+    while not engine.finished(state):
+        X = engine.ask(state)
+        engine.tell(state, X, evaluate(problem, X))
+        phases.append(state.last["phase"])
+    return state, phases
+
+
+def test_evaluation_counts_and_phase_switch():
+    problem = pymoo_problem("zdt1")
+    config = MOEEDConfig(pop_size=20, second_pop_size=30, eef=0.4, max_generations=25)
+    state, phases = _run_engine(problem, config, 1)
+    assert config.phase1_generations == 10
+    assert phases == [0] + [1] * 10 + [2] * 15
+    assert state.n_evaluations == config.evaluations() == 20 * 11 + 30 * 15
+    budget = MOEEDConfig.for_budget(960_000, eef=0.4)
+    assert budget.max_generations == 6000 and budget.evaluations() >= 960_000
+    smaller = MOEEDConfig(eef=0.4, max_generations=budget.max_generations - 1)
+    assert smaller.evaluations() < 960_000
+    # MODE, experiment 5: the initial population counts, so 9599 generations make 960,000 evaluations
+    assert MOEEDConfig.for_budget(960_000, eef=1.0).max_generations == 9599
+
+
+def test_minimize_equals_hand_run_loop():
+    """pymoo's minimize and our own ask/tell loop give the same archive (pymoo test_min_equals_loop)."""
+    problem = pymoo_problem("zdt3")
+    options = dict(pop_size=20, second_pop_size=40, eef=0.5, max_generations=30)
+    res = minimize(problem, MOEED(**options), seed=7)
+    state, _ = _run_engine(problem, MOEEDConfig(**options), 7)
+    np.testing.assert_array_equal(res.F, state.archive.F)
+    np.testing.assert_array_equal(res.X, state.archive.X)
+    assert res.algorithm.state.n_evaluations == MOEEDConfig(**options).evaluations()
+
+
+def test_same_seed_same_front_other_seed_other_front():
+    problem = pymoo_problem("zdt1")
+    a = minimize(problem, MOEED(pop_size=20, second_pop_size=40, max_generations=20), seed=3)
+    b = minimize(problem, MOEED(pop_size=20, second_pop_size=40, max_generations=20), seed=3)
+    c = minimize(problem, MOEED(pop_size=20, second_pop_size=40, max_generations=20), seed=4)
+    np.testing.assert_array_equal(a.F, b.F)
+    assert a.F.shape != c.F.shape or not np.array_equal(a.F, c.F)
+
+
+# Budgets and the IGD each reaches (measured with seed 1; asserted with a margin).
+# ZDT2 is a known failure of both: without diversity preservation in the DE selection the
+# base population collapses to the x1 = 0 end of the concave front, IGD ~ 0.61.
+IGD_CASES = [
+    ("zdt1", "moeed", 0.06), ("zdt1", "mode", 0.2),
+    ("zdt2", "moeed", 0.7), ("zdt2", "mode", 0.7),
+    ("zdt3", "moeed", 0.05), ("zdt3", "mode", 0.2),
+    ("bnh", "moeed", 0.15), ("bnh", "mode", 6.0),
+    ("srn", "moeed", 0.25), ("srn", "mode", 3.0),
+]
+
+
+@pytest.mark.parametrize("name, algorithm, bound", IGD_CASES)
+def test_igd_on_pymoo_problems(name, algorithm, bound):
+    """30,100 evaluations: MOEED eef 0.5, 200 generations (BP 100, BP2 200); MODE 300 x 100."""
+    problem = pymoo_problem(name)
+    alg = MOEED(eef=0.5, max_generations=200) if algorithm == "moeed" else MODE(max_generations=300)
+    res = minimize(problem, alg, seed=1)
+    assert res.algorithm.state.n_evaluations == 30_100
+    assert igd(res.F, problem.pareto_front()) < bound
+    if name in ("bnh", "srn"):  # constrained: the archive holds only feasible designs
+        G = problem.evaluate(res.X, return_values_of=["G"])
+        assert np.all(G <= 0)
+
+
+def test_moeed_on_the_co_design_problem(problem):
+    # random designs mostly violate the dependent bounds; ~100 generations find the first feasible ones
+    res = minimize(problem, MOEED(pop_size=40, second_pop_size=80, eef=0.8, max_generations=130), seed=2)
+    assert len(res.F) >= 5
+    assert res.F is not None and np.all(np.isfinite(res.F))
+    again = problem.simulate(res.X)
+    assert np.all(again.status == "feasible")
+    np.testing.assert_array_equal(again.objectives, res.F)
+
+
+@pytest.mark.parametrize("options, match", [
+    (dict(eef=1.5), "eef must be in"), (dict(eef=0.0), "eef must be in"), (dict(eef=1.0), "use MODE"),
+    (dict(pop_size=3), "pop_size must be an integer >= 4"), (dict(max_generations=-5), "max_generations"),
+    (dict(bound_handling="wrap"), "bound_handling must be one of"), (dict(CR=1.5), "CR must be"),
+    (dict(F=(0.9, 0.3)), "F must be"), (dict(phase2_selection="x"), "phase2_selection must be one of"),
+])
+def test_bad_options(options, match):
+    with pytest.raises(ValueError, match=match):
+        MOEED(**options)
+
+
+def test_algorithm_registry():
+    assert isinstance(get_algorithm("MOEED", eef=0.4), MOEED)
+    assert isinstance(get_algorithm("mode"), MODE)
+    with pytest.raises(ValueError, match="valid names: mode, moeed"):
+        get_algorithm("nsga2")
+    with pytest.raises(TypeError, match="no eef"):
+        MODE(eef=0.5)
+    with pytest.raises(ValueError, match="evaluations must be a positive integer"):
+        MOEEDConfig.for_budget(-1)
