@@ -17,20 +17,11 @@ import time
 import numba
 import numpy as np
 
+from mechatron.io import example_design_path, load_design, physical_arguments
 from mechatron.plants import serial_parallel_3dof as plant
 from mechatron.problems import get_problem
 from mechatron.problems.serial_parallel_3dof import CLOSED_LOOP
 from mechatron.simulation import simulate_reference
-
-TM = dict(
-    mass=[4.3842, 0.9204, 0.3225, 0.9623, 0.4141],
-    com_distance=[0.0826, 0.0421, 0.1079, 0.0123, 0.0077],
-    com_angle=[3.0655, 0.6387, 0.0001, 0.0001, 3.1406],
-    inertia=[0.0868, 0.0112, 0.0027, 0.0779, 0.0086],
-    length=[0.21, 0.25, 0.21, 0.259, 0.204],
-    gains=[12589.11, 54987.95, 165.46, 14996.48, 1002.54, 108.39, 649.91, 125.73, 1.41],
-)
-
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -42,7 +33,8 @@ def main() -> None:
 
     problem = get_problem("serial-parallel-3dof", integrator=args.integrator)
     rng = np.random.default_rng(0)
-    theta = np.repeat(plant.pack_theta(**TM), args.population, axis=0)
+    tm = physical_arguments(load_design(example_design_path("tm")))
+    theta = np.repeat(plant.pack_theta(**tm), args.population, axis=0)
     theta[:, plant.GAINS] *= rng.uniform(0.999, 1.001, (args.population, 9))
     n_samples = problem.settings.n_steps + 1
 

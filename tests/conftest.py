@@ -1,17 +1,7 @@
-import numpy as np
 import pytest
 
+from mechatron.io import example_design_path, load_design, physical_arguments
 from mechatron.problems import get_problem
-
-# Seed 000 Table 6, triangle marker, with lengths of our choice that start on the reference.
-TM = dict(
-    mass=[4.3842, 0.9204, 0.3225, 0.9623, 0.4141],
-    com_distance=[0.0826, 0.0421, 0.1079, 0.0123, 0.0077],
-    com_angle=[3.0655, 0.6387, 0.0001, 0.0001, 3.1406],
-    inertia=[0.0868, 0.0112, 0.0027, 0.0779, 0.0086],
-    length=[0.21, 0.25, 0.21, 0.259, 0.204],
-    gains=[12589.11, 54987.95, 165.46, 14996.48, 1002.54, 108.39, 649.91, 125.73, 1.41],
-)
 
 
 @pytest.fixture(scope="session")
@@ -21,7 +11,8 @@ def problem():
 
 @pytest.fixture(scope="session")
 def tm_design():
-    return {k: np.asarray(v, dtype=float) for k, v in TM.items()}
+    """Seed 000 Table 6, triangle marker, with the bundled lengths that start on the reference."""
+    return physical_arguments(load_design(example_design_path("tm")))
 
 
 @pytest.fixture(scope="session")

@@ -263,9 +263,17 @@ def evaluate_design(problem: CoDesignProblem, design: dict, record: bool = False
         simulate_physical = getattr(problem, "simulate_physical", None)
         if simulate_physical is None:
             raise ValueError(f"{type(problem).__name__} does not accept designs in physical form")
-        parameters = {k: np.asarray(v, dtype=float) for k, v in design["parameters"].items()}
-        return simulate_physical(**parameters, gains=np.asarray(design["gains"], dtype=float), record=record)
+        return simulate_physical(**physical_arguments(design), record=record)
     raise ValueError("a design needs 'x' or 'parameters' + 'gains'")
+
+
+def physical_arguments(design: dict) -> dict[str, np.ndarray]:
+    """A physical-form design as keyword arrays ``mass, com_distance, com_angle, inertia, length, gains``."""
+    if "parameters" not in design:
+        raise ValueError("the design is not in physical form ('parameters' + 'gains')")
+    out = {k: np.asarray(v, dtype=float) for k, v in design["parameters"].items()}
+    out["gains"] = np.asarray(design["gains"], dtype=float)
+    return out
 
 
 def replicate_design(design: dict, n: int, gain_jitter: float = 1e-3, seed: int = 0) -> dict:
