@@ -5,9 +5,16 @@
     mechatron evaluate serial-parallel-3dof --design tm [--variant corrected] [--integrator rk4]
                                             [--plot out.png] [--json out.json]
     mechatron bench [--population 2000] [--repeats 3] [--integrator euler]
+    mechatron optimize --problem serial-parallel-3dof --algorithm moeed --eef 0.54 --evaluations 960000
+                       --seed 1 --out runs/NAME [--pop-size 100] [--second-pop-size 200] [--variant corrected]
+                       [--integrator euler] [--checkpoint-seconds 60]
+    mechatron resume runs/NAME [--plot front.png]
+    mechatron demo [--out runs/demo] [--evaluations 960000]
     mechatron --version
 
-Usage errors (unknown problem, invalid design file) exit with code 2.
+Usage errors (unknown problem, invalid design file, bad run options, a run directory
+already used or in use) exit with code 2; an interrupted run (Ctrl-C: it stops after the
+current generation, checkpointed; twice: at once) exits with 130.
 """
 
 from __future__ import annotations
@@ -205,6 +212,204 @@ def bench(
     table.add_row("numba threads", str(numba.get_num_threads()))
     table.add_row("completed all samples", f"{complete:.1%}")
     console.print(table)
+
+
+# -- optimisation runs (mechatron.experiments) -------------------------------------------
+DEMO_EVALUATIONS = 960_000
+"""Default budget of ``mechatron demo``: measured 3 min 14 s wall time on a 2-core machine (the
+evaluator runs ~5,000-6,000 evaluations/s there on MOEED's designs, plus ~10 s of numba compilation)."""
+
+
+def _run_progress(total: int | None, description: str):
+    """A rich progress bar over evaluations and the callback that drives it."""
+    from rich.progress import TimeRemainingColumn
+
+    progress = Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(bar_width=16),
+        TextColumn("gen {task.fields[generation]}"),
+        TextColumn("{task.fields[evals]} evals"),
+        TextColumn("archive {task.fields[archive]}"),
+        TextColumn("feasible {task.fields[feasible]}"),
+        TextColumn("ETA"),
+        TimeRemainingColumn(compact=True),
+        console=console,
+    )
+    of = f"/{total:,}" if total is not None else ""
+    task = progress.add_task(description, total=total, generation=0, archive=0, feasible="—", evals=f"0{of}")
+
+    def update(row: dict) -> None:
+        share = row.get("feasible_fraction")
+        progress.update(task, completed=row["evaluations"], generation=row["generation"],
+                        evals=f"{row['evaluations']:,}{of}", archive=row["archive_size"],
+                        feasible="—" if share is None else f"{share:.0%}")
+
+    return progress, update
+
+
+def _print_summary(summary) -> None:
+    table = Table(title=f"run {escape(str(summary.out_dir))}")
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    table.add_row("status", summary.status)
+    table.add_row("generations", f"{summary.generations:,}")
+    table.add_row("evaluations", f"{summary.evaluations:,}")
+    table.add_row("archive size", f"{summary.archive_size:,}")
+    table.add_row("elapsed", f"{summary.elapsed_seconds:,.1f} s")
+    for name, path in summary.paths.items():
+        table.add_row(name, escape(str(path)))
+    console.print(table)
+
+
+def _drive(action, total: int | None, description: str, out: Path):
+    """Run ``action(progress_callback)`` under a progress bar; usage errors exit 2, Ctrl-C 130."""
+    from mechatron.experiments import RunError
+
+    import signal
+    import threading
+
+    progress, update = _run_progress(total, description)
+    stop = {"requested": False}
+
+    def on_sigint(signum, frame):  # first Ctrl-C: stop after this generation (checkpointed); second: now
+        if stop["requested"]:
+            raise KeyboardInterrupt
+        stop["requested"] = True
+
+    def show(row: dict) -> None:  # the bar appears with the first generation, not before an error
+        if not progress.live.is_started:
+            progress.start()
+        update(row)
+        if stop["requested"]:
+            raise KeyboardInterrupt  # between generations: the runner checkpoints this one
+
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGINT, on_sigint)
+
+    def hide() -> None:
+        if progress.live.is_started:
+            progress.stop()
+
+    try:
+        return action(show)
+    except (ValueError, RunError) as error:
+        hide()
+        raise _fail(str(error)) from None
+    except KeyboardInterrupt:
+        hide()
+        err_console.print(f"[yellow]interrupted[/yellow]; continue with: mechatron resume {escape(str(out))}")
+        raise typer.Exit(130) from None
+    finally:
+        hide()
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+
+
+def _write_front(out: Path, plot: Path) -> None:
+    from mechatron.experiments import load_front
+    from mechatron.plotting import plot_front
+
+    F, names = load_front(out)
+    if F.shape[1] != 2:
+        err_console.print(f"[yellow]note:[/yellow] no front figure for {F.shape[1]} objectives")
+        return
+    try:
+        plot_front(F, path=plot, labels=names, title=f"{out.name}: {len(F)} archive members")
+    except (OSError, ValueError) as error:
+        raise _fail(f"cannot write the figure {plot}: {error}", code=1) from None
+    console.print(f"front written to {escape(str(plot))}")
+
+
+@app.command()
+def optimize(
+    problem_name: str = typer.Option("serial-parallel-3dof", "--problem",
+                                     help=f"Problem: {', '.join(problem_names())}, or pymoo:NAME (e.g. pymoo:zdt1)."),
+    algorithm: str = typer.Option("moeed", "--algorithm", help="moeed or mode (MOEED with eef = 1)."),
+    evaluations: int = typer.Option(..., "--evaluations", "-n", help="Evaluation budget (e.g. 960000)."),
+    seed: int = typer.Option(..., "--seed", help="Random seed (non-negative integer)."),
+    out: Path = typer.Option(..., "--out", "-o", help="Run directory (must not hold a run yet)."),
+    eef: Optional[float] = typer.Option(None, "--eef", help="MOEED: share of generations before the exhaustive "
+                                                            "exploitation, in (0, 1) (default 0.54)."),
+    pop_size: Optional[int] = typer.Option(None, "--pop-size", help="Base population BP (default 100)."),
+    second_pop_size: Optional[int] = typer.Option(None, "--second-pop-size",
+                                                  help="MOEED: phase-2 trials per generation BP2 (default 200)."),
+    variant: Optional[Variant] = typer.Option(None, "--variant", help="serial-parallel-3dof bounds variant "
+                                                                      "(default corrected)."),
+    integrator: Optional[Integrator] = typer.Option(None, "--integrator",
+                                                    help="serial-parallel-3dof integrator (default euler)."),
+    checkpoint_seconds: float = typer.Option(60.0, "--checkpoint-seconds", help="Checkpoint interval (s)."),
+    checkpoint_generations: Optional[int] = typer.Option(None, "--checkpoint-generations",
+                                                         help="Also checkpoint every this many generations."),
+) -> None:
+    """Run MOEED or MODE to a budget in a resumable run directory (run.json, checkpoint.pkl,
+    history.csv, pareto.csv). Continue an interrupted run with `mechatron resume`."""
+    from mechatron.experiments import RunConfig, start_run
+
+    options = {k: v for k, v in (("eef", eef), ("pop_size", pop_size), ("second_pop_size", second_pop_size))
+               if v is not None}
+    problem_options = {k: v.value for k, v in (("variant", variant), ("integrator", integrator)) if v is not None}
+    if problem_options and problem_name.startswith("pymoo:"):
+        raise _fail(f"--{' and --'.join(problem_options)} apply to mechatron problems "
+                    f"({', '.join(problem_names())}), not to {problem_name}")
+    try:
+        config = RunConfig(problem=problem_name, problem_options=problem_options, algorithm=algorithm,
+                           algorithm_options=options, evaluations=evaluations, seed=seed,
+                           checkpoint_seconds=checkpoint_seconds, checkpoint_generations=checkpoint_generations)
+        config.build_problem()
+    except ValueError as error:
+        raise _fail(str(error)) from None
+    total = config.engine_config().evaluations()
+    console.print(f"[bold]{config.algorithm}[/bold] on {escape(config.problem)} · {evaluations:,} evaluations "
+                  f"· seed {seed} · {escape(str(out))}")
+    summary = _drive(lambda update: start_run(config, out, progress=update), total, config.algorithm, out)
+    _print_summary(summary)
+
+
+@app.command()
+def resume(
+    out: Path = typer.Argument(..., metavar="RUN_DIR", help="Run directory written by optimize or demo."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Also write the front figure (PNG, PDF, SVG)."),
+) -> None:
+    """Continue an interrupted run from its last checkpoint (a completed run is left as it is)."""
+    from mechatron.experiments import RunConfig, RunError, read_run_info, resume_run
+
+    total = None
+    try:
+        info = read_run_info(out)
+        total = RunConfig.from_dict(info["config"]).engine_config().evaluations()
+    except (RunError, ValueError):
+        pass  # resume_run reports what is wrong (or resumes from the checkpoint alone)
+    summary = _drive(lambda update: resume_run(out, progress=update), total, "resume", out)
+    if summary.already_complete:
+        console.print(escape(summary.message))
+    _print_summary(summary)
+    if plot is not None:
+        _write_front(out, plot)
+
+
+@app.command()
+def demo(
+    out: Path = typer.Option(Path("runs/demo"), "--out", "-o", help="Run directory (must not hold a run yet)."),
+    evaluations: int = typer.Option(DEMO_EVALUATIONS, "--evaluations", "-n", help="Evaluation budget."),
+) -> None:
+    """A three-minute MOEED run on serial-parallel-3dof (eef 0.54, seed 1, BP 100, BP2 200), writing the
+    run files and front.png. The default budget (960,000 evaluations, 6,575 generations) took 3 min 14 s
+    wall time on a 2-core machine, about 10 s of numba compilation included. An --out that already holds a run is an error (nothing is touched): choose another
+    --out, or finish an interrupted demo with `mechatron resume DIR --plot DIR/front.png`."""
+    from mechatron.experiments import RunConfig, start_run
+
+    try:
+        config = RunConfig(problem="serial-parallel-3dof", algorithm="moeed", algorithm_options={"eef": 0.54},
+                           evaluations=evaluations, seed=1)
+    except ValueError as error:
+        raise _fail(str(error)) from None
+    console.print(f"[bold]demo[/bold] · MOEED on serial-parallel-3dof · {evaluations:,} evaluations · seed 1 "
+                  f"· {escape(str(out))}")
+    summary = _drive(lambda update: start_run(config, out, progress=update),
+                     config.engine_config().evaluations(), "moeed", out)
+    _print_summary(summary)
+    _write_front(out, out / "front.png")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 
 from mechatron.geometry import LinkShape, outline
 
-__all__ = ["plot_tracking", "plot_link_shapes"]
+__all__ = ["plot_tracking", "plot_link_shapes", "plot_front"]
 
 _DEFAULT_OUTPUTS = (("X", "m"), ("Z", "m"), (r"$\phi$", "rad"))
 _JOINT_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
@@ -160,6 +160,52 @@ def plot_link_shapes(shapes: Sequence[LinkShape], path=None, i: int = 0, labels:
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, alpha=0.3)
     ax.set_title("link outlines (holes C at x = 0 and B at x = a)", fontsize=10)
+    fig.tight_layout()
+    _save(fig, path)
+    return fig
+
+
+def plot_front(F, path=None, labels: Sequence[str] = ("J1", "J2"), title: str | None = None, log: bool = True,
+               marker_size: float = 14.0) -> Figure:
+    """Scatter of a two-objective front ``F`` (n, 2), seed 000 Fig. 3 style.
+
+    Black open circles on log-log axes (``log=True``), ``labels`` on the axes, the point
+    count in the legend. Points with a value <= 0 cannot sit on log axes: they are left
+    out and counted in the legend (with no positive point at all the axes are linear).
+    Non-finite rows are not drawn. Returns the figure; writes it to ``path`` if given.
+    """
+    F = np.asarray(F, dtype=float)
+    if F.ndim != 2 or F.shape[1] != 2:
+        raise ValueError(f"plot_front needs an (n, 2) objective array, got shape {F.shape}")
+    if len(labels) != 2:
+        raise ValueError(f"labels must name the two objectives, got {labels!r}")
+    F = F[np.all(np.isfinite(F), axis=1)]
+    n_all = len(F)
+    positive = np.all(F > 0, axis=1)
+    use_log = bool(log and positive.any())
+    if use_log:
+        F = F[positive]
+    F = F[np.lexsort((F[:, 1], F[:, 0]))]
+    label = f"archive ({n_all} points"
+    if len(F) < n_all:
+        label += f"; {n_all - len(F)} with a value <= 0 not shown"
+    label += ")"
+    fig = Figure(figsize=(5.5, 4.2))
+    ax = fig.add_subplot(1, 1, 1)
+    ax.scatter(F[:, 0], F[:, 1], s=marker_size, facecolors="none", edgecolors="black", linewidths=0.8, label=label)
+    if use_log:
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+    ax.set_xlabel(labels[0])
+    ax.set_ylabel(labels[1])
+    ax.grid(True, which="both", alpha=0.25, lw=0.5)
+    ax.tick_params(direction="in", which="both", top=True, right=True)
+    if len(F):
+        ax.legend(fontsize=8, loc="best", frameon=False)
+    else:
+        ax.text(0.5, 0.5, "empty front", transform=ax.transAxes, ha="center", va="center", color="0.4")
+    if title:
+        ax.set_title(title, fontsize=10)
     fig.tight_layout()
     _save(fig, path)
     return fig

@@ -1,0 +1,363 @@
+"""Reproduction of seed 000 section 4: five experiments, Tables 2-6, Fig. 3 data.
+
+Experiments (paper): MOEED with EEF 0.4, 0.54, 0.73, 0.9 and ``G_max = 6000``, and MODE
+with 9600 generations (the evaluations of experiment 1); ``scale`` multiplies the
+generation counts (``scale = 1``: the paper's budgets, 960,000 evaluations for
+experiments 1 and 5). Each run is an ordinary resumable run directory
+``OUT/exp{k}/run{r}`` (seed ``r``), so an interrupted reproduction resumes where it stopped.
+
+Choices where the paper is silent (also written into the summary):
+
+- D (eq. 24) normalises each objective by its largest value over the final fronts of
+  all runs of all five experiments (Tables 2-3) or over the five filtered fronts (Table 4);
+- S is Schott's spacing on raw objectives;
+- the two marked designs are the points of experiment 2's filtered front nearest, in
+  log10 objective space, to the paper's markers TM = (5.22e-8, 0.231) and
+  SM = (9.9e-6, 0.211);
+- Table 5 perturbs the initial state ``x(0)`` by the factors ``1 +- 0.1 k``, k = 1..10.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mechatron import metrics
+from mechatron.algorithms import MOEEDConfig
+from mechatron.experiments.runner import RunConfig, resume_run, start_run
+from mechatron.io import example_design_path, load_design, physical_arguments
+from mechatron.problems import get_problem
+from mechatron.problems.serial_parallel_3dof import INITIAL_STATE, VARIABLE_NAMES
+
+EXPERIMENTS = [  # (name, algorithm, eef, paper generations)
+    ("exp1", "moeed", 0.40, 6000),
+    ("exp2", "moeed", 0.54, 6000),
+    ("exp3", "moeed", 0.73, 6000),
+    ("exp4", "moeed", 0.90, 6000),
+    ("exp5", "mode", 1.0, 9600),
+]
+MOEED_CHECKPOINTS = (3000, 4000, 5000, 6000)  # Table 2 columns
+MODE_CHECKPOINTS = (3000, 4000, 5000, 6000, 7000, 8000, 9000, 9600)  # Table 3 columns
+MARKERS = {"TM": (5.22e-8, 0.231), "SM": (9.9e-6, 0.211)}
+
+# The paper's figures, for the side-by-side tables.
+PAPER_TABLE2_AVERAGE = {
+    "exp1": dict(sizes=(316, 471, 428, 420), D=0.3970, S=0.0030, hours=36.19),
+    "exp2": dict(sizes=(13, 353, 432, 515), D=0.4612, S=0.0012, hours=31.78),
+    "exp3": dict(sizes=(10, 15, 339, 432), D=0.5472, S=0.0036, hours=26.71),
+    "exp4": dict(sizes=(9, 16, 17, 331), D=0.7477, S=0.0020, hours=21.71),
+}
+PAPER_TABLE3_AVERAGE = dict(sizes=(11, 13, 15, 12, 16, 19, 17, 18), D=1.1665, S=0.0952, hours=29.65)
+PAPER_TABLE4 = {"exp1": (358, 0.4525, 0.0027), "exp2": (542, 0.2996, 0.0026), "exp3": (434, 0.4849, 0.0010),
+                "exp4": (327, 0.5343, 0.0016), "exp5": (16, 0.7258, 0.1096)}
+PAPER_TABLE5 = {"TM": dict(mean=(5.99e-8, 0.268), median=(4.59e-8, 0.216), std=(2.9e-8, 0.109)),
+                "SM": dict(mean=(4.58e-6, 0.323), median=(3.19e-6, 0.209), std=(1.53e-6, 0.125))}
+# Table 6 as printed: the bundled example designs (their lengths are ours, Table 6 has none).
+PAPER_TABLE6 = {label: {k: v.tolist() for k, v in physical_arguments(load_design(example_design_path(label.lower())))
+                        .items()} for label in MARKERS}
+
+
+def generations(paper_generations: int, scale: float) -> int:
+    return max(2, int(round(paper_generations * scale)))
+
+
+def run_configs(scale: float = 1.0, runs: int = 5, problem_options: dict | None = None) -> dict[str, list[RunConfig]]:
+    """The run configurations of the five experiments, ``runs`` seeds each (seeds 1..runs)."""
+    if not (scale > 0):
+        raise ValueError(f"scale must be > 0 (1 = the paper's budgets), got {scale!r}")
+    if not (isinstance(runs, int) and runs >= 1):
+        raise ValueError(f"runs must be an integer >= 1, got {runs!r}")
+    out = {}
+    for name, algorithm, eef, paper_g in EXPERIMENTS:
+        options = {} if algorithm == "mode" else {"eef": eef}
+        evaluations = MOEEDConfig(eef=eef, max_generations=generations(paper_g, scale)).evaluations()
+        out[name] = [RunConfig(problem="serial-parallel-3dof", problem_options=dict(problem_options or {}),
+                               algorithm=algorithm, algorithm_options=options, evaluations=evaluations, seed=seed)
+                     for seed in range(1, runs + 1)]
+    return out
+
+
+def run_experiments(out: Path, scale: float = 1.0, runs: int = 5, progress=None, problem_options=None) -> None:
+    """Run (or resume, or skip when complete) every run of the five experiments under ``out``."""
+    out = Path(out)
+    for name, configs in run_configs(scale, runs, problem_options).items():
+        for config in configs:
+            run_dir = out / name / f"run{config.seed}"
+            if (run_dir / "checkpoint.pkl").exists():
+                resume_run(run_dir, progress=progress)
+            else:
+                start_run(config, run_dir, progress=progress)
+
+
+# -- reading run directories -----------------------------------------------------------------
+
+
+def _read_csv(path: Path) -> list[dict]:
+    with open(path, newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+@dataclass
+class RunData:
+    """What the analysis needs of one run directory."""
+
+    X: np.ndarray  # (n, 64) archive design vectors
+    F: np.ndarray  # (n, 2) archive objectives
+    archive_sizes: dict  # generation -> archive size
+    seconds: float
+    evaluations: int
+
+
+def load_run(run_dir: Path) -> RunData:
+    rows = _read_csv(run_dir / "pareto.csv")
+    X = np.array([[float(r[name]) for name in VARIABLE_NAMES] for r in rows]).reshape(-1, 64)
+    F = np.array([[float(r["J1"]), float(r["J2"])] for r in rows]).reshape(-1, 2)
+    history = _read_csv(run_dir / "history.csv")
+    sizes = {int(h["generation"]): int(h["archive_size"]) for h in history}
+    info = json.loads((run_dir / "run.json").read_text())
+    seconds = float(history[-1].get("elapsed_seconds", info.get("elapsed_seconds", np.nan))) if history else np.nan
+    return RunData(X, F, sizes, seconds, int(history[-1]["evaluations"]) if history else 0)
+
+
+# -- analysis ------------------------------------------------------------------------------------
+
+
+def nearest_marked(F: np.ndarray, target) -> int:
+    """Index of the point of ``F`` nearest to ``target`` in log10 objective space."""
+    with np.errstate(divide="ignore"):
+        logs = np.log10(np.maximum(F, 1e-300))
+    return int(np.argmin(np.linalg.norm(logs - np.log10(target), axis=1)))
+
+
+def initial_state_perturbations() -> list[tuple[float, tuple]]:
+    """The 20 perturbed initial states of Table 5: ``x(0) * (1 +- 0.1 k)``, k = 1..10."""
+    return [(sign * 0.1 * k, tuple(np.asarray(INITIAL_STATE) * (1 + sign * 0.1 * k)))
+            for k in range(1, 11) for sign in (1, -1)]
+
+
+def analyse(out: Path, scale: float = 1.0, runs: int = 5, problem_options=None) -> dict:
+    """Tables 2-6 and the data of Figs. 3-7 from the run directories under ``out``."""
+    out = Path(out)
+    data = {name: [load_run(out / name / f"run{seed}") for seed in range(1, runs + 1)]
+            for name, *_ in EXPERIMENTS}
+    all_final = [r.F for runs_ in data.values() for r in runs_]
+    scale_runs = metrics.common_scale(*all_final)
+    filtered = {name: metrics.filtered_front(*[r.F for r in runs_], return_index=True) for name, runs_ in data.items()}
+    scale_filtered = metrics.common_scale(*[f for f, _ in filtered.values()])
+
+    eef_of = {name: eef for name, _, eef, _ in EXPERIMENTS}
+
+    def run_rows(name, checkpoints, paper_g):
+        rows = []
+        for seed, r in enumerate(data[name], start=1):
+            sizes = [r.archive_sizes.get(int(round(g * scale)), np.nan) for g in checkpoints]
+            switch = int(round(eef_of[name] * generations(paper_g, scale)))
+            before = r.archive_sizes.get(switch, np.nan)
+            rows.append(dict(experiment=name, run=seed, sizes=sizes, n=len(r.F),
+                             D=metrics.distance_to_origin(r.F, scale_runs), S=metrics.spacing(r.F),
+                             minutes=r.seconds / 60, evaluations=r.evaluations, size_at_switch=before))
+        return rows
+
+    table2 = {name: run_rows(name, MOEED_CHECKPOINTS, 6000) for name, *_ in EXPERIMENTS[:4]}
+    table3 = run_rows("exp5", MODE_CHECKPOINTS, 9600)
+    table4 = {name: dict(n=len(front), D=metrics.distance_to_origin(front, scale_filtered),
+                         S=metrics.spacing(front)) for name, (front, _) in filtered.items()}
+    mode_front = filtered["exp5"][0]
+    dominance = {name: dict(mode_points=len(mode_front),
+                            dominated_by_moeed=metrics.dominated_count(filtered[name][0], mode_front),
+                            moeed_points_dominated_by_mode=metrics.dominated_count(mode_front, filtered[name][0]))
+                 for name, *_ in EXPERIMENTS[:4]}
+
+    # marked designs from experiment 2's filtered front
+    problem = get_problem("serial-parallel-3dof", **(problem_options or {}))
+    front2, index2 = filtered["exp2"]
+    marked = {}
+    for label, target in MARKERS.items():
+        if len(front2) == 0:
+            break
+        k = nearest_marked(front2, target)
+        run, row = index2[k]
+        x = data["exp2"][run].X[row]
+        physical = {key: v[0].tolist() for key, v in problem.physical_parameters(x).items()}
+        nominal = problem.simulate(x)
+        perturbed = []
+        for factor, x0 in initial_state_perturbations():
+            p = get_problem("serial-parallel-3dof", **{**(problem_options or {}), "initial_state": x0})
+            r = p.simulate(x)
+            perturbed.append(dict(factor=factor, status=str(r.status[0]), J1=float(r.objectives[0, 0]),
+                                  J2=float(r.objectives[0, 1])))
+        done = np.array([[p["J1"], p["J2"]] for p in perturbed if p["status"] != "failed"]).reshape(-1, 2)
+        marked[label] = dict(target=target, x=x.tolist(), F=front2[k].tolist(), run=int(run) + 1,
+                             status=str(nominal.status[0]), physical=physical, perturbed=perturbed,
+                             table5=dict(mean=done.mean(axis=0).tolist() if len(done) else None,
+                                         median=np.median(done, axis=0).tolist() if len(done) else None,
+                                         std=done.std(axis=0, ddof=1).tolist() if len(done) > 1 else None,
+                                         completed=len(done)))
+    return dict(scale=scale, runs=runs, table2=table2, table3=table3, table4=table4, dominance=dominance,
+                filtered={name: f.tolist() for name, (f, _) in filtered.items()}, marked=marked,
+                normalisers=dict(runs=scale_runs.tolist(), filtered=scale_filtered.tolist()))
+
+
+# -- report ---------------------------------------------------------------------------------------
+
+
+def _mean(values):
+    values = np.asarray(values, dtype=float)
+    return float(np.nanmean(values)) if np.any(np.isfinite(values)) else float("nan")
+
+
+def _fmt(value, digits=4):
+    if value is None or (isinstance(value, float) and not np.isfinite(value)):
+        return "–"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    return f"{value:.{digits}g}"
+
+
+def claims(results: dict) -> list[tuple[str, bool, str]]:
+    """Section 4's findings, each with whether our runs confirm it and the numbers."""
+    t2, t3, t4, dom = results["table2"], results["table3"], results["table4"], results["dominance"]
+    final = {name: _mean([r["n"] for r in rows]) for name, rows in t2.items()}
+    final["exp5"] = _mean([r["n"] for r in t3])
+    D = {name: _mean([r["D"] for r in rows]) for name, rows in t2.items()}
+    D["exp5"] = _mean([r["D"] for r in t3])
+    S = {name: _mean([r["S"] for r in rows]) for name, rows in t2.items()}
+    S["exp5"] = _mean([r["S"] for r in t3])
+    minutes = {name: _mean([r["minutes"] for r in rows]) for name, rows in t2.items()}
+    minutes["exp5"] = _mean([r["minutes"] for r in t3])
+    growth = {name: _mean([r["n"] / max(r["size_at_switch"], 1) for r in rows]) for name, rows in t2.items()}
+    moeed = ["exp1", "exp2", "exp3", "exp4"]
+    out = []
+    out.append(("The archive grows at least 18x once exhaustive exploitation starts (Table 2)",
+                all(growth[n] >= 18 for n in moeed),
+                ", ".join(f"{n}: x{growth[n]:.1f}" for n in moeed) + " (final size / size at the switch)"))
+    order = sorted(moeed, key=lambda n: D[n])
+    out.append(("More exploitation generations give better trade-offs: D rises from EEF 0.4 to 0.9 (Table 2)",
+                order == moeed, "mean D: " + ", ".join(f"{n} {D[n]:.4f}" for n in moeed)))
+    out.append(("Run time grows with the share of exploitation generations (Table 2)",
+                all(minutes[a] >= minutes[b] for a, b in zip(moeed, moeed[1:])),
+                "mean minutes: " + ", ".join(f"{n} {minutes[n]:.1f}" for n in moeed)))
+    ratio = min(final[n] for n in moeed) / max(final["exp5"], 1e-300)
+    out.append(("MOEED finds at least 18x more non-dominated solutions than MODE (Tables 2-3)", ratio >= 18,
+                f"smallest MOEED mean {min(final[n] for n in moeed):.0f} vs MODE {final['exp5']:.0f}: x{ratio:.1f}"))
+    out.append(("MOEED's fronts are closer to the origin than MODE's (lower D, Tables 2-3)",
+                all(D[n] < D["exp5"] for n in moeed), f"MODE D {D['exp5']:.4f}; MOEED {min(D[n] for n in moeed):.4f}"
+                f"-{max(D[n] for n in moeed):.4f}"))
+    out.append(("MOEED's fronts are more evenly spaced than MODE's (lower S, Tables 2-3)",
+                all(S[n] < S["exp5"] for n in moeed), f"MODE S {S['exp5']:.3g}; MOEED "
+                + ", ".join(f"{n} {S[n]:.3g}" for n in moeed)))
+    out.append(("At equal evaluations, exploitation costs time: experiment 1 slower than MODE (paper +18%)",
+                minutes["exp1"] > minutes["exp5"],
+                f"exp1 {minutes['exp1']:.1f} min vs MODE {minutes['exp5']:.1f} min "
+                f"({100 * (minutes['exp1'] / max(minutes['exp5'], 1e-9) - 1):+.0f}%)"))
+    n4 = {n: t4[n]["n"] for n in t4}
+    out.append(("Filtered fronts: MOEED holds at least 10x MODE's non-dominated solutions (Table 4)",
+                all(n4[n] >= 10 * n4["exp5"] for n in moeed),
+                ", ".join(f"{n} {n4[n]}" for n in moeed) + f" vs MODE {n4['exp5']}"))
+    out.append(("Filtered fronts: MOEED's spacing S is lower than MODE's (Table 4)",
+                all(t4[n]["S"] < t4["exp5"]["S"] for n in moeed),
+                ", ".join(f"{n} {t4[n]['S']:.3g}" for n in moeed) + f" vs MODE {t4['exp5']['S']:.3g}"))
+    out.append(("Every MODE solution is dominated by each MOEED experiment's filtered front (Table 4)",
+                all(d["dominated_by_moeed"] == d["mode_points"] for d in dom.values()),
+                ", ".join(f"{n}: {d['dominated_by_moeed']}/{d['mode_points']}" for n, d in dom.items())))
+    best = min(t4, key=lambda n: t4[n]["D"])
+    worst = max(t4, key=lambda n: t4[n]["D"])
+    out.append(("Best filtered front (lowest D) is experiment 2, worst is experiment 5 (Table 4)",
+                best == "exp2" and worst == "exp5", f"best {best}, worst {worst}"))
+    m = results["marked"]
+    if "TM" in m and "SM" in m and m["TM"]["table5"]["mean"] and m["SM"]["table5"]["mean"]:
+        rel = {k: m[k]["table5"]["std"][0] / m[k]["table5"]["mean"][0] if m[k]["table5"]["std"] else np.nan
+               for k in ("TM", "SM")}
+        out.append(("Table 5: the triangle marker's J1 is less affected by the initial state than the square's",
+                    rel["TM"] < rel["SM"], f"std/mean of J1: TM {rel['TM']:.2f}, SM {rel['SM']:.2f}"))
+    return out
+
+
+def write_report(results: dict, out: Path, command: str, figures: dict[str, str]) -> Path:
+    """Markdown summary + CSV tables under ``out``; returns the summary path."""
+    out = Path(out)
+    scale = results["scale"]
+    lines = [f"# Reproduction of seed 000 (Villarreal-Cervantes 2017), section 4", "",
+             f"Command: `{command}`", "",
+             f"Budget: scale {scale} of the paper's generation counts (MOEED G_max = "
+             f"{generations(6000, scale)}, MODE {generations(9600, scale)} generations), "
+             f"{results['runs']} run(s) per experiment, seeds 1..{results['runs']}.", "",
+             "Choices: D normalises each objective by its largest value over the compared fronts "
+             f"(runs: {results['normalisers']['runs']}, filtered fronts: {results['normalisers']['filtered']}); "
+             "S is Schott's spacing on raw objectives; the marked designs are the points of experiment 2's "
+             "filtered front nearest in log10 objective space to the paper's markers.", "",
+             "## Claims of section 4", "", "| claim | ours | numbers |", "|---|---|---|"]
+    for text, ok, numbers in claims(results):
+        lines.append(f"| {text} | {'confirmed' if ok else '**not confirmed**'} | {numbers} |")
+    lines += ["", "## Table 2 (MOEED), mean over runs; paper's average in brackets", "",
+              "| experiment | " + " | ".join(f"size @ {int(round(g * scale))}" for g in MOEED_CHECKPOINTS)
+              + " | D | S | minutes (paper hours) |", "|---" * 8 + "|"]
+    table_rows = []
+    for name, rows in results["table2"].items():
+        paper = PAPER_TABLE2_AVERAGE[name]
+        sizes = [_mean([r["sizes"][k] for r in rows]) for k in range(len(MOEED_CHECKPOINTS))]
+        lines.append(f"| {name} | " + " | ".join(f"{_fmt(s, 3)} ({p})" for s, p in zip(sizes, paper["sizes"]))
+                     + f" | {_fmt(_mean([r['D'] for r in rows]))} ({paper['D']}) | "
+                     f"{_fmt(_mean([r['S'] for r in rows]))} ({paper['S']}) | "
+                     f"{_fmt(_mean([r['minutes'] for r in rows]), 3)} ({paper['hours']} h) |")
+        table_rows += rows
+    rows = results["table3"]
+    lines += ["", "## Table 3 (MODE), mean over runs; paper's average in brackets", "",
+              "| " + " | ".join(f"size @ {int(round(g * scale))}" for g in MODE_CHECKPOINTS)
+              + " | D | S | minutes (paper hours) |", "|---" * 11 + "|",
+              "| " + " | ".join(f"{_fmt(_mean([r['sizes'][k] for r in rows]), 3)} ({p})"
+                                for k, p in enumerate(PAPER_TABLE3_AVERAGE["sizes"]))
+              + f" | {_fmt(_mean([r['D'] for r in rows]))} ({PAPER_TABLE3_AVERAGE['D']}) | "
+              f"{_fmt(_mean([r['S'] for r in rows]))} ({PAPER_TABLE3_AVERAGE['S']}) | "
+              f"{_fmt(_mean([r['minutes'] for r in rows]), 3)} ({PAPER_TABLE3_AVERAGE['hours']} h) |"]
+    lines += ["", "## Table 4 (filtered fronts); paper in brackets", "", "| experiment | points | D | S |",
+              "|---|---|---|---|"]
+    for name, row in results["table4"].items():
+        p = PAPER_TABLE4[name]
+        lines.append(f"| {name} | {row['n']} ({p[0]}) | {_fmt(row['D'])} ({p[1]}) | {_fmt(row['S'])} ({p[2]}) |")
+    lines += ["", "MODE's filtered-front points dominated by each MOEED filtered front: "
+              + ", ".join(f"{n} {d['dominated_by_moeed']}/{d['mode_points']}" for n, d in results["dominance"].items())]
+    for label, m in results["marked"].items():
+        p6 = PAPER_TABLE6[label]
+        lines += ["", f"## Marked design {label} (paper J = {m['target']}; ours J1 = {m['F'][0]:.3g}, "
+                      f"J2 = {m['F'][1]:.3g}, run {m['run']})", "",
+                  "| link | m (kg) | l_c (m) | gamma (rad) | I (kg m^2) | length a (m) |", "|---|---|---|---|---|---|"]
+        ph = m["physical"]
+        for i in range(5):
+            lines.append(f"| {i + 1} | {ph['mass'][i]:.4f} ({p6['mass'][i]}) | {ph['com_distance'][i]:.4f} "
+                         f"({p6['com_distance'][i]}) | {ph['com_angle'][i]:.4f} ({p6['com_angle'][i]}) | "
+                         f"{ph['inertia'][i]:.4f} ({p6['inertia'][i]}) | {ph['length'][i]:.4f} |")
+        lines += ["", "gains kp, ki, kd per axis: " + ", ".join(f"{g:.2f}" for g in ph["gains"])
+                  + " (paper: " + ", ".join(str(g) for g in p6["gains"]) + ")"]
+        t5, p5 = m["table5"], PAPER_TABLE5[label]
+        if t5["mean"]:
+            lines += ["", f"Table 5 ({t5['completed']}/20 perturbed initial states completed): "
+                      f"mean J1 {t5['mean'][0]:.3g} ({p5['mean'][0]}), J2 {t5['mean'][1]:.3g} ({p5['mean'][1]}); "
+                      f"median J1 {t5['median'][0]:.3g} ({p5['median'][0]}), J2 {t5['median'][1]:.3g} "
+                      f"({p5['median'][1]})" + (f"; std J1 {t5['std'][0]:.3g} ({p5['std'][0]}), J2 "
+                                                 f"{t5['std'][1]:.3g} ({p5['std'][1]})" if t5["std"] else "")]
+    if figures:
+        lines += ["", "## Figures", ""] + [f"- {text}: ![{text}]({path})" for text, path in figures.items()]
+    summary = out / "summary.md"
+    summary.write_text("\n".join(lines) + "\n")
+    with open(out / "table2_3_runs.csv", "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["experiment", "run", "archive_sizes_at_checkpoints", "final_size", "D", "S", "minutes",
+                         "evaluations"])
+        for r in table_rows + results["table3"]:
+            writer.writerow([r["experiment"], r["run"], " ".join(str(s) for s in r["sizes"]), r["n"], r["D"],
+                             r["S"], r["minutes"], r["evaluations"]])
+    with open(out / "table4_filtered.csv", "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["experiment", "points", "D", "S"])
+        for name, row in results["table4"].items():
+            writer.writerow([name, row["n"], row["D"], row["S"]])
+    for name, front in results["filtered"].items():
+        np.savetxt(out / f"filtered_front_{name}.csv", np.asarray(front).reshape(-1, 2), delimiter=",",
+                   header="J1,J2", comments="")
+    (out / "results.json").write_text(json.dumps(results, indent=1, default=float))
+    return summary

@@ -1,0 +1,412 @@
+"""Resumable optimisation runs (mechatron.experiments): files, determinism, resume, safety, CLI.
+
+Most runs are MOEED on pymoo's ZDT1 with small budgets (a fraction of a second each);
+one short run and the demo command use serial-parallel-3dof (numba compilation, ~10 s
+once per session).
+"""
+
+import csv
+import fcntl
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from dataclasses import replace
+
+import pytest
+from typer.testing import CliRunner
+
+from mechatron import __version__
+from mechatron.cli import app
+from mechatron.experiments import (
+    CheckpointError,
+    RunConfig,
+    RunExistsError,
+    RunInUseError,
+    load_checkpoint,
+    read_run_info,
+    resume_run,
+    start_run,
+)
+
+runner = CliRunner()
+RUN_FILES = ("run.json", "checkpoint.pkl", "history.csv", "pareto.csv")
+ZDT1 = RunConfig(problem="pymoo:zdt1", evaluations=3000, seed=1,
+                 algorithm_options={"pop_size": 20, "second_pop_size": 40})
+
+
+def _rows(path):
+    with open(path, newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def _history_without_time(path):
+    return [{k: v for k, v in row.items() if k != "elapsed_seconds"} for row in _rows(path)]
+
+
+def _snapshot(directory):
+    """Bytes and mtimes of every file in ``directory`` (names included)."""
+    return {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in sorted(directory.iterdir()) if p.is_file()}
+
+
+class _Stop(KeyboardInterrupt):
+    pass
+
+
+def _stop_after(generations):
+    def progress(row):
+        if row["generation"] >= generations:
+            raise _Stop
+
+    return progress
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """An uninterrupted ZDT1 run: (directory, summary)."""
+    out = tmp_path_factory.mktemp("reference") / "run"
+    return out, start_run(ZDT1, out)
+
+
+# -- a complete run --------------------------------------------------------------------------
+def test_run_completes_and_writes_all_files(reference):
+    out, summary = reference
+    assert summary.status == "complete" and not summary.already_complete
+    for name in RUN_FILES:
+        assert (out / name).is_file(), name
+    assert summary.paths["pareto"] == out / "pareto.csv"
+    engine = ZDT1.engine_config()
+    assert summary.generations == engine.max_generations
+    assert summary.evaluations == engine.evaluations() >= ZDT1.evaluations
+    pareto = _rows(out / "pareto.csv")
+    assert len(pareto) == summary.archive_size > 0
+    assert list(pareto[0]) == [f"x{k}" for k in range(1, 31)] + ["f1", "f2"]
+    history = _rows(out / "history.csv")
+    assert len(history) == summary.generations + 1  # the initial population's row included
+    assert int(history[-1]["evaluations"]) == summary.evaluations
+    assert int(history[-1]["archive_size"]) == summary.archive_size
+    assert list(history[0])[-1] == "elapsed_seconds"
+
+    info = json.loads((out / "run.json").read_text())
+    assert info["status"] == "complete"
+    assert info["seed"] == 1 and info["config"] == ZDT1.to_dict()
+    assert info["mechatron_version"] == __version__
+    assert set(info["versions"]) >= {"mechatron", "numpy", "numba", "pymoo"}
+    assert info["engine_config"]["max_generations"] == engine.max_generations
+    assert info["engine_config"]["eef"] == 0.54 and info["engine_config"]["pop_size"] == 20
+    assert info["summary"]["archive_size"] == summary.archive_size
+    assert info["timings"]["finished"] is not None
+
+    checkpoint = load_checkpoint(out / "checkpoint.pkl")
+    assert checkpoint["state"].generation == summary.generations
+    assert len(checkpoint["history"]) == len(history)
+
+
+def test_short_run_on_serial_parallel_3dof(tmp_path):
+    config = RunConfig(problem="serial-parallel-3dof", problem_options={"variant": "corrected"}, evaluations=1000,
+                       seed=3, algorithm_options={"pop_size": 20, "second_pop_size": 40})
+    summary = start_run(config, tmp_path / "run")
+    info = read_run_info(tmp_path / "run")
+    assert info["problem"]["variant"] == "corrected" and info["problem"]["integrator"] == "euler"
+    assert len(info["problem"]["corrections"]) == 8
+    assert info["objective_names"] == ["J1", "J2"] and len(info["variable_names"]) == 64
+    with open(tmp_path / "run" / "pareto.csv", newline="") as handle:
+        rows = list(csv.reader(handle))
+    header = rows[0]
+    assert len(rows) - 1 == summary.archive_size
+    assert header[:2] == ["a1", "a2"] and header[64:66] == ["J1", "J2"]
+    for name in ("mass", "com_distance", "com_angle", "inertia", "length"):
+        assert [f"{name}_{k}" for k in range(1, 6)] == [h for h in header if h.startswith(name + "_")]
+    assert [h for h in header if h.startswith("gains_")] == [f"gains_{k}" for k in range(1, 10)]
+    assert int(_rows(tmp_path / "run" / "history.csv")[-1]["evaluations"]) == summary.evaluations
+
+
+# -- determinism -------------------------------------------------------------------------------
+def test_same_seed_same_front_other_seed_other_front(reference, tmp_path):
+    out, _ = reference
+    start_run(ZDT1, tmp_path / "again")
+    assert (tmp_path / "again" / "pareto.csv").read_bytes() == (out / "pareto.csv").read_bytes()
+    assert _history_without_time(tmp_path / "again" / "history.csv") == _history_without_time(out / "history.csv")
+    start_run(replace(ZDT1, seed=2), tmp_path / "other")
+    assert (tmp_path / "other" / "pareto.csv").read_bytes() != (out / "pareto.csv").read_bytes()
+
+
+def test_checkpoint_schedule_does_not_change_results(reference, tmp_path):
+    out, _ = reference
+    start_run(replace(ZDT1, checkpoint_generations=1, checkpoint_seconds=1e-9), tmp_path / "often")
+    assert (tmp_path / "often" / "pareto.csv").read_bytes() == (out / "pareto.csv").read_bytes()
+
+
+# -- resume ------------------------------------------------------------------------------------
+def test_resume_after_sigkill_is_identical(reference, tmp_path):
+    out, _ = reference
+    run = tmp_path / "killed"
+    config = replace(ZDT1, checkpoint_generations=1)
+    code = textwrap.dedent(f"""
+        import time
+        from mechatron.experiments import RunConfig, start_run
+        config = RunConfig.from_dict({config.to_dict()!r})
+        start_run(config, {str(run)!r}, progress=lambda row: time.sleep(0.02))  # slow enough to be killed
+    """)
+    process = subprocess.Popen([sys.executable, "-c", code])
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and process.poll() is None:
+            history = run / "history.csv"
+            if (run / "checkpoint.pkl").exists() and history.exists() and len(history.read_text().splitlines()) > 15:
+                break
+            time.sleep(0.01)
+        assert process.poll() is None, "the run ended before it could be killed"
+        os.kill(process.pid, signal.SIGKILL)
+        process.wait(30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert process.returncode == -signal.SIGKILL
+    assert read_run_info(run)["status"] == "running" and not (run / "pareto.csv").exists()
+    saved = load_checkpoint(run / "checkpoint.pkl")
+    assert 10 <= saved["state"].generation < ZDT1.engine_config().max_generations
+
+    summary = resume_run(run)
+    assert summary.status == "complete"
+    assert (run / "pareto.csv").read_bytes() == (out / "pareto.csv").read_bytes()
+    assert _history_without_time(run / "history.csv") == _history_without_time(out / "history.csv")
+    assert read_run_info(run)["timings"]["sessions"] == 2
+    assert not list(run.glob(".*.tmp"))
+
+
+def test_resume_after_interrupt_in_process(reference, tmp_path):
+    out, _ = reference
+    run = tmp_path / "interrupted"
+    with pytest.raises(_Stop):
+        start_run(ZDT1, run, progress=_stop_after(30))  # no periodic checkpoint: the interrupt saves one
+    assert read_run_info(run)["status"] == "interrupted"
+    saved = load_checkpoint(run / "checkpoint.pkl")
+    assert saved["state"].generation == 30
+    assert len(_rows(run / "history.csv")) == len(saved["history"]) == 31  # history matches the checkpoint
+    assert not (run / "pareto.csv").exists()
+
+    seen = []
+    summary = resume_run(run, progress=lambda row: seen.append(row["generation"]))
+    assert seen[0] == 31 and seen[-1] == summary.generations
+    assert (run / "pareto.csv").read_bytes() == (out / "pareto.csv").read_bytes()
+    assert _history_without_time(run / "history.csv") == _history_without_time(out / "history.csv")
+
+
+def test_resume_twice_interrupted_and_before_first_checkpoint(reference, tmp_path):
+    out, _ = reference
+    run = tmp_path / "run"
+    with pytest.raises(_Stop):
+        start_run(ZDT1, run, progress=_stop_after(10))
+    with pytest.raises(_Stop):
+        resume_run(run, progress=_stop_after(70))  # into phase 2
+    assert load_checkpoint(run / "checkpoint.pkl")["state"].generation == 70
+    resume_run(run)
+    assert (run / "pareto.csv").read_bytes() == (out / "pareto.csv").read_bytes()
+
+    # killed before its first checkpoint: only run.json is there; resume starts over, same result
+    fresh = tmp_path / "fresh"
+    with pytest.raises(_Stop):
+        start_run(ZDT1, fresh, progress=_stop_after(5))
+    (fresh / "checkpoint.pkl").unlink()
+    (fresh / "history.csv").unlink()
+    resume_run(fresh)
+    assert (fresh / "pareto.csv").read_bytes() == (out / "pareto.csv").read_bytes()
+
+
+def test_resume_of_a_complete_run_changes_nothing(reference):
+    out, first = reference
+    before = _snapshot(out)
+    summary = resume_run(out)
+    assert summary.already_complete and "already complete" in summary.message
+    assert (summary.generations, summary.evaluations, summary.archive_size) == \
+        (first.generations, first.evaluations, first.archive_size)
+    after = _snapshot(out)
+    assert {k: v for k, v in after.items() if k != ".lock"} == {k: v for k, v in before.items() if k != ".lock"}
+
+
+# -- safety ------------------------------------------------------------------------------------
+def test_start_into_a_used_directory_touches_nothing(reference, tmp_path):
+    out, _ = reference
+    before = _snapshot(out)
+    with pytest.raises(RunExistsError, match="resume") as error:
+        start_run(ZDT1, out)
+    assert str(out) in str(error.value) and "--out" in str(error.value)
+    assert _snapshot(out) == before
+
+    partial = tmp_path / "partial"  # a checkpoint alone is a run too
+    partial.mkdir()
+    (partial / "checkpoint.pkl").write_bytes(b"anything")
+    before = _snapshot(partial)
+    with pytest.raises(RunExistsError):
+        start_run(ZDT1, partial)
+    assert _snapshot(partial) == before
+
+
+def test_locked_directory_is_in_use(reference, tmp_path):
+    out, _ = reference
+    for directory in (tmp_path / "empty", out):
+        directory.mkdir(exist_ok=True)
+        fd = os.open(directory / ".lock", os.O_RDWR | os.O_CREAT)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            with pytest.raises(RunInUseError, match="is in use"):
+                start_run(ZDT1, directory)
+            if directory == out:
+                with pytest.raises(RunInUseError, match=f"run directory {out} is in use"):
+                    resume_run(out)
+        finally:
+            os.close(fd)
+    assert not (tmp_path / "empty" / "run.json").exists()
+    start_run(ZDT1, tmp_path / "empty")  # free again
+
+
+def test_corrupt_checkpoint_is_reported_and_left_alone(tmp_path):
+    run = tmp_path / "run"
+    with pytest.raises(_Stop):
+        start_run(ZDT1, run, progress=_stop_after(20))
+    checkpoint = run / "checkpoint.pkl"
+    data = checkpoint.read_bytes()
+    for damaged in (data[: len(data) // 2], data[:-1], data[:100] + bytes([data[100] ^ 0xFF]) + data[101:],
+                    data[: len(data) - 40] + bytes(40), b""):
+        checkpoint.write_bytes(damaged)
+        before = _snapshot(run)
+        with pytest.raises(CheckpointError, match="checkpoint.pkl") as error:
+            resume_run(run)
+        assert "untouched" in str(error.value) or "corrupt" in str(error.value)
+        assert _snapshot(run) == before
+    checkpoint.write_bytes(data)  # restored: resumes
+    assert resume_run(run).status == "complete"
+
+
+# -- validation --------------------------------------------------------------------------------
+@pytest.mark.parametrize("changes, message", [
+    ({"algorithm_options": {"eef": 1.5}}, r"eef must be in \(0, 1\)"),
+    ({"algorithm_options": {"eef": 0.0}}, r"eef must be in \(0, 1\)"),
+    ({"evaluations": -5}, "evaluations must be a positive integer"),
+    ({"evaluations": 0}, "evaluations must be a positive integer"),
+    ({"algorithm": "nsga9"}, "unknown algorithm 'nsga9'; valid names: moeed, mode"),
+    ({"problem": "no-such-problem"}, "unknown problem 'no-such-problem'; valid names: serial-parallel-3dof"),
+    ({"algorithm_options": {"pop_size": 3}}, r"pop_size: population too small for rand/1 \(needs >= 4\)"),
+    ({"algorithm_options": {"popsize": 30}}, "unknown option.*'popsize'.*valid options: pop_size"),
+    ({"algorithm_options": {"max_generations": 30}}, "max_generations is derived from evaluations"),
+    ({"algorithm": "mode", "algorithm_options": {"eef": 0.5}}, "mode has no eef option"),
+    ({"algorithm_options": {"bound_handling": "bounce"}}, "bound_handling must be one of"),
+    ({"seed": -1}, "seed must be a non-negative integer"),
+    ({"checkpoint_seconds": 0}, "checkpoint_seconds must be a positive number"),
+    ({"checkpoint_generations": 0}, "checkpoint_generations must be a positive integer"),
+])
+def test_bad_options_name_the_field(changes, message):
+    with pytest.raises(ValueError, match=message):
+        replace(ZDT1, **changes)
+
+
+def test_bad_problem_options_fail_before_touching_the_directory(tmp_path):
+    for config, message in (
+            (RunConfig(problem="pymoo:nosuch", evaluations=100, seed=1), "unknown pymoo test problem 'nosuch'"),
+            (RunConfig(problem="serial-parallel-3dof", problem_options={"variant": "x"}, evaluations=100, seed=1),
+             "problem_options: variant must be one of")):
+        with pytest.raises(ValueError, match=message):
+            start_run(config, tmp_path / "never")
+    assert not (tmp_path / "never").exists()
+
+
+def test_mode_runs_with_eef_one(tmp_path):
+    config = RunConfig(problem="pymoo:zdt1", algorithm="mode", evaluations=1000, seed=1,
+                       algorithm_options={"pop_size": 20})
+    assert config.engine_config().eef == 1.0
+    summary = start_run(config, tmp_path / "mode")
+    assert summary.evaluations == 1000 and summary.generations == 49
+    assert {row["phase"] for row in _rows(tmp_path / "mode" / "history.csv")} == {"0", "1"}
+
+
+# -- command line ------------------------------------------------------------------------------
+def test_cli_optimize_resume_and_errors(tmp_path):
+    out = tmp_path / "cli"
+    args = ["optimize", "--problem", "pymoo:zdt1", "--evaluations", "600", "--seed", "1", "--out", str(out),
+            "--pop-size", "10", "--second-pop-size", "20"]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert (out / "pareto.csv").is_file() and "complete" in result.output
+    assert read_run_info(out)["config"]["algorithm_options"] == {"pop_size": 10, "second_pop_size": 20}
+
+    again = runner.invoke(app, args)  # the directory holds a run now
+    assert again.exit_code == 2 and "mechatron resume" in again.output
+
+    resumed = runner.invoke(app, ["resume", str(out)])
+    assert resumed.exit_code == 0 and "already complete" in resumed.output
+
+    bad = runner.invoke(app, ["optimize", "--problem", "pymoo:zdt1", "--evaluations", "600", "--seed", "1",
+                              "--out", str(tmp_path / "bad"), "--eef", "1.5"])
+    assert bad.exit_code == 2 and "eef must be in (0, 1)" in bad.output
+    assert not (tmp_path / "bad").exists()
+    bad = runner.invoke(app, ["optimize", "--problem", "pymoo:zdt1", "--algorithm", "cmaes", "--evaluations",
+                              "600", "--seed", "1", "--out", str(tmp_path / "bad")])
+    assert bad.exit_code == 2 and "valid names: moeed, mode" in bad.output
+    missing = runner.invoke(app, ["resume", str(tmp_path / "absent")])
+    assert missing.exit_code == 2 and "absent" in missing.output
+
+
+def test_cli_demo_writes_front(tmp_path):
+    out = tmp_path / "demo"
+    result = runner.invoke(app, ["demo", "--evaluations", "2000", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    for name in RUN_FILES + ("front.png",):
+        assert (out / name).is_file(), name
+    assert (out / "front.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    info = read_run_info(out)
+    assert info["config"]["algorithm_options"] == {"eef": 0.54} and info["seed"] == 1
+    again = runner.invoke(app, ["demo", "--evaluations", "2000", "--out", str(out)])
+    assert again.exit_code == 2 and "--out" in again.output
+
+
+def test_plot_front_writes_png(tmp_path, reference):
+    import numpy as np
+
+    from mechatron.experiments import load_front
+    from mechatron.plotting import plot_front
+
+    out, summary = reference
+    F, names = load_front(out)
+    assert F.shape == (summary.archive_size, 2) and names == ["f1", "f2"]
+    fig = plot_front(F, path=tmp_path / "front.png", labels=names)
+    assert (tmp_path / "front.png").stat().st_size > 5_000
+    ax = fig.axes[0]
+    assert ax.get_xscale() == "log" and ax.get_yscale() == "log"
+    fig = plot_front(np.array([[1e-3, 0.0], [1e-4, 1e-2], [1e-2, 1e-5]]))
+    assert fig.axes[0].get_yscale() == "log" and "1 with a value <= 0 not shown" in \
+        fig.axes[0].get_legend().get_texts()[0].get_text()
+    assert plot_front(np.array([[0.0, 1.0]])).axes[0].get_xscale() == "linear"
+    plot_front(np.empty((0, 2)), path=tmp_path / "empty.png")
+    with pytest.raises(ValueError, match=r"\(n, 2\)"):
+        plot_front(np.ones((3, 3)))
+
+
+def test_an_error_between_generations_is_checkpointed(reference, tmp_path):
+    out, _ = reference
+    run = tmp_path / "run"
+
+    def explode(row):
+        if row["generation"] == 12:
+            raise RuntimeError("progress callback failed")
+
+    with pytest.raises(RuntimeError, match="progress callback failed"):
+        start_run(ZDT1, run, progress=explode)
+    info = read_run_info(run)
+    assert info["status"] == "failed" and "progress callback failed" in info["error"]
+    assert load_checkpoint(run / "checkpoint.pkl")["state"].generation == 12
+    resume_run(run)
+    assert "error" not in read_run_info(run)
+    assert (run / "pareto.csv").read_bytes() == (out / "pareto.csv").read_bytes()
+
+
+def test_runner_imports_neither_cli_nor_plotting():
+    code = ("import sys, mechatron.experiments; "
+            "bad = [m for m in ('mechatron.cli', 'mechatron.plotting', 'matplotlib', 'typer', 'rich') "
+            "if m in sys.modules]; print(bad); sys.exit(bool(bad))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr
