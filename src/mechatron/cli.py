@@ -25,6 +25,7 @@ from enum import Enum
 from pathlib import Path
 from typing import Optional
 
+import numpy as np
 import typer
 from rich.console import Console
 from rich.markup import escape
@@ -410,6 +411,58 @@ def demo(
                      config.engine_config().evaluations(), "moeed", out)
     _print_summary(summary)
     _write_front(out, out / "front.png")
+
+
+@app.command()
+def reproduce(
+    paper: str = typer.Argument(..., help="Which paper: paper1 (seed 000, MOEED vs MODE)."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output folder (runs, tables, figures, summary.md)."),
+    scale: float = typer.Option(1.0, "--scale", help="Share of the paper's generations (1 = 960,000 evaluations)."),
+    runs: int = typer.Option(5, "--runs", help="Runs (seeds 1..R) per experiment (paper: 5)."),
+) -> None:
+    """Reproduce seed 000 section 4: experiments 1-5, Tables 2-6, Figs. 3-7 and a claim-by-claim summary.
+
+    Every run is a resumable run directory under OUT/expK/runR: rerunning the command continues an
+    interrupted reproduction and skips the finished runs."""
+    import sys
+
+    from mechatron.experiments import paper1
+    from mechatron.plotting import plot_fronts, plot_link_shapes, plot_tracking
+
+    if paper != "paper1":
+        raise _fail(f"unknown paper {paper!r}; valid: paper1")
+    try:
+        plan = list(paper1.planned_runs(out, scale, runs))
+    except ValueError as error:
+        raise _fail(str(error)) from None
+    for k, (name, config, run_dir) in enumerate(plan, start=1):
+        console.print(f"[bold]{name}[/bold] run {config.seed} ({k}/{len(plan)}) · {config.algorithm} "
+                      f"{config.algorithm_options} · {config.evaluations:,} evaluations")
+        summary = _drive(lambda update: paper1.run_one(config, run_dir, progress=update),
+                         config.engine_config().evaluations(), f"{name}/run{config.seed}", run_dir)
+        console.print(f"  {summary.status}: archive {summary.archive_size}, {summary.elapsed_seconds:,.0f} s")
+    console.print("analysing ...")
+    results = paper1.analyse(out, scale, runs)
+    figures = {}
+    marks = {f"paper {label}": target for label, target in paper1.MARKERS.items()}
+    fronts = {name: results["filtered"][name] for name, *_ in paper1.EXPERIMENTS}
+    plot_fronts(fronts, path=out / "fig3_filtered_fronts.png", title="filtered Pareto fronts (Fig. 3)")
+    figures["Fig. 3, filtered fronts"] = "fig3_filtered_fronts.png"
+    ours = {f"ours {label}": m["F"] for label, m in results["marked"].items()}
+    plot_fronts({"exp2": results["filtered"]["exp2"]}, path=out / "fig4_marked.png", marks={**marks, **ours},
+                title="experiment 2 and the marked designs (Fig. 4)")
+    figures["Fig. 4, marked designs"] = "fig4_marked.png"
+    problem = get_problem("serial-parallel-3dof")
+    for label, m in results["marked"].items():
+        x = np.asarray(m["x"])[None]
+        plot_tracking(problem.simulate(x, record=True), problem, path=out / f"fig5_6_{label}.png")
+        plot_link_shapes(problem.link_shapes(x), path=out / f"fig7_{label}_links.png")
+        figures[f"Figs. 5-6, {label} path and torques"] = f"fig5_6_{label}.png"
+        figures[f"Fig. 7, {label} link shapes"] = f"fig7_{label}_links.png"
+    command = "mechatron reproduce " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else \
+        f"mechatron reproduce paper1 --scale {scale} --runs {runs} --out {out}"
+    summary_path = paper1.write_report(results, out, command, figures)
+    console.print(f"summary written to {escape(str(summary_path))}")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 
 from mechatron.geometry import LinkShape, outline
 
-__all__ = ["plot_tracking", "plot_link_shapes", "plot_front"]
+__all__ = ["plot_tracking", "plot_link_shapes", "plot_front", "plot_fronts"]
 
 _DEFAULT_OUTPUTS = (("X", "m"), ("Z", "m"), (r"$\phi$", "rad"))
 _JOINT_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
@@ -167,32 +167,54 @@ def plot_link_shapes(shapes: Sequence[LinkShape], path=None, i: int = 0, labels:
 
 def plot_front(F, path=None, labels: Sequence[str] = ("J1", "J2"), title: str | None = None, log: bool = True,
                marker_size: float = 14.0) -> Figure:
-    """Scatter of a two-objective front ``F`` (n, 2), seed 000 Fig. 3 style.
+    """Scatter of a two-objective front ``F`` (n, 2), seed 000 Fig. 3 style (see :func:`plot_fronts`)."""
+    return plot_fronts({"archive": F}, path=path, labels=labels, title=title, log=log, marker_size=marker_size)
 
-    Black open circles on log-log axes (``log=True``), ``labels`` on the axes, the point
-    count in the legend. Points with a value <= 0 cannot sit on log axes: they are left
-    out and counted in the legend (with no positive point at all the axes are linear).
-    Non-finite rows are not drawn. Returns the figure; writes it to ``path`` if given.
+
+_FRONT_STYLES = [dict(marker="o", edgecolors="black"), dict(marker="s", edgecolors="tab:blue"),
+                 dict(marker="^", edgecolors="tab:green"), dict(marker="D", edgecolors="tab:purple"),
+                 dict(marker="v", edgecolors="tab:red"), dict(marker="P", edgecolors="tab:orange")]
+
+
+def plot_fronts(fronts: dict, path=None, labels: Sequence[str] = ("J1", "J2"), title: str | None = None,
+                log: bool = True, marker_size: float = 14.0, marks: dict | None = None) -> Figure:
+    """Two-objective fronts ``{name: F (n, 2)}`` on one axes (seed 000 Figs. 3-4).
+
+    Open markers, one style per front, on log-log axes (``log=True``); ``labels`` on the
+    axes, each front's point count in the legend. Points with a value <= 0 cannot sit on
+    log axes: they are left out and counted in the legend (with no positive point at all
+    the axes are linear). Non-finite rows are not drawn. ``marks`` ``{name: (f1, f2)}``
+    adds filled markers (e.g. the paper's chosen designs). Returns the figure; writes it
+    to ``path`` if given.
     """
-    F = np.asarray(F, dtype=float)
-    if F.ndim != 2 or F.shape[1] != 2:
-        raise ValueError(f"plot_front needs an (n, 2) objective array, got shape {F.shape}")
+    cleaned = {}
+    for name, F in fronts.items():
+        F = np.asarray(F, dtype=float)
+        if F.size == 0:
+            F = F.reshape(0, 2)
+        if F.ndim != 2 or F.shape[1] != 2:
+            raise ValueError(f"plot_front needs an (n, 2) objective array, got shape {F.shape} for {name!r}")
+        cleaned[name] = F[np.all(np.isfinite(F), axis=1)]
     if len(labels) != 2:
         raise ValueError(f"labels must name the two objectives, got {labels!r}")
-    F = F[np.all(np.isfinite(F), axis=1)]
-    n_all = len(F)
-    positive = np.all(F > 0, axis=1)
-    use_log = bool(log and positive.any())
-    if use_log:
-        F = F[positive]
-    F = F[np.lexsort((F[:, 1], F[:, 0]))]
-    label = f"archive ({n_all} points"
-    if len(F) < n_all:
-        label += f"; {n_all - len(F)} with a value <= 0 not shown"
-    label += ")"
+    use_log = bool(log and any(np.all(F > 0, axis=1).any() for F in cleaned.values()))
     fig = Figure(figsize=(5.5, 4.2))
     ax = fig.add_subplot(1, 1, 1)
-    ax.scatter(F[:, 0], F[:, 1], s=marker_size, facecolors="none", edgecolors="black", linewidths=0.8, label=label)
+    drawn = 0
+    for k, (name, F) in enumerate(cleaned.items()):
+        n_all = len(F)
+        if use_log:
+            F = F[np.all(F > 0, axis=1)]
+        F = F[np.lexsort((F[:, 1], F[:, 0]))]
+        label = f"{name} ({n_all} points"
+        if len(F) < n_all:
+            label += f"; {n_all - len(F)} with a value <= 0 not shown"
+        label += ")"
+        ax.scatter(F[:, 0], F[:, 1], s=marker_size, facecolors="none", linewidths=0.8, label=label,
+                   **_FRONT_STYLES[k % len(_FRONT_STYLES)])
+        drawn += len(F)
+    for k, (name, point) in enumerate((marks or {}).items()):
+        ax.scatter([point[0]], [point[1]], s=70, marker="*^s"[k % 3], color="tab:red", zorder=5, label=name)
     if use_log:
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -200,7 +222,7 @@ def plot_front(F, path=None, labels: Sequence[str] = ("J1", "J2"), title: str | 
     ax.set_ylabel(labels[1])
     ax.grid(True, which="both", alpha=0.25, lw=0.5)
     ax.tick_params(direction="in", which="both", top=True, right=True)
-    if len(F):
+    if drawn or marks:
         ax.legend(fontsize=8, loc="best", frameon=False)
     else:
         ax.text(0.5, 0.5, "empty front", transform=ax.transAxes, ha="center", va="center", color="0.4")

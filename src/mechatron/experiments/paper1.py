@@ -28,7 +28,7 @@ import numpy as np
 
 from mechatron import metrics
 from mechatron.algorithms import MOEEDConfig
-from mechatron.experiments.runner import RunConfig, resume_run, start_run
+from mechatron.experiments.runner import RunConfig, read_run_info, resume_run, start_run
 from mechatron.io import example_design_path, load_design, physical_arguments
 from mechatron.problems import get_problem
 from mechatron.problems.serial_parallel_3dof import INITIAL_STATE, VARIABLE_NAMES
@@ -81,16 +81,36 @@ def run_configs(scale: float = 1.0, runs: int = 5, problem_options: dict | None 
     return out
 
 
+def planned_runs(out: Path, scale: float = 1.0, runs: int = 5, problem_options=None):
+    """``(experiment, RunConfig, run directory)`` for every run, seed by seed (every experiment's
+    run 1 first, so a reproduction cut short still has whole seeds to analyse)."""
+    plan = run_configs(scale, runs, problem_options)
+    for k in range(runs):
+        for name, configs in plan.items():
+            yield name, configs[k], Path(out) / name / f"run{configs[k].seed}"
+
+
+def run_one(config: RunConfig, run_dir: Path, progress=None):
+    """Start the run, or resume it (a finished run is left as it is).
+
+    A directory holding a run of another configuration (say, another ``--scale``) is an
+    error naming both, so two budgets never mix in one table.
+    """
+    if (run_dir / "run.json").exists():
+        stored = RunConfig.from_dict(read_run_info(run_dir)["config"])
+        if stored != config:
+            raise ValueError(f"{run_dir} holds a run of another configuration ({stored.evaluations:,} evaluations, "
+                             f"{stored.algorithm_options}) than planned ({config.evaluations:,}, "
+                             f"{config.algorithm_options}); use another --out")
+    if (run_dir / "run.json").exists() or (run_dir / "checkpoint.pkl").exists():
+        return resume_run(run_dir, progress=progress)
+    return start_run(config, run_dir, progress=progress)
+
+
 def run_experiments(out: Path, scale: float = 1.0, runs: int = 5, progress=None, problem_options=None) -> None:
     """Run (or resume, or skip when complete) every run of the five experiments under ``out``."""
-    out = Path(out)
-    for name, configs in run_configs(scale, runs, problem_options).items():
-        for config in configs:
-            run_dir = out / name / f"run{config.seed}"
-            if (run_dir / "checkpoint.pkl").exists():
-                resume_run(run_dir, progress=progress)
-            else:
-                start_run(config, run_dir, progress=progress)
+    for _, config, run_dir in planned_runs(out, scale, runs, problem_options):
+        run_one(config, run_dir, progress=progress)
 
 
 # -- reading run directories -----------------------------------------------------------------
