@@ -93,7 +93,12 @@ class MOEEDConfig:
         return int(round(self.eef * self.max_generations))
 
     def evaluations(self, generations: int | None = None) -> int:
-        """Evaluations after ``generations`` (default: all), the initial population included."""
+        """Evaluations after ``generations`` (default: all), the initial population included.
+
+        An upper bound: a phase-2 generation met with an empty archive (no feasible design
+        found yet) runs as a phase-1 generation of ``pop_size`` trials instead of
+        ``second_pop_size``; the state's ``n_evaluations`` is the true count.
+        """
         g = self.max_generations if generations is None else generations
         g1 = min(g, self.phase1_generations)
         return self.pop_size * (1 + g1) + self.second_pop_size * (g - g1)
