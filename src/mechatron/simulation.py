@@ -29,7 +29,7 @@ failure too.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numba
@@ -136,7 +136,6 @@ class RawSimulation:
     reference: np.ndarray | None = None
     input: np.ndarray | None = None
     state: np.ndarray | None = None
-    extra: dict = field(default_factory=dict)
 
 
 _KERNELS: dict = {}

@@ -9,34 +9,7 @@
 This package imports neither the command line nor plotting.
 """
 
-from mechatron.experiments.runner import (
-    ALGORITHMS,
-    CHECKPOINT_VERSION,
-    CheckpointError,
-    RunConfig,
-    RunError,
-    RunExistsError,
-    RunInUseError,
-    RunSummary,
-    load_checkpoint,
-    load_front,
-    read_run_info,
-    resume_run,
-    start_run,
-)
+from mechatron.experiments import runner
+from mechatron.experiments.runner import *  # noqa: F401,F403 (the names in runner.__all__)
 
-__all__ = [
-    "ALGORITHMS",
-    "CHECKPOINT_VERSION",
-    "CheckpointError",
-    "RunConfig",
-    "RunError",
-    "RunExistsError",
-    "RunInUseError",
-    "RunSummary",
-    "load_checkpoint",
-    "load_front",
-    "read_run_info",
-    "resume_run",
-    "start_run",
-]
+__all__ = list(runner.__all__)
