@@ -62,7 +62,7 @@ def test_x_of_wrong_length_names_file_field_and_length(tmp_path):
 @pytest.mark.parametrize("design, message", [
     ({"problem": PROBLEM, "x": [0.1] * 64, "colour": "red"}, r"unknown key.*'colour'.*valid keys: problem, variant, x"),
     ({"problem": PROBLEM}, r"give 'x' .* or 'parameters' \+ 'gains'"),
-    ({"problem": "nope", "x": [0.1] * 64}, r"unknown problem 'nope'; valid names: serial-parallel-3dof"),
+    ({"problem": "nope", "x": [0.1] * 64}, r"unknown problem 'nope'; valid names: .*serial-parallel-3dof"),
     ({"x": [0.1] * 63 + ["a"]}, r"'x'\[63\] must be a number"),
     ({"x": [0.1] * 63 + [True]}, r"'x'\[63\] must be a number"),
     ({"x": "0.1"}, r"'x' must be a list of 64 numbers"),

@@ -290,7 +290,7 @@ def test_corrupt_checkpoint_is_reported_and_left_alone(tmp_path):
     ({"evaluations": -5}, "evaluations must be a positive integer"),
     ({"evaluations": 0}, "evaluations must be a positive integer"),
     ({"algorithm": "nsga9"}, "unknown algorithm 'nsga9'; valid names: moeed, mode"),
-    ({"problem": "no-such-problem"}, "unknown problem 'no-such-problem'; valid names: serial-parallel-3dof"),
+    ({"problem": "no-such-problem"}, "unknown problem 'no-such-problem'; valid names: .*serial-parallel-3dof"),
     ({"algorithm_options": {"pop_size": 3}}, r"pop_size: population too small for rand/1 \(needs >= 4\)"),
     ({"algorithm_options": {"popsize": 30}}, "unknown option.*'popsize'.*valid options: pop_size"),
     ({"algorithm_options": {"max_generations": 30}}, "max_generations is derived from evaluations"),

@@ -8,16 +8,11 @@ simulation is independent and deterministic).
 
 from __future__ import annotations
 
+from dataclasses import fields
+
 import numpy as np
 
 from mechatron.simulation import ClosedLoop, RawSimulation, SimulationSettings, simulate_batch
-
-_FIELDS = ("status", "costs", "peak_input", "input_excess", "samples", "output", "reference", "input", "state")
-
-
-def _chunk(loop: ClosedLoop, theta: np.ndarray, settings: SimulationSettings, record: bool) -> RawSimulation:
-    return simulate_batch(loop, theta, settings, record=record)
-
 
 def simulate_distributed(client, loop: ClosedLoop, theta, settings: SimulationSettings,
                          record: bool = False, chunks: int | None = None) -> RawSimulation:
@@ -26,14 +21,16 @@ def simulate_distributed(client, loop: ClosedLoop, theta, settings: SimulationSe
     ``chunks`` defaults to the number of worker threads of the cluster.
     """
     theta = np.atleast_2d(np.asarray(theta, dtype=float))
+    if len(theta) == 0:
+        return simulate_batch(loop, theta, settings, record=record)
     if chunks is None:
         chunks = max(1, sum(client.nthreads().values()))
     parts = [p for p in np.array_split(theta, min(chunks, len(theta))) if len(p)]
-    futures = client.map(_chunk, [loop] * len(parts), parts, [settings] * len(parts), [record] * len(parts),
-                         pure=False)
+    futures = client.map(simulate_batch, [loop] * len(parts), parts, [settings] * len(parts),
+                         [record] * len(parts), pure=False)
     results = client.gather(futures)
     merged = {}
-    for name in _FIELDS:
+    for name in (f.name for f in fields(RawSimulation)):
         values = [getattr(r, name) for r in results]
         merged[name] = None if values[0] is None else np.concatenate(values, axis=0)
     return RawSimulation(**merged)

@@ -28,25 +28,3 @@ def hypocycloid_reference(theta, t, r, dr):
     dr[1] = _R1 * _W1 * c1 - _R2 * _W2 * c2
     dr[2] = -_PHI * _W1 * s1
     return True
-
-
-def hypocycloid(t) -> tuple[np.ndarray, np.ndarray]:
-    """Vectorised seed 000 reference: ``(r, dr)``, each of shape ``t.shape + (3,)``."""
-    t = np.asarray(t, dtype=float)
-    r = np.stack(
-        [
-            _X0 + _R1 * np.cos(_W1 * t) + _R2 * np.cos(_W2 * t),
-            _Z0 + _R1 * np.sin(_W1 * t) - _R2 * np.sin(_W2 * t),
-            _PHI * np.cos(_W1 * t),
-        ],
-        axis=-1,
-    )
-    dr = np.stack(
-        [
-            -_R1 * _W1 * np.sin(_W1 * t) - _R2 * _W2 * np.sin(_W2 * t),
-            _R1 * _W1 * np.cos(_W1 * t) - _R2 * _W2 * np.cos(_W2 * t),
-            -_PHI * _W1 * np.sin(_W1 * t),
-        ],
-        axis=-1,
-    )
-    return r, dr

@@ -42,6 +42,7 @@ DYNAMICS_FAILED = 2  # e.g. singular mass matrix
 OUTPUT_FAILED = 3  # e.g. kinematic singularity
 REFERENCE_FAILED = 4  # e.g. reference out of reach (assembly failure)
 INVALID_DESIGN = 5  # non-finite parameters
+NONPHYSICAL = 6  # e.g. a link of non-positive mass: not simulated (set by the problem layer)
 FAILURE_NAMES = {
     COMPLETED: "",
     DIVERGED: "diverged",
@@ -49,6 +50,7 @@ FAILURE_NAMES = {
     OUTPUT_FAILED: "kinematic-singularity",
     REFERENCE_FAILED: "reference-unreachable",
     INVALID_DESIGN: "invalid-design",
+    NONPHYSICAL: "non-physical-geometry",
 }
 INTEGRATORS = ("euler", "rk4")
 
@@ -104,6 +106,9 @@ class SimulationSettings:
             raise ValueError(f"dt must be a positive number of seconds, got {self.dt!r}")
         if not (np.isfinite(self.final_time) and self.final_time >= self.dt):
             raise ValueError(f"final_time must be >= dt ({self.dt}), got {self.final_time!r}")
+        steps = self.final_time / self.dt
+        if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
+            raise ValueError(f"final_time ({self.final_time} s) must be a whole number of steps dt ({self.dt} s)")
         if not self.divergence_limit > 0:
             raise ValueError(f"divergence_limit must be > 0, got {self.divergence_limit!r}")
 
@@ -233,6 +238,8 @@ def compile_closed_loop(loop: ClosedLoop):
                     costs[n, c] += cost[c] * dt
                     if not np.isfinite(costs[n, c]):
                         code = DIVERGED
+                if code != COMPLETED:
+                    break
                 if use_rk4:
                     # classical RK4: k1 = dx (already evaluated at t_i)
                     for k in range(nx):

@@ -66,9 +66,9 @@ def _prune(F: np.ndarray, keep: np.ndarray, cells: np.ndarray, capacity: int | N
     """Drop members (in ``keep``, in place) from over-full cells, then down to ``total``."""
     while True:
         alive = np.flatnonzero(keep)
-        counts = np.bincount(cells[alive])
-        fullest = int(np.argmax(counts))
-        over_cell = capacity is not None and counts[fullest] > capacity
+        occupied, counts = np.unique(cells[alive], return_counts=True)  # divisions**m may be huge
+        fullest = occupied[int(np.argmax(counts))]
+        over_cell = capacity is not None and counts.max() > capacity
         over_total = total is not None and len(alive) > total
         if not (over_cell or over_total):
             return

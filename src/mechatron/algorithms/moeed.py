@@ -10,10 +10,13 @@ cell (the ``BP2 mod n_oe`` left over go one each to cells drawn at random). With
 members in the cell, ``r1, r2, r3`` all come from the cell; else ``r1`` comes from the cell
 and ``r2, r3`` from the whole archive (Def. 2.9); with fewer than 3 archive members in all,
 ``r2, r3`` come from the base population, and with an empty archive the generation is a
-phase-1 generation. The crossover's other parent is the base vector ``z^r1``. A trial is
-offered to the archive when it constrained-dominates ``z^r1`` (``phase2_selection=
-"dominates-base"``, the paper's rule) or, as an option, when it is feasible
-(``"feasible"``: the archive's own acceptance rule then decides).
+phase-1 generation. The crossover's other parent is the base vector ``z^r1``. By default
+(``phase2_selection="non-dominated"``) a feasible trial that ``z^r1`` does not dominate is
+offered to the archive, whose acceptance rule then decides (the paper: "the non-dominated
+solutions are stored in y"). Algorithm 2's step 45 read literally keeps only a trial that
+constrained-dominates ``z^r1`` (``"dominates-base"``); that rule makes the archive shrink
+instead of grow (ZDT1, 30,100 evaluations: 7 members against 306), the opposite of the
+paper's Tables 2-3, so it is an option, not the default (see docs/algorithms.md).
 
 ``F`` is drawn per generation from ``U[F_low, F_high]`` (paper: U[0.3, 0.9]), ``CR`` likewise
 from an interval or fixed (paper: 0.85). The feasible members of the initial population are
@@ -30,8 +33,7 @@ bit-identical to an uninterrupted one.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pymoo.core.algorithm import Algorithm
@@ -109,11 +111,16 @@ class MOEEDConfig:
         if not (isinstance(evaluations, (int, np.integer)) and evaluations > 0):
             raise ValueError(f"evaluations must be a positive integer, got {evaluations!r}")
         probe = cls(**{**options, "max_generations": 1})
-        per_gen = probe.pop_size * probe.eef + probe.second_pop_size * (1 - probe.eef)
-        g = max(1, math.ceil((evaluations - probe.pop_size) / per_gen) - 2)
-        while cls(**{**options, "max_generations": g}).evaluations() < evaluations:
-            g += 1
-        return cls(**{**options, "max_generations": g})
+        low, high = 1, 1
+        while replace(probe, max_generations=high).evaluations() < evaluations:  # evaluations rise with g
+            low, high = high, 2 * high
+        while low < high:  # the fewest generations reaching the budget
+            mid = (low + high) // 2
+            if replace(probe, max_generations=mid).evaluations() >= evaluations:
+                high = mid
+            else:
+                low = mid + 1
+        return replace(probe, max_generations=high)
 
 
 @dataclass
@@ -251,9 +258,6 @@ class MOEEDEngine:
         return row
 
 
-_CONFIG_FIELDS = [f.name for f in fields(MOEEDConfig)]
-
-
 class MOEED(Algorithm):
     """Multi-objective exhaustive-exploitation DE as a pymoo algorithm.
 
@@ -280,7 +284,19 @@ class MOEED(Algorithm):
         self.state: EngineState | None = None
 
     def _setup(self, problem, **kwargs):
+        from pymoo.termination.max_eval import MaximumFunctionCallTermination
+
         from mechatron.problems.base import CoDesignProblem
+
+        # a termination given to minimize() sets the horizon the phase switch is taken from
+        if isinstance(self.termination, MaximumGenerationTermination):
+            generations = max(1, int(self.termination.n_max_gen) - 1)
+            if generations != self.config.max_generations:
+                self.config = replace(self.config, max_generations=generations)
+        elif isinstance(self.termination, MaximumFunctionCallTermination):
+            options = {k: v for k, v in self.config.__dict__.items() if k != "max_generations"}
+            self.config = MOEEDConfig.for_budget(int(self.termination.n_max_evals), **options)
+        self.engine = MOEEDEngine(self.config)
 
         if isinstance(problem, CoDesignProblem):
             self.evaluator = Evaluator(evaluate_values_of=["F", "G", "violation_count", "constraint_distance", "tier"])
@@ -303,6 +319,7 @@ class MOEED(Algorithm):
 
     def _advance(self, infills=None, **kwargs):
         self.engine.tell(self.state, infills.get("X"), self._evaluation(infills))
+        self.pop = infills
 
     def _set_optimum(self):
         A = self.state.archive

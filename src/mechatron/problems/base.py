@@ -20,7 +20,12 @@ Outcome tiers and constraint measures (SPEC section 2), for every design:
   by its normaliser;
 - ``status``: "failed" when the simulation could not finish (divergence, singularity,
   unreachable reference, non-finite design); else "infeasible" when
-  ``violation_count > 0``; else "feasible".
+  ``violation_count > 0``; else "feasible". A design whose parameters are not physical
+  (:meth:`CoDesignProblem.physically_valid`, e.g. a link of negative mass, which only
+  designs outside the box or the static constraints reach) is not simulated: it is
+  "infeasible", ranked by its box and static violations (so an optimiser is guided back)
+  with every input limit and one more counted violated, and objectives
+  ``FAILED_OBJECTIVE``; "failed" if it violates neither.
 
 pymoo sees ``F`` (objectives) and ``G``: ``[peak |u_j| / u_max_j - 1 (n_inputs),
 box violation (1), static constraints (n_static), failure (1)]``. Every value is finite:
@@ -41,6 +46,7 @@ from mechatron.simulation import (
     COMPLETED,
     FAILURE_NAMES,
     INVALID_DESIGN,
+    NONPHYSICAL,
     ClosedLoop,
     RawSimulation,
     SimulationSettings,
@@ -144,6 +150,10 @@ class CoDesignProblem(Problem):
         """Static constraints (N, n_static), <= 0 feasible (default: none)."""
         return np.zeros((len(X), 0))
 
+    def physically_valid(self, theta: np.ndarray) -> np.ndarray:
+        """(N,) bool: parameters the plant can be simulated with (default: all)."""
+        return np.ones(len(theta), dtype=bool)
+
     def objectives_from_costs(self, costs: np.ndarray) -> np.ndarray:
         """Cost integrals (N, n_costs) -> objectives (N, n_obj); default: time averages."""
         return costs / self.settings.final_time
@@ -177,7 +187,10 @@ class CoDesignProblem(Problem):
         with np.errstate(all="ignore"):
             span = np.where(self.xu > self.xl, self.xu - self.xl, 1.0)
             box = np.maximum(0.0, np.maximum(self.xl - X, X - self.xu)) / span
+            nonphysical = ~np.asarray(self.physically_valid(theta), dtype=bool) & np.all(np.isfinite(theta), axis=1)
+        theta = np.where(nonphysical[:, None], np.nan, theta)  # the kernel skips them at once
         raw = self._run(theta, record)
+        raw.status[nonphysical] = NONPHYSICAL
         return self._assemble(X, raw, static, box, record)
 
     def simulate_theta(self, theta, record: bool = False) -> SimulationResult:
@@ -216,6 +229,11 @@ class CoDesignProblem(Problem):
                     + np.clip(box, 0, CLIP).sum(axis=1) + static_violation.sum(axis=1))
         distance = np.minimum(distance, CLIP)
         objectives[failed] = FAILED_OBJECTIVE
+        # a non-physical design that breaks a static or box constraint is ranked by those, and
+        # is charged every dynamic constraint plus one (it cannot be simulated at all)
+        nonphysical = (code == NONPHYSICAL) & (violation_count > 0)
+        violation_count = violation_count + nonphysical * (self.closed_loop.n_inputs + 1)
+        failed &= ~nonphysical
         status = np.where(failed, "failed", np.where(violation_count > 0, "infeasible", "feasible"))
         G = np.concatenate(
             [input_g, np.minimum(box.sum(axis=1, keepdims=True), CLIP), np.clip(static, -CLIP, CLIP),

@@ -161,6 +161,11 @@ class SerialParallel3DOF(CoDesignProblem):
         p = self.physical_parameters(X)
         return plant.pack_theta(p["mass"], p["com_distance"], p["com_angle"], p["inertia"], p["length"], p["gains"])
 
+    def physically_valid(self, theta):
+        """Positive masses, inertias and lengths of all five links."""
+        return (np.all(theta[:, plant.MASS] > 0, axis=1) & np.all(theta[:, plant.INERTIA] > 0, axis=1)
+                & np.all(theta[:, plant.LENGTH] > 0, axis=1))
+
     def static_constraints(self, X):
         f = _fields(X)
         total = f["a"] + f["b"] + f["d"]
