@@ -241,3 +241,34 @@ def test_algorithm_registry():
         MODE(eef=0.5)
     with pytest.raises(ValueError, match="evaluations must be a positive integer"):
         MOEEDConfig.for_budget(-1)
+
+
+def test_phase2_parents_follow_the_grid():
+    """n_iog = BP2 // n_oe per occupied cell (remainder one each to distinct cells); parents from
+    the base's cell when it holds 3 or more, else r2, r3 from the whole archive."""
+    config = MOEEDConfig(pop_size=10, second_pop_size=50, eef=0.5, max_generations=10, grid_divisions=10)
+    engine = MOEEDEngine(config)
+    state = engine.start(np.zeros(1), np.full(1, 1e6), np.random.default_rng(5))
+    t = np.concatenate([np.linspace(0.0, 0.05, 6), [0.5], np.linspace(0.95, 1.0, 4)])  # cells of 6, 1, 4 members
+    F = np.stack([t, 1 - t], axis=1)
+    state.archive = Archive(np.arange(len(t), dtype=float)[:, None], F)  # X row i holds i
+    state.X = np.full((10, 1), -1.0)
+    state.generation = 5  # the next generation is a phase-2 one
+    cells = grid_cells(F, 10)
+    base, r2, r3 = engine._phase2_parents(state)
+    idx = base[:, 0].astype(int)
+    assert len(idx) == 50
+    per_cell = np.array([np.sum(cells[idx] == c) for c in np.unique(cells)])
+    assert sorted(per_cell) == [16, 17, 17]  # 50 // 3 = 16 each, 2 left over to two distinct cells
+    for b, a, c in zip(idx, r2[:, 0].astype(int), r3[:, 0].astype(int)):
+        assert len({b, a, c}) == 3
+        if np.sum(cells == cells[b]) >= 3:
+            assert cells[a] == cells[b] == cells[c]
+
+
+def test_termination_given_to_minimize_sets_the_horizon():
+    problem = pymoo_problem("zdt1")
+    res = minimize(problem, MOEED(pop_size=20, second_pop_size=40, eef=0.5), ("n_gen", 21), seed=1)
+    assert res.algorithm.config.max_generations == 20 and res.algorithm.state.last["phase"] == 2
+    res = minimize(problem, MOEED(pop_size=20, second_pop_size=40, eef=0.5), ("n_evals", 1000), seed=1)
+    assert res.algorithm.state.n_evaluations >= 1000 and res.algorithm.state.last["phase"] == 2

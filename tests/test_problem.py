@@ -148,7 +148,7 @@ def test_same_input_same_result(problem):
 
 @pytest.mark.slow
 def test_dask_executor_matches_in_process(problem, moderate_design):
-    distributed = pytest.importorskip("distributed")
+    import distributed
     rng = np.random.default_rng(7)
     X = np.vstack([moderate_design, rng.uniform(problem.xl, problem.xu, (19, 64))])
     expected = problem.simulate(X, record=True)

@@ -21,8 +21,9 @@ import math
 
 import numpy as np
 import pytest
+import sympy as sp
 
-sp = pytest.importorskip("sympy")
+from mechatron.plants import serial_parallel_3dof as _plant_module
 
 N_STATES = 20
 RTOL = 1e-10
@@ -292,7 +293,7 @@ CASES = _cases()
 
 @pytest.fixture(scope="module")
 def plant():
-    return pytest.importorskip("mechatron.plants.serial_parallel_3dof")
+    return _plant_module
 
 
 def _params(plant, pa):

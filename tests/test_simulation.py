@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import numba
 import numpy as np
 import pytest
 
@@ -37,18 +38,58 @@ def test_kernel_matches_clear_reference(problem, moderate_design, tm_design, int
         np.testing.assert_allclose(fast.input[n], slow["input"], rtol=1e-7, atol=1e-7)  # N m, peaks of ~3-10
 
 
-def test_kernel_matches_reference_on_failures(problem):
-    """Diverging designs stop at the same sample with the same outcome in both."""
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+def test_kernel_matches_reference_on_failures(problem, tm_design, integrator):
+    """Diverging designs stop at the same sample with the same outcome and costs in both."""
     rng = np.random.default_rng(3)
-    X = rng.uniform(problem.xl, problem.xu, (6, problem.n_var))
-    thetas = problem.design_map(X)
-    settings = dataclasses.replace(problem.settings, final_time=1.0)
+    base = _theta(tm_design)
+    thetas = np.repeat(base, 8, axis=0)
+    thetas[:, plant.GAINS] *= rng.uniform(0.999, 1.001, (8, 9))
+    thetas[4:, plant.GAINS] *= rng.uniform(5.0, 30.0, (4, 9))  # these diverge
+    settings = dataclasses.replace(problem.settings, final_time=1.0, integrator=integrator)
     fast = simulate_batch(CLOSED_LOOP, thetas, settings)
-    assert np.any(fast.status != COMPLETED)
+    assert np.any(fast.status == DIVERGED) and np.any(fast.status == COMPLETED)
     for n, theta in enumerate(thetas):
         slow = simulate_reference(CLEAR_LOOP, theta, settings)
         assert fast.status[n] == slow["status"]
-        assert abs(int(fast.samples[n]) - slow["samples"]) <= 1 or fast.status[n] == COMPLETED
+        assert fast.samples[n] == slow["samples"]
+        if fast.status[n] == COMPLETED:  # a diverging run amplifies rounding: compare where it stopped only
+            np.testing.assert_allclose(fast.costs[n], slow["costs"], rtol=1e-6)
+
+
+@numba.njit
+def _overflowing_cost(theta, t, q, dq, e, u, cost):
+    cost[0] = 1e308 * (2.0 + t)  # overflows to inf
+    cost[1] = 0.0
+
+
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+def test_cost_overflow_is_a_divergence(tm_design, integrator):
+    """A cost integral that overflows stops the simulation as diverged, with either integrator."""
+    loop = dataclasses.replace(CLOSED_LOOP, running_cost=_overflowing_cost)
+    settings = SimulationSettings(initial_state=(1.6, 2.76, 0.82, 0, 0, 0, 0, 0, 0), input_limit=(10.0,) * 3,
+                                  final_time=0.1, integrator=integrator)
+    fast = simulate_batch(loop, _theta(tm_design), settings)
+    slow = simulate_reference(loop, _theta(tm_design)[0], settings)
+    assert fast.status[0] == slow["status"] == DIVERGED
+    assert fast.samples[0] == slow["samples"] == 1
+
+
+def test_dynamics_kernel_matches_clear_version_at_random_states():
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        theta = plant.pack_theta(rng.uniform(0.05, 5, 5), rng.uniform(0.001, 0.3, 5), rng.uniform(-np.pi, np.pi, 5),
+                                 rng.uniform(1e-4, 0.1, 5), rng.uniform(0.05, 0.5, 5), rng.uniform(0, 1e4, 9))[0]
+        q, dq, u = rng.uniform(-np.pi, np.pi, 3), rng.normal(0, 3, 3), rng.normal(0, 10, 3)
+        fast, slow = np.empty(3), np.empty(3)
+        assert plant.dynamics_kernel(theta, q, dq, u, fast) and plant.dynamics_reference(theta, q, dq, u, slow)
+        np.testing.assert_allclose(fast, slow, rtol=1e-9, atol=1e-9)
+        y, dy, J = np.empty(3), np.empty(3), np.empty((3, 3))
+        y2, dy2, J2 = np.empty(3), np.empty(3), np.empty((3, 3))
+        plant.output_kernel(theta, q, dq, y, dy, J)
+        plant.output_reference(theta, q, dq, y2, dy2, J2)
+        np.testing.assert_allclose(np.concatenate([y, dy, J.ravel()]), np.concatenate([y2, dy2, J2.ravel()]),
+                                   rtol=1e-12, atol=1e-14)
 
 
 def _drift(theta, dt):

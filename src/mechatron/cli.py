@@ -111,6 +111,9 @@ def evaluate(
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write the result summary as JSON."),
 ) -> None:
     """Simulate one design and report objectives, constraints and peak torques."""
+    for target in (plot, json_out):  # before simulating, so a typo costs nothing
+        if target is not None and not target.parent.is_dir():
+            raise _fail(f"cannot write {target}: no directory {target.parent}")
     path = resolve_design_path(design)
     try:
         design_dict = load_design(path)
@@ -262,7 +265,7 @@ def _print_summary(summary) -> None:
     console.print(table)
 
 
-def _drive(action, total: int | None, description: str, out: Path):
+def _drive(action, total: int | None, description: str, out: Path, resume_hint: str | None = None):
     """Run ``action(progress_callback)`` under a progress bar; usage errors exit 2, Ctrl-C 130."""
     from mechatron.experiments import RunError
 
@@ -297,9 +300,13 @@ def _drive(action, total: int | None, description: str, out: Path):
     except (ValueError, RunError) as error:
         hide()
         raise _fail(str(error)) from None
+    except OSError as error:  # e.g. an --out that cannot be created
+        hide()
+        raise _fail(f"cannot use {out}: {error}") from None
     except KeyboardInterrupt:
         hide()
-        err_console.print(f"[yellow]interrupted[/yellow]; continue with: mechatron resume {escape(str(out))}")
+        hint = resume_hint or f"mechatron resume {out}"
+        err_console.print(f"[yellow]interrupted[/yellow]; continue with: {escape(hint)}")
         raise typer.Exit(130) from None
     finally:
         hide()
@@ -439,7 +446,8 @@ def reproduce(
         console.print(f"[bold]{name}[/bold] run {config.seed} ({k}/{len(plan)}) · {config.algorithm} "
                       f"{config.algorithm_options} · {config.evaluations:,} evaluations")
         summary = _drive(lambda update: paper1.run_one(config, run_dir, progress=update),
-                         config.engine_config().evaluations(), f"{name}/run{config.seed}", run_dir)
+                         config.engine_config().evaluations(), f"{name}/run{config.seed}", run_dir,
+                         resume_hint=f"mechatron reproduce paper1 --scale {scale} --runs {runs} --out {out}")
         console.print(f"  {summary.status}: archive {summary.archive_size}, {summary.elapsed_seconds:,.0f} s")
     console.print("analysing ...")
     results = paper1.analyse(out, scale, runs)

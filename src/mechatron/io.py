@@ -208,19 +208,18 @@ def save_design(path: str | os.PathLike, *, problem: str = "serial-parallel-3dof
     return design
 
 
-def write_json_atomic(path: str | os.PathLike, obj: Any, *, indent: int = 2) -> None:
-    """Write ``obj`` as strict JSON to ``path`` atomically.
+def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically: readers see the old file or the new one, never a part.
 
-    Writes a temporary file in the same directory, fsyncs it and ``os.replace``s it onto
-    ``path``, so readers see the old file or the new one, never a partial one.
+    A temporary file in the same directory is written, flushed and fsynced, then
+    ``os.replace``d onto ``path``; the directory is fsynced where the OS allows it.
     """
     path = Path(path)
     directory = path.parent if str(path.parent) else Path(".")
     fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            json.dump(obj, handle, indent=indent, allow_nan=False)
-            handle.write("\n")
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())
         umask = os.umask(0)
@@ -231,12 +230,17 @@ def write_json_atomic(path: str | os.PathLike, obj: Any, *, indent: int = 2) -> 
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
-    with contextlib.suppress(OSError):  # make the rename durable where the OS allows it
+    with contextlib.suppress(OSError):  # make the rename durable
         dir_fd = os.open(directory, os.O_RDONLY)
         try:
             os.fsync(dir_fd)
         finally:
             os.close(dir_fd)
+
+
+def write_json_atomic(path: str | os.PathLike, obj: Any, *, indent: int = 2) -> None:
+    """Write ``obj`` as strict JSON (no NaN) to ``path`` atomically (:func:`write_bytes_atomic`)."""
+    write_bytes_atomic(path, (json.dumps(obj, indent=indent, allow_nan=False) + "\n").encode("utf-8"))
 
 
 # -- evaluation -------------------------------------------------------------------------

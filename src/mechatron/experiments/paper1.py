@@ -20,6 +20,7 @@ Choices where the paper is silent (also written into the summary):
 from __future__ import annotations
 
 import csv
+import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +30,7 @@ import numpy as np
 from mechatron import metrics
 from mechatron.algorithms import MOEEDConfig
 from mechatron.experiments.runner import RunConfig, read_run_info, resume_run, start_run
-from mechatron.io import example_design_path, load_design, physical_arguments
+from mechatron.io import example_design_path, load_design, physical_arguments, write_bytes_atomic, write_json_atomic
 from mechatron.problems import get_problem
 from mechatron.problems.serial_parallel_3dof import INITIAL_STATE, VARIABLE_NAMES
 
@@ -139,7 +140,7 @@ def load_run(run_dir: Path) -> RunData:
     history = _read_csv(run_dir / "history.csv")
     sizes = {int(h["generation"]): int(h["archive_size"]) for h in history}
     info = json.loads((run_dir / "run.json").read_text())
-    seconds = float(history[-1].get("elapsed_seconds", info.get("elapsed_seconds", np.nan))) if history else np.nan
+    seconds = float(info.get("timings", {}).get("elapsed_seconds", np.nan))
     return RunData(X, F, sizes, seconds, int(history[-1]["evaluations"]) if history else 0)
 
 
@@ -159,15 +160,20 @@ def initial_state_perturbations() -> list[tuple[float, tuple]]:
             for k in range(1, 11) for sign in (1, -1)]
 
 
+def _scale(fronts) -> np.ndarray:
+    """D's normaliser: the largest value of each objective over the fronts (ones if all are empty)."""
+    return metrics.common_scale(*fronts) if any(len(f) for f in fronts) else np.ones(2)
+
+
 def analyse(out: Path, scale: float = 1.0, runs: int = 5, problem_options=None) -> dict:
     """Tables 2-6 and the data of Figs. 3-7 from the run directories under ``out``."""
     out = Path(out)
     data = {name: [load_run(out / name / f"run{seed}") for seed in range(1, runs + 1)]
             for name, *_ in EXPERIMENTS}
     all_final = [r.F for runs_ in data.values() for r in runs_]
-    scale_runs = metrics.common_scale(*all_final)
+    scale_runs = _scale(all_final)
     filtered = {name: metrics.filtered_front(*[r.F for r in runs_], return_index=True) for name, runs_ in data.items()}
-    scale_filtered = metrics.common_scale(*[f for f, _ in filtered.values()])
+    scale_filtered = _scale([f for f, _ in filtered.values()])
 
     eef_of = {name: eef for name, _, eef, _ in EXPERIMENTS}
 
@@ -363,21 +369,33 @@ def write_report(results: dict, out: Path, command: str, figures: dict[str, str]
     if figures:
         lines += ["", "## Figures", ""] + [f"- {text}: ![{text}]({path})" for text, path in figures.items()]
     summary = out / "summary.md"
-    summary.write_text("\n".join(lines) + "\n")
-    with open(out / "table2_3_runs.csv", "w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(["experiment", "run", "archive_sizes_at_checkpoints", "final_size", "D", "S", "minutes",
-                         "evaluations"])
-        for r in table_rows + results["table3"]:
-            writer.writerow([r["experiment"], r["run"], " ".join(str(s) for s in r["sizes"]), r["n"], r["D"],
-                             r["S"], r["minutes"], r["evaluations"]])
-    with open(out / "table4_filtered.csv", "w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(["experiment", "points", "D", "S"])
-        for name, row in results["table4"].items():
-            writer.writerow([name, row["n"], row["D"], row["S"]])
+    write_bytes_atomic(summary, ("\n".join(lines) + "\n").encode())
+    runs_table = [["experiment", "run", "archive_sizes_at_checkpoints", "final_size", "D", "S", "minutes",
+                   "evaluations"]] + [[r["experiment"], r["run"], " ".join(str(s) for s in r["sizes"]), r["n"], r["D"],
+                                       r["S"], r["minutes"], r["evaluations"]] for r in table_rows + results["table3"]]
+    write_bytes_atomic(out / "table2_3_runs.csv", _csv(runs_table))
+    write_bytes_atomic(out / "table4_filtered.csv", _csv([["experiment", "points", "D", "S"]] + [
+        [name, row["n"], row["D"], row["S"]] for name, row in results["table4"].items()]))
     for name, front in results["filtered"].items():
-        np.savetxt(out / f"filtered_front_{name}.csv", np.asarray(front).reshape(-1, 2), delimiter=",",
-                   header="J1,J2", comments="")
-    (out / "results.json").write_text(json.dumps(results, indent=1, default=float))
+        write_bytes_atomic(out / f"filtered_front_{name}.csv", _csv([["J1", "J2"]] + [list(f) for f in front]))
+    write_json_atomic(out / "results.json", _jsonable(results))
     return summary
+
+
+def _csv(rows) -> bytes:
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="\n").writerows(rows)
+    return buffer.getvalue().encode()
+
+
+def _jsonable(value):
+    """``value`` with numpy scalars as Python numbers and NaN/inf as None (strict JSON)."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (np.integer, int)) and not isinstance(value, bool):
+        return int(value)
+    if isinstance(value, (np.floating, float)):
+        return float(value) if np.isfinite(value) else None
+    return value

@@ -61,7 +61,6 @@ import math
 import os
 import pickle
 import platform
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -72,7 +71,8 @@ import numpy as np
 from mechatron import __version__
 from mechatron.algorithms.dominance import evaluate
 from mechatron.algorithms.moeed import EngineState, MOEEDConfig, MOEEDEngine
-from mechatron.io import write_json_atomic
+from mechatron.algorithms import ALGORITHMS as _ALGORITHM_CLASSES
+from mechatron.io import write_bytes_atomic, write_json_atomic
 from mechatron.problems import get_problem, problem_names
 
 __all__ = [
@@ -91,7 +91,7 @@ __all__ = [
     "start_run",
 ]
 
-ALGORITHMS = ("moeed", "mode")
+ALGORITHMS = tuple(_ALGORITHM_CLASSES)
 """Algorithm names accepted by :class:`RunConfig`."""
 
 PYMOO_PREFIX = "pymoo:"
@@ -294,34 +294,6 @@ class RunSummary:
 
 
 # -- low-level file helpers ------------------------------------------------------------
-def _fsync_dir(directory: Path) -> None:
-    with contextlib.suppress(OSError):
-        fd = os.open(directory, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-
-
-def _write_bytes_atomic(path: Path, data: bytes) -> None:
-    """Temporary file in the same directory, flush + fsync, ``os.replace``, directory fsync."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    _fsync_dir(path.parent)
-
-
 def _cell(value) -> str:
     if value is None:
         return ""
@@ -601,7 +573,7 @@ class _Driver:
         return self.elapsed_before + (time.perf_counter() - self.started)
 
     def checkpoint(self) -> None:
-        _write_bytes_atomic(self.out / CHECKPOINT,
+        write_bytes_atomic(self.out / CHECKPOINT,
                             _checkpoint_bytes(self.config, self.state, self.history, self.elapsed()))
         self.saved_rows = len(self.history)
         self.write_history()
@@ -611,7 +583,7 @@ class _Driver:
         for row in self.history:
             columns.extend(k for k in row if k not in columns and k != "elapsed_seconds")
         columns.append("elapsed_seconds")
-        _write_bytes_atomic(self.out / HISTORY,
+        write_bytes_atomic(self.out / HISTORY,
                             _csv_bytes(columns, ([row.get(k) for k in columns] for row in self.history)))
 
     def write_info(self) -> None:
@@ -659,7 +631,7 @@ class _Driver:
             self.write_history()
         A = state.archive
         header, columns = _pareto_table(self.problem, A.X, A.F)
-        _write_bytes_atomic(out / PARETO, _csv_bytes(header, zip(*columns) if len(A) else []))
+        write_bytes_atomic(out / PARETO, _csv_bytes(header, zip(*columns) if len(A) else []))
         parquet = _write_parquet(out / PARETO_PARQUET, header, columns)
         elapsed = self.elapsed()
         paths = _paths(out, parquet)
@@ -683,7 +655,7 @@ def _write_parquet(path: Path, header: list[str], columns: list[np.ndarray]) -> 
     table = pa.table({name: pa.array(np.asarray(col, dtype=float)) for name, col in zip(header, columns)})
     buffer = pa.BufferOutputStream()
     pq.write_table(table, buffer)
-    _write_bytes_atomic(path, buffer.getvalue().to_pybytes())
+    write_bytes_atomic(path, buffer.getvalue().to_pybytes())
     return True
 
 
