@@ -138,10 +138,18 @@ def test_bad_values_give_a_status_and_finite_keys(problem, data):
     assert np.all(r.G[r.status == "failed", -1] == FAILED_CONSTRAINT)
 
 
-def test_same_input_same_result(problem):
+def test_same_input_same_result_whatever_the_thread_count(problem, moderate_design):
+    import numba
+
     rng = np.random.default_rng(5)
-    X = rng.uniform(problem.xl, problem.xu, (64, 64))
-    a, b = problem.simulate(X), problem.simulate(X)
+    X = np.vstack([rng.uniform(problem.xl, problem.xu, (63, 64)), moderate_design])
+    threads = numba.get_num_threads()
+    a = problem.simulate(X)
+    numba.set_num_threads(1)
+    try:
+        b = problem.simulate(X)
+    finally:
+        numba.set_num_threads(threads)
     np.testing.assert_array_equal(a.objectives, b.objectives)
     np.testing.assert_array_equal(a.constraint_distance, b.constraint_distance)
 
