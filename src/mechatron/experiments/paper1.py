@@ -295,11 +295,14 @@ def claims(results: dict) -> list[tuple[str, bool, str]]:
     out.append(("Best filtered front (lowest D) is experiment 2, worst is experiment 5 (Table 4)",
                 best == "exp2" and worst == "exp5", f"best {best}, worst {worst}"))
     m = results["marked"]
-    if "TM" in m and "SM" in m and m["TM"]["table5"]["mean"] and m["SM"]["table5"]["mean"]:
+    if "TM" in m and "SM" in m:
+        done = {k: m[k]["table5"]["completed"] for k in ("TM", "SM")}
         rel = {k: m[k]["table5"]["std"][0] / m[k]["table5"]["mean"][0] if m[k]["table5"]["std"] else np.nan
                for k in ("TM", "SM")}
         out.append(("Table 5: the triangle marker's J1 is less affected by the initial state than the square's",
-                    rel["TM"] < rel["SM"], f"std/mean of J1: TM {rel['TM']:.2f}, SM {rel['SM']:.2f}"))
+                    done["TM"] == 20 and done["SM"] == 20 and rel["TM"] < rel["SM"],
+                    f"perturbed starts completed: TM {done['TM']}/20, SM {done['SM']}/20; std/mean of J1: "
+                    f"TM {rel['TM']:.2f}, SM {rel['SM']:.2f}"))
     return out
 
 
@@ -360,7 +363,10 @@ def write_report(results: dict, out: Path, command: str, figures: dict[str, str]
         lines += ["", "gains kp, ki, kd per axis: " + ", ".join(f"{g:.2f}" for g in ph["gains"])
                   + " (paper: " + ", ".join(str(g) for g in p6["gains"]) + ")"]
         t5, p5 = m["table5"], PAPER_TABLE5[label]
-        if t5["mean"]:
+        if not t5["mean"]:
+            lines += ["", f"Table 5: none of the 20 perturbed initial states completed (every one failed); "
+                      f"paper: mean J1 {p5['mean'][0]}, J2 {p5['mean'][1]}"]
+        else:
             lines += ["", f"Table 5 ({t5['completed']}/20 perturbed initial states completed): "
                       f"mean J1 {t5['mean'][0]:.3g} ({p5['mean'][0]}), J2 {t5['mean'][1]:.3g} ({p5['mean'][1]}); "
                       f"median J1 {t5['median'][0]:.3g} ({p5['median'][0]}), J2 {t5['median'][1]:.3g} "
