@@ -48,6 +48,13 @@ from mechatron.algorithms.dominance import FEASIBLE, Evaluation, constrained_dom
 PHASE2_SELECTION = ("non-dominated", "dominates-base")
 
 
+def check_moeed_eef(eef, alternative: str = "MODE") -> None:
+    """ValueError unless ``0 < eef < 1`` (MOEED proper; ``alternative`` names the eef = 1 option)."""
+    if isinstance(eef, bool) or not isinstance(eef, (int, float)) or not (0.0 < eef < 1.0):
+        raise ValueError(f"eef must be in (0, 1) (the share of generations before exhaustive exploitation), "
+                         f"got {eef!r}; use {alternative} for no exhaustive exploitation")
+
+
 def _interval(name: str, value, low: float, high: float) -> tuple[float, float]:
     pair = (float(value), float(value)) if np.isscalar(value) else tuple(float(v) for v in value)
     if len(pair) != 2 or not (low <= pair[0] <= pair[1] <= high):
@@ -270,9 +277,8 @@ class MOEED(Algorithm):
     def __init__(self, pop_size=100, second_pop_size=200, archive_size=1000, grid_divisions=10, cell_capacity=40,
                  eef=0.54, max_generations=6000, F=(0.3, 0.9), CR=0.85, bound_handling="clip",
                  phase2_selection="non-dominated", archive_initial=True, termination=None, **kwargs):
-        if type(self) is MOEED and not (isinstance(eef, (int, float)) and 0.0 < eef < 1.0):
-            raise ValueError(f"eef must be in (0, 1) (the share of generations before exhaustive exploitation), "
-                             f"got {eef!r}; use MODE for no exhaustive exploitation")
+        if type(self) is MOEED:
+            check_moeed_eef(eef)
         self.config = MOEEDConfig(pop_size=pop_size, second_pop_size=second_pop_size, archive_size=archive_size,
                                   grid_divisions=grid_divisions, cell_capacity=cell_capacity, eef=eef,
                                   max_generations=max_generations, F=F, CR=CR, bound_handling=bound_handling,

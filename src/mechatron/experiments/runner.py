@@ -70,7 +70,7 @@ import numpy as np
 
 from mechatron import __version__
 from mechatron.algorithms.dominance import evaluate
-from mechatron.algorithms.moeed import EngineState, MOEEDConfig, MOEEDEngine
+from mechatron.algorithms.moeed import EngineState, MOEEDConfig, MOEEDEngine, check_moeed_eef
 from mechatron.algorithms import ALGORITHMS as _ALGORITHM_CLASSES
 from mechatron.io import write_bytes_atomic, write_json_atomic
 from mechatron.problems import get_problem, problem_names
@@ -201,10 +201,7 @@ class RunConfig:
             raise ValueError(f"algorithm_options: unknown option(s) {', '.join(map(repr, unknown))}; "
                              f"valid options: {', '.join(valid)}")
         if self.algorithm == "moeed" and "eef" in options:
-            eef = options["eef"]
-            if isinstance(eef, bool) or not isinstance(eef, (int, float)) or not (0.0 < eef < 1.0):
-                raise ValueError(f"eef must be in (0, 1) for moeed (the share of generations before the "
-                                 f"exhaustive exploitation), got {eef!r}; use algorithm 'mode' for eef = 1")
+            check_moeed_eef(options["eef"], alternative="algorithm 'mode'")
         for name in ("pop_size", "second_pop_size"):
             if name in options and _is_int(options[name]) and options[name] < (4 if name == "pop_size" else 1):
                 if name == "pop_size":
