@@ -127,8 +127,9 @@ class RawSimulation:
     """Per-design kernel outputs (arrays with the batch axis first).
 
     status (N,) outcome code; costs (N, n_costs) cost integrals; peak_input (N, n_inputs)
-    max |u_j| over the samples; input_excess (N, n_inputs) sum over samples of
-    max(0, |u_j| - u_max_j) / u_max_j; samples (N,) samples completed; and with
+    max |u_j| over the samples; peak_value (N, n_inputs) the signed u_j at that sample;
+    input_excess (N, n_inputs) sum over samples of max(0, |u_j| - u_max_j) / u_max_j;
+    samples (N,) samples completed; and with
     ``record``: output/reference (N, T, n_outputs), input (N, T, n_inputs), state (N, T, n_states).
     """
 
@@ -137,6 +138,7 @@ class RawSimulation:
     peak_input: np.ndarray
     input_excess: np.ndarray
     samples: np.ndarray
+    peak_value: np.ndarray | None = None
     output: np.ndarray | None = None
     reference: np.ndarray | None = None
     input: np.ndarray | None = None
@@ -150,7 +152,14 @@ def compile_closed_loop(loop: ClosedLoop):
     """The compiled, parallel kernel of ``loop`` (cached per loop).
 
     The kernel's signature is ``kernel(thetas, x0, dt, n_steps, use_rk4, u_max, tol,
-    record, costs, status, peak, excess, samples, rec_y, rec_r, rec_u, rec_x)``.
+    record, costs, status, peak, excess, samples, peak_u, rec_y, rec_r, rec_u, rec_x)``.
+
+    The kernel is generic in the scalar type of ``thetas``: with complex ``thetas`` (and
+    ``x0``, ``costs``, ``peak_u`` of the same dtype) every decision (limits, peaks,
+    divergence) is taken on real parts, so a complex-step perturbation ``theta + i h e_k``
+    carries ``h d/d theta_k`` of the costs and of the peak inputs in the imaginary parts
+    (:func:`simulate_batch` with complex ``thetas``). Parts used that way must be
+    complex-safe themselves (real parts in their comparisons).
     """
     key = (loop.reference, loop.output, loop.control, loop.dynamics, loop.running_cost,
            loop.n_joints, loop.n_outputs, loop.n_inputs, loop.n_costs)
@@ -186,24 +195,26 @@ def compile_closed_loop(loop: ClosedLoop):
 
     @numba.njit(parallel=True)
     def kernel(thetas, x0, dt, n_steps, use_rk4, u_max, tol, record,
-               costs, status, peak, excess, samples, rec_y, rec_r, rec_u, rec_x):
+               costs, status, peak, excess, samples, peak_u, rec_y, rec_r, rec_u, rec_x):
         for n in numba.prange(thetas.shape[0]):
             theta = thetas[n]
+            real = theta.dtype
             x = x0.copy()
-            dx = np.empty(nx)
-            k_sum = np.empty(nx)
-            x_stage = np.empty(nx)
-            r, dr = np.empty(ny), np.empty(ny)
-            y, dy = np.empty(ny), np.empty(ny)
-            Jy = np.empty((ny, nq))
-            e, de = np.empty(ny), np.empty(ny)
-            u, u_stage = np.empty(nu), np.empty(nu)
-            ddq = np.empty(nq)
-            cost = np.empty(nc)
+            dx = np.empty(nx, dtype=real)
+            k_sum = np.empty(nx, dtype=real)
+            x_stage = np.empty(nx, dtype=real)
+            r, dr = np.empty(ny, dtype=real), np.empty(ny, dtype=real)
+            y, dy = np.empty(ny, dtype=real), np.empty(ny, dtype=real)
+            Jy = np.empty((ny, nq), dtype=real)
+            e, de = np.empty(ny, dtype=real), np.empty(ny, dtype=real)
+            u, u_stage = np.empty(nu, dtype=real), np.empty(nu, dtype=real)
+            ddq = np.empty(nq, dtype=real)
+            cost = np.empty(nc, dtype=real)
             for c in range(nc):
                 costs[n, c] = 0.0
             for j in range(nu):
                 peak[n, j] = 0.0
+                peak_u[n, j] = 0.0
                 excess[n, j] = 0.0
             code = COMPLETED
             for p in range(theta.size):
@@ -217,9 +228,10 @@ def compile_closed_loop(loop: ClosedLoop):
                 if code != COMPLETED:
                     break
                 for j in range(nu):
-                    a = abs(u[j])
+                    a = abs(u[j].real)
                     if a > peak[n, j]:
                         peak[n, j] = a
+                        peak_u[n, j] = u[j]
                     if a > u_max[j]:
                         excess[n, j] += (a - u_max[j]) / u_max[j]
                 if record:
@@ -263,7 +275,7 @@ def compile_closed_loop(loop: ClosedLoop):
                     for k in range(nx):
                         x[k] += dt * dx[k]
                 for k in range(nx):
-                    if not (abs(x[k]) < tol):  # also catches NaN
+                    if not (abs(x[k].real) < tol):  # also catches NaN
                         code = DIVERGED
                 i += 1
             status[n] = code
@@ -274,8 +286,9 @@ def compile_closed_loop(loop: ClosedLoop):
 
 
 def _check_thetas(thetas, settings: SimulationSettings, loop: ClosedLoop):
-    thetas = np.ascontiguousarray(np.atleast_2d(np.asarray(thetas, dtype=float)))
-    x0 = np.asarray(settings.initial_state, dtype=float)
+    dtype = complex if np.iscomplexobj(thetas) else float  # complex: a complex-step evaluation
+    thetas = np.ascontiguousarray(np.atleast_2d(np.asarray(thetas, dtype=dtype)))
+    x0 = np.asarray(settings.initial_state, dtype=dtype)
     u_max = np.asarray(settings.input_limit, dtype=float)
     if thetas.ndim != 2 or thetas.shape[1] != loop.n_parameters:
         raise ValueError(f"theta must have shape (N, {loop.n_parameters}) (n_parameters), got {thetas.shape}")
@@ -287,25 +300,31 @@ def _check_thetas(thetas, settings: SimulationSettings, loop: ClosedLoop):
 
 
 def simulate_batch(loop: ClosedLoop, thetas, settings: SimulationSettings, record: bool = False) -> RawSimulation:
-    """Simulate every design of ``thetas`` (N, n_theta) with the compiled kernel."""
+    """Simulate every design of ``thetas`` (N, n_theta) with the compiled kernel.
+
+    Complex ``thetas`` run the complex-step kernel (see :func:`compile_closed_loop`): then
+    ``costs``, ``peak_value`` and the recorded arrays are complex too.
+    """
     thetas, x0, u_max = _check_thetas(thetas, settings, loop)
     n, n_samples = thetas.shape[0], settings.n_steps + 1
     kernel = compile_closed_loop(loop)
     shape_t = (n, n_samples) if record else (1, 1)
+    dtype = thetas.dtype
     out = RawSimulation(
         status=np.empty(n, dtype=np.int64),
-        costs=np.empty((n, loop.n_costs)),
+        costs=np.empty((n, loop.n_costs), dtype=dtype),
         peak_input=np.empty((n, loop.n_inputs)),
         input_excess=np.empty((n, loop.n_inputs)),
         samples=np.empty(n, dtype=np.int64),
-        output=np.full(shape_t + (loop.n_outputs,), np.nan),
-        reference=np.full(shape_t + (loop.n_outputs,), np.nan),
-        input=np.full(shape_t + (loop.n_inputs,), np.nan),
-        state=np.full(shape_t + (loop.n_states,), np.nan),
+        peak_value=np.empty((n, loop.n_inputs), dtype=dtype),
+        output=np.full(shape_t + (loop.n_outputs,), np.nan, dtype=dtype),
+        reference=np.full(shape_t + (loop.n_outputs,), np.nan, dtype=dtype),
+        input=np.full(shape_t + (loop.n_inputs,), np.nan, dtype=dtype),
+        state=np.full(shape_t + (loop.n_states,), np.nan, dtype=dtype),
     )
     kernel(thetas, x0, settings.dt, settings.n_steps, settings.integrator == "rk4", u_max,
            settings.divergence_limit, record, out.costs, out.status, out.peak_input,
-           out.input_excess, out.samples, out.output, out.reference, out.input, out.state)
+           out.input_excess, out.samples, out.peak_value, out.output, out.reference, out.input, out.state)
     if not record:
         out.output = out.reference = out.input = out.state = None
     return out
