@@ -20,7 +20,7 @@ def simulate_distributed(client, loop: ClosedLoop, theta, settings: SimulationSe
 
     ``chunks`` defaults to the number of worker threads of the cluster.
     """
-    theta = np.atleast_2d(np.asarray(theta, dtype=float))
+    theta = np.atleast_2d(np.asarray(theta, dtype=complex if np.iscomplexobj(theta) else float))
     if len(theta) == 0:
         return simulate_batch(loop, theta, settings, record=record)
     if chunks is None:

@@ -154,6 +154,11 @@ class InertialParameters:
     inertia: NDArray[np.float64]
 
 
+def _array(value) -> np.ndarray:
+    """``value`` as a float array, or a complex one for complex input (complex-step derivatives)."""
+    return np.asarray(value, dtype=complex if np.iscomplexobj(value) else float)
+
+
 def outline(shape: LinkShape) -> NDArray[np.float64]:
     """Vertices of the link outline, counter-clockwise.
 
@@ -169,7 +174,7 @@ def outline(shape: LinkShape) -> NDArray[np.float64]:
     """
     a, b, c, d, f, g, h, i, j, k = np.broadcast_arrays(
         *(
-            np.asarray(v, dtype=float)
+            _array(v)
             for v in (
                 shape.a, shape.b, shape.c, shape.d, shape.f,
                 shape.g, shape.h, shape.i, shape.j, shape.k,
@@ -215,7 +220,7 @@ def _shape_moments(shape: LinkShape):
     """
     a, b, c, d, f, g, h, i, j, k = np.broadcast_arrays(
         *(
-            np.asarray(v, dtype=float)
+            _array(v)
             for v in (
                 shape.a, shape.b, shape.c, shape.d, shape.f,
                 shape.g, shape.h, shape.i, shape.j, shape.k,
@@ -271,27 +276,31 @@ def inertial_parameters(
     InertialParameters
         Arrays of the broadcast shape of ``shape``, ``lumped`` and
         ``density``. Never raises on NaN/inf/negative input; such values
-        propagate.
+        propagate. Complex input gives complex output, analytic in the
+        dimensions (``l_c`` and ``gamma`` too), for complex-step derivatives.
     """
     with np.errstate(all="ignore"):
         area, sx, sy, jo = _shape_moments(shape)
-        rho_e = np.asarray(density, dtype=float) * np.asarray(shape.e, dtype=float)
+        rho_e = _array(density) * _array(shape.e)
         m = rho_e * area
         mx = rho_e * sx
         my = rho_e * sy
         j_o = rho_e * jo
         for p in lumped:
-            pm = np.asarray(p.mass, dtype=float)
-            px = np.asarray(p.x, dtype=float)
-            py = np.asarray(p.y, dtype=float)
+            pm, px, py = _array(p.mass), _array(p.x), _array(p.y)
             m = m + pm
             mx = mx + pm * px
             my = my + pm * py
-            j_o = j_o + pm * (px * px + py * py) + np.asarray(p.inertia, dtype=float)
+            j_o = j_o + pm * (px * px + py * py) + _array(p.inertia)
         xg = mx / m
         yg = my / m
-        l_c = np.hypot(xg, yg)
-        gamma = np.arctan2(yg, xg)
+        if np.iscomplexobj(xg) or np.iscomplexobj(yg):  # complex step: analytic forms
+            l_c = np.sqrt(xg * xg + yg * yg)
+            gamma = np.arctan2(yg.real, xg.real) + 1j * (
+                (xg.real * yg.imag - yg.real * xg.imag) / (xg.real ** 2 + yg.real ** 2))
+        else:
+            l_c = np.hypot(xg, yg)
+            gamma = np.arctan2(yg, xg)
         inertia = j_o - m * l_c * l_c
     return InertialParameters(
         mass=np.asarray(m),
@@ -343,7 +352,7 @@ def five_bar_lumped_masses(link: int, shape: LinkShape) -> tuple[PointMass, ...]
         raise ValueError(f"link must be in 1..4, got {link!r}") from None
     if int(link) != link:
         raise ValueError(f"link must be in 1..4, got {link!r}")
-    a = np.asarray(shape.a, dtype=float)
+    a = _array(shape.a)
     return (
         PointMass(m_b, a, np.zeros_like(a), extra / 2),
         PointMass(m_c, 0.0, 0.0, extra / 2),

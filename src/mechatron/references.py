@@ -28,3 +28,19 @@ def hypocycloid_reference(theta, t, r, dr):
     dr[1] = _R1 * _W1 * c1 - _R2 * _W2 * c2
     dr[2] = -_PHI * _W1 * s1
     return True
+
+
+@numba.njit(cache=True)
+def planar_path(kind, cx, cy, radius, omega, phase, t):
+    """A planar end-effector path at ``t`` (s): ``(x, y, dx/dt, dy/dt)``, m and m/s.
+
+    ``s = phase + omega t`` (rad; ``omega`` > 0 counter-clockwise). ``kind`` 0: the circle
+    ``(cx + R cos s, cy + R sin s)`` (seed 001's task: R = 0.1 m about (0.15, 0.30) m);
+    kind 1: a lemniscate of Gerono of the same half-width, ``(cx + R sin s, cy + R sin s cos s)``.
+    """
+    s = phase + omega * t
+    c, n = np.cos(s), np.sin(s)
+    if kind.real < 0.5:
+        return cx + radius * c, cy + radius * n, -radius * omega * n, radius * omega * c
+    c2, n2 = np.cos(2.0 * s), np.sin(2.0 * s)
+    return cx + radius * n, cy + 0.5 * radius * n2, radius * omega * c, radius * omega * c2

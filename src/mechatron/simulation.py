@@ -14,7 +14,10 @@ dynamics       ``(theta, q, dq, u, ddq) -> bool``            joint accelerations
 running_cost   ``(theta, t, q, dq, e, u, cost) -> None``     cost integrands (n_costs,)
 =============  ============================================  ===========================
 
-A part returning False stops that design's simulation (a *failed* evaluation). The
+The reference must depend on ``(theta, t)`` alone (not on the state): the kernel reuses
+its value where two evaluations fall at the same time (RK4's two mid-step stages; a step's
+end and the next step's start). A part returning False stops that design's simulation
+(a *failed* evaluation). The
 state is ``x = [q, dq, int e]`` (n_joints, n_joints, n_outputs). At each of the
 ``n_steps + 1`` samples ``t_i = i dt`` the simulator evaluates the loop, checks the
 input limits ``|u_j(t_i)| <= u_max_j``, and (for ``i < n_steps``) adds
@@ -171,10 +174,12 @@ def compile_closed_loop(loop: ClosedLoop):
     nx = 2 * nq + ny
 
     @numba.njit(inline="always")
-    def derivative(theta, t, x, dx, r, dr, y, dy, Jy, e, de, u, ddq):
+    def derivative(theta, t, x, dx, r, dr, ref_t, y, dy, Jy, e, de, u, ddq):
         q, dq, ie = x[:nq], x[nq : 2 * nq], x[2 * nq :]
-        if not reference(theta, t, r, dr):
-            return REFERENCE_FAILED
+        if t != ref_t[0]:  # the reference depends on (theta, t) only: RK4's two mid-step
+            if not reference(theta, t, r, dr):  # stages and a step's end and the next
+                return REFERENCE_FAILED  # step's start share one evaluation
+            ref_t[0] = t
         if not output(theta, q, dq, y, dy, Jy):
             return OUTPUT_FAILED
         for i in range(ny):
@@ -204,6 +209,7 @@ def compile_closed_loop(loop: ClosedLoop):
             k_sum = np.empty(nx, dtype=real)
             x_stage = np.empty(nx, dtype=real)
             r, dr = np.empty(ny, dtype=real), np.empty(ny, dtype=real)
+            ref_t = np.full(1, np.nan)  # time of the reference held in r, dr
             y, dy = np.empty(ny, dtype=real), np.empty(ny, dtype=real)
             Jy = np.empty((ny, nq), dtype=real)
             e, de = np.empty(ny, dtype=real), np.empty(ny, dtype=real)
@@ -224,7 +230,7 @@ def compile_closed_loop(loop: ClosedLoop):
             i = 0
             while code == COMPLETED and i <= n_steps:
                 t = i * dt
-                code = derivative(theta, t, x, dx, r, dr, y, dy, Jy, e, de, u, ddq)
+                code = derivative(theta, t, x, dx, r, dr, ref_t, y, dy, Jy, e, de, u, ddq)
                 if code != COMPLETED:
                     break
                 for j in range(nu):
@@ -259,7 +265,7 @@ def compile_closed_loop(loop: ClosedLoop):
                         x_stage[k] = x[k] + 0.5 * dt * dx[k]
                     for stage in range(3):
                         h = 0.5 * dt if stage < 2 else dt
-                        code = derivative(theta, t + h, x_stage, dx, r, dr, y, dy, Jy, e, de, u_stage, ddq)
+                        code = derivative(theta, t + h, x_stage, dx, r, dr, ref_t, y, dy, Jy, e, de, u_stage, ddq)
                         if code != COMPLETED:
                             break
                         w = 2.0 if stage < 2 else 1.0

@@ -36,3 +36,47 @@ def operational_space_pid(theta, e, de, ie, Jy, u):
         force = _pid_force(theta, e, de, ie, i)
         for j in range(u.size):
             u[j] += Jy[i, j] * force
+
+
+@numba.njit(cache=True, inline="always")
+def dead_zone(v, b_r, b_l, m_r, m_l):
+    """Actuator dead zone: ``m_r (v - b_r)`` above ``b_r``, ``m_l (v + b_l)`` below ``-b_l``, else 0."""
+    if v.real >= b_r.real:
+        return m_r * (v - b_r)
+    if v.real <= -b_l.real:
+        return m_l * (v + b_l)
+    return 0.0 * v
+
+
+@numba.njit(cache=True, inline="always")
+def dead_zone_inverse(u, b_r, b_l, m_r, m_l):
+    """Its inverse, seed 001 eq. 28: ``(u + m_r b_r) / m_r`` for ``u > 0``, ``(u - m_l b_l) / m_l`` for ``u < 0``.
+
+    (Eq. 28 prints ``(u_d + m_l b_l) / m_l`` for ``u_d < 0``, which does not invert the dead
+    zone; the sign is corrected so that ``dead_zone(dead_zone_inverse(u)) == u``.)
+    """
+    if u.real > 0:
+        return (u + m_r * b_r) / m_r
+    if u.real < 0:
+        return (u - m_l * b_l) / m_l
+    return 0.0 * u
+
+
+@numba.njit(cache=True, inline="always")
+def joint_pid_dead_zone(theta, e, de, ie, Jy, u):
+    """:func:`joint_pid` through an actuator dead zone, optionally pre-compensated by its inverse.
+
+    Reads ``[mode, b_r, b_l, m_r, m_l]`` from the five values before the gains: mode 0 no
+    dead zone, 1 the dead zone alone, 2 the dead zone driven through its inverse (eq. 28).
+    ``u`` is the torque the actuator delivers.
+    """
+    base = theta.size - 3 * e.size - 5
+    mode = theta[base].real
+    b_r, b_l, m_r, m_l = theta[base + 1], theta[base + 2], theta[base + 3], theta[base + 4]
+    for i in range(e.size):
+        v = _pid_force(theta, e, de, ie, i)
+        if mode > 1.5:
+            v = dead_zone_inverse(v, b_r, b_l, m_r, m_l)
+        if mode > 0.5:
+            v = dead_zone(v, b_r, b_l, m_r, m_l)
+        u[i] = v

@@ -36,6 +36,13 @@ def _serial_parallel_3dof(**options):
     return SerialParallel3DOF(**options)
 
 
+def _five_bar(**options):
+    from mechatron.problems.five_bar import FiveBar
+
+    return FiveBar(**options)
+
+
 register_problem("serial-parallel-3dof", _serial_parallel_3dof)
+register_problem("five-bar", _five_bar)
 
 __all__ = ["CoDesignProblem", "SimulationResult", "get_problem", "problem_names", "register_problem"]

@@ -114,6 +114,7 @@ class CoDesignProblem(Problem):
 
     closed_loop: ClosedLoop
     settings: SimulationSettings
+    failure_names: dict = FAILURE_NAMES  # outcome code -> why a design failed (a study case may rename)
 
     def __init__(self, *, xl, xu, variable_names, objective_names, static_constraint_names,
                  static_constraint_scale, closed_loop, settings, executor=None):
@@ -240,7 +241,7 @@ class CoDesignProblem(Problem):
              np.where(failed, FAILED_CONSTRAINT, 0.0)[:, None]], axis=1)
         result = SimulationResult(
             status=status,
-            failure=np.array([FAILURE_NAMES[int(c)] for c in code], dtype=object).astype(str),
+            failure=np.array([self.failure_names[int(c)] for c in code], dtype=object).astype(str),
             objectives=objectives,
             violation_count=violation_count.astype(int),
             constraint_distance=distance,

@@ -1,0 +1,541 @@
+"""Seed 001 plant: the 5R 2-DoF planar parallel robot (five-bar linkage), reduced model.
+
+Conventions (SPEC section 5). Motor 1 at ``(0, 0)``, motor 2 at ``(a5, 0)``; the robot moves
+in a vertical plane (gravity ``GRAVITY`` along ``-y``). ``q' = [q1, q2, q3, q4]``: ``q1, q2``
+the absolute angles of the actuated links 1, 2 from the x axis; ``q3`` the angle of link 3
+relative to link 1, ``q4`` that of link 4 relative to link 2. Link 1 runs from motor 1 to the
+elbow ``A = a1 u(q1)``, link 3 from ``A`` to the end effector ``c = A + a3 u(q1 + q3)``; link 2
+from motor 2 to ``B = (a5, 0) + a2 u(q2)``, link 4 from ``B`` to ``c`` (``u(t) = (cos t,
+sin t)``). Link ``i``'s centre of mass lies at distance ``lc_i`` and angle ``gamma_i`` from its
+own axis (proximal joint towards distal joint); ``I_i`` is about the centre of mass.
+
+The reduced model (Ghorbel et al. 2000; seed 001 eq. 1-9): the free system is two serial
+two-link chains with inertia ``D'``, Coriolis ``C'`` and gravity ``g'`` in ``q'``; the loop
+closure ``phi(q') = 0`` (eq. 6) gives ``dq' = rho dq`` with ``rho = [I; -Phi_p^-1 Phi_a]``
+(``Phi = d phi / d q'`` split in actuated and passive columns), and
+``D = rho^T D' rho``, ``D ddq = tau - rho^T (C' dq' + D' rho_dot dq + g')``.
+``det Phi_p = a3 a4 sin(q1 - q2 + q3 - q4)``: where it vanishes (the parallel singularity of
+section 2.7, where also ``det J^-1 = 0``) the model does not exist.
+
+Two layers, one implementation:
+
+- numba kernels over a flat parameter vector ``theta`` (layout below), complex-safe so that
+  a complex-step perturbation of ``theta`` gives exact derivatives (every decision is taken
+  on real parts): :func:`output_kernel`, :func:`dynamics_kernel`, :func:`reference_kernel`,
+  :func:`cost_kernel`, the closed-loop parts of :mod:`mechatron.problems.five_bar`;
+- plain functions of one state with :class:`Parameters` (``forward_kinematics``,
+  ``inverse_kinematics``, ``passive_angles``, ``rho``, ``jacobian``, ``forward_dynamics``, ...)
+  that call the same compiled code; they raise :class:`AssemblyError` where the kernels
+  report a failure.
+
+``theta`` layout (``N_THETA`` = 47 values): ``a1..a5`` (m), ``m1..m4`` (kg), ``lc1..lc4`` (m),
+``cos gamma1..4``, ``sin gamma1..4``, ``I1..I4`` (kg m^2), gravity (m/s^2), assembly sign,
+singularity tolerance, the task (path kind, centre x, y (m), radius (m), angular rate
+(rad/s), phase (rad), IK signs of q1 and q2), the actuator (dead-zone mode, ``b_r, b_l,
+m_r, m_l`` of the dead zone and of its inverse) and the six gains ``kp1, ki1, kd1, kp2, ki2,
+kd2`` last (as :func:`mechatron.controllers.joint_pid` reads them).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numba
+import numpy as np
+from numba import types
+from numba.extending import overload
+
+from mechatron.references import planar_path
+
+FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+"""LLVM's relaxed floating-point flags for the kernels, without ``nnan`` and ``ninf`` so
+that NaN and inf still propagate and divergence is detected."""
+GRAVITY = 9.81  # m/s^2, along -y
+SINGULARITY_TOLERANCE = 1e-3
+"""Default: a pose with ``|sin(q1 - q2 + q3 - q4)| < 1e-3`` is singular (the passive
+Jacobian ``Phi_p`` has ``det = a3 a4 sin(...)``; at 1e-3 its condition number is ~1e3)."""
+
+# theta layout
+LENGTH = slice(0, 5)
+MASS = slice(5, 9)
+COM_DISTANCE = slice(9, 13)
+COS_COM_ANGLE = slice(13, 17)
+SIN_COM_ANGLE = slice(17, 21)
+INERTIA = slice(21, 25)
+G_INDEX, ASSEMBLY_INDEX, TOL_INDEX = 25, 26, 27
+TASK = slice(28, 36)  # kind, cx, cy, radius, omega, phase, ik sign 1, ik sign 2
+ACTUATOR = slice(36, 41)  # dead-zone mode, b_r, b_l, m_r, m_l
+GAINS = slice(41, 47)
+N_THETA = 47
+# the dead zone and its inverse share b_r, b_l, m_r, m_l (eq. 28: an exact inverse)
+DEAD_ZONE_MODES = {"none": 0, "uncompensated": 1, "compensated": 2}
+PATHS = {"circle": 0, "lemniscate": 1}
+IK_MODES = ((1, -1), (-1, 1), (1, 1), (-1, -1))
+
+
+class AssemblyError(ValueError):
+    """The closed chain cannot be assembled (loop open, point out of reach) or is singular."""
+
+
+class Parameters(NamedTuple):
+    """Physical parameters of one 5R robot (SI units).
+
+    length (5,) ``a1..a5`` (``a5`` the base); mass, com_distance, com_angle, inertia (4,)
+    of links 1..4.
+    """
+
+    length: np.ndarray
+    mass: np.ndarray
+    com_distance: np.ndarray
+    com_angle: np.ndarray
+    inertia: np.ndarray
+
+
+# -- complex-safe scalar helpers -------------------------------------------------------
+def _atan2(y, x):
+    return np.arctan2(y, x)
+
+
+@overload(_atan2, inline="always")
+def _atan2_overload(y, x):
+    if isinstance(y, types.Complex) or isinstance(x, types.Complex):
+        def impl(y, x):  # real atan2, exact first-order imaginary part (complex step)
+            yr, xr = y.real, x.real
+            return complex(np.arctan2(yr, xr), (xr * y.imag - yr * x.imag) / (xr * xr + yr * yr))
+        return impl
+    return lambda y, x: np.arctan2(y, x)
+
+
+@numba.njit(cache=True, inline="always")
+def _abs_real(z):
+    """``|z|`` decided on the real part (analytic for the complex step)."""
+    return z if z.real >= 0 else -z
+
+
+# -- kinematics ------------------------------------------------------------------------
+@numba.njit(cache=True, fastmath=FASTMATH, inline="always")
+def configuration(theta, q1, q2):
+    """Closed-chain pose of actuated angles ``(q1, q2)``.
+
+    Returns ``(ok, c1, s1, c2, s2, c13, s13, c24, s24, c3, s3, c4, s4, S, px, py)``: the
+    cosines and sines of ``q1, q2, q1 + q3, q2 + q4, q3, q4``, ``S = sin(q1 - q2 + q3 - q4)``
+    and the end effector ``(px, py)``. ``ok`` is False when the loop cannot close; the
+    assembly sign ``theta[ASSEMBLY_INDEX]`` (+1: the end effector left of ``A -> B``) picks
+    the circle intersection.
+    """
+    a1, a2, a3, a4, a5 = theta[0], theta[1], theta[2], theta[3], theta[4]
+    c1, s1, c2, s2 = np.cos(q1), np.sin(q1), np.cos(q2), np.sin(q2)
+    ax, ay = a1 * c1, a1 * s1
+    bx, by = a5 + a2 * c2, a2 * s2
+    dx, dy = bx - ax, by - ay
+    l2 = dx * dx + dy * dy
+    zero = 0.0 * c1
+    if not l2.real > 0:
+        return False, c1, s1, c2, s2, zero, zero, zero, zero, zero, zero, zero, zero, zero, zero, zero
+    length = np.sqrt(l2)
+    along = (a3 * a3 - a4 * a4 + l2) / (2.0 * length)
+    h2 = a3 * a3 - along * along
+    if not h2.real >= 0:
+        return False, c1, s1, c2, s2, zero, zero, zero, zero, zero, zero, zero, zero, zero, zero, zero
+    height = theta[ASSEMBLY_INDEX] * np.sqrt(h2)
+    ex, ey = dx / length, dy / length
+    px = ax + along * ex - height * ey
+    py = ay + along * ey + height * ex
+    c13, s13 = (px - ax) / a3, (py - ay) / a3
+    c24, s24 = (px - bx) / a4, (py - by) / a4
+    c3, s3 = c1 * c13 + s1 * s13, c1 * s13 - s1 * c13
+    c4, s4 = c2 * c24 + s2 * s24, c2 * s24 - s2 * c24
+    S = s13 * c24 - c13 * s24
+    return True, c1, s1, c2, s2, c13, s13, c24, s24, c3, s3, c4, s4, S, px, py
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, inline="always")
+def passive_jacobian(theta, c1, s1, c2, s2, c13, s13, c24, s24):
+    """Passive rows of ``rho``: ``(r30, r31, r40, r41)`` with ``[dq3, dq4] = [[r30, r31], [r40, r41]] dq``.
+
+    Solves ``Phi_p [dq3, dq4] = -Phi_a [dq1, dq2]`` by Cramer's rule (``det Phi_p = a3 a4 S``).
+    Phi's columns (x row, y row): q1 ``(-a1 s1 - a3 s13, a1 c1 + a3 c13)``, q2 ``(a2 s2 + a4 s24,
+    -a2 c2 - a4 c24)``, q3 ``(-a3 s13, a3 c13)``, q4 ``(a4 s24, -a4 c24)``.
+    """
+    a1, a2, a3, a4 = theta[0], theta[1], theta[2], theta[3]
+    p11, p12 = -a3 * s13, a4 * s24
+    p21, p22 = a3 * c13, -a4 * c24
+    det = p11 * p22 - p12 * p21  # = a3 a4 S
+    bx, by = a1 * s1 + a3 * s13, -(a1 * c1 + a3 * c13)
+    r30, r40 = (bx * p22 - p12 * by) / det, (p11 * by - bx * p21) / det
+    bx, by = -(a2 * s2 + a4 * s24), a2 * c2 + a4 * c24
+    r31, r41 = (bx * p22 - p12 * by) / det, (p11 * by - bx * p21) / det
+    return r30, r31, r40, r41
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, inline="always")
+def cartesian_jacobian(theta, c1, s1, c13, s13, r30, r31):
+    """End-effector Jacobian d(x, y)/d(q1, q2) through links 1-3 (eq. 17): ``(J00, J01, J10, J11)``."""
+    a1, a3 = theta[0], theta[2]
+    w1 = 1.0 + r30
+    return -a1 * s1 - a3 * s13 * w1, -a3 * s13 * r31, a1 * c1 + a3 * c13 * w1, a3 * c13 * r31
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, inline="always")
+def inverse_kinematics_kernel(theta, x, y, vx, vy, r, dr):
+    """Actuated angles ``r`` (2,) and rates ``dr`` (2,) reaching ``(x, y)`` at ``(vx, vy)``.
+
+    SPEC 5: ``q1 = atan2(y, x) + s1 acos((r1^2 + a1^2 - a3^2) / (2 a1 r1))``,
+    ``q2 = atan2(y, x - a5) + s2 acos((r2^2 + a2^2 - a4^2) / (2 a2 r2))``, with the signs
+    ``s1, s2`` = ``theta[TASK][6:8]``. False where the point is out of reach.
+    """
+    a1, a2, a3, a4, a5 = theta[0], theta[1], theta[2], theta[3], theta[4]
+    for k in range(2):
+        if k == 0:
+            dx, dy, a, b, sign = x, y, a1, a3, theta[TASK.start + 6]
+        else:
+            dx, dy, a, b, sign = x - a5, y, a2, a4, theta[TASK.start + 7]
+        rr2 = dx * dx + dy * dy
+        if not rr2.real > 0:
+            return False
+        rr = np.sqrt(rr2)
+        c = (rr2 + a * a - b * b) / (2.0 * a * rr)
+        if not (c.real > -1.0 and c.real < 1.0):
+            return False
+        root = np.sqrt(1.0 - c * c)
+        r[k] = _atan2(dy, dx) + sign * np.arccos(c)
+        drr = (dx * vx + dy * vy) / rr
+        dc = (rr2 - a * a + b * b) / (2.0 * a * rr2) * drr
+        dr[k] = (dx * vy - dy * vx) / rr2 - sign * dc / root
+    return True
+
+
+# -- closed-loop parts (mechatron.simulation part signatures) ---------------------------
+@numba.njit(cache=True, fastmath=FASTMATH)
+def output_kernel(theta, q, dq, y, dy, Jy):
+    """Outputs are the actuated angles (joint-space control); :func:`dynamics_kernel` checks the pose."""
+    for i in range(2):
+        y[i] = q[i]
+        dy[i] = dq[i]
+        for j in range(2):
+            Jy[i, j] = 1.0 if i == j else 0.0
+    return True
+
+
+@numba.njit(cache=True, fastmath=FASTMATH)
+def dynamics_kernel(theta, q, dq, u, ddq):
+    """Reduced-model accelerations ``ddq`` (2,) under torques ``u`` (2,), eq. 9.
+
+    False when the loop cannot close at ``q`` or the pose is singular
+    (``|sin(q1 - q2 + q3 - q4)| < theta[TOL_INDEX]``).
+    """
+    ok, c1, s1, c2, s2, c13, s13, c24, s24, c3, s3, c4, s4, S, px, py = configuration(theta, q[0], q[1])
+    if not ok or not abs(S.real) >= theta[TOL_INDEX].real:
+        return False
+    a1, a2, a3, a4 = theta[0], theta[1], theta[2], theta[3]
+    m1, m2, m3, m4 = theta[5], theta[6], theta[7], theta[8]
+    l1, l2, l3, l4 = theta[9], theta[10], theta[11], theta[12]
+    cg1, cg2, cg3, cg4 = theta[13], theta[14], theta[15], theta[16]
+    sg1, sg2, sg3, sg4 = theta[17], theta[18], theta[19], theta[20]
+    i1, i2, i3, i4 = theta[21], theta[22], theta[23], theta[24]
+    g = theta[G_INDEX]
+    r30, r31, r40, r41 = passive_jacobian(theta, c1, s1, c2, s2, c13, s13, c24, s24)
+    dq1, dq2 = dq[0], dq[1]
+    dq3 = r30 * dq1 + r31 * dq2
+    dq4 = r40 * dq1 + r41 * dq2
+    w13, w24 = dq1 + dq3, dq2 + dq4
+    # rho_dot dq = [0, 0, a3, a4 terms]: Phi_p (rho_dot dq)_p = -(dPhi/dt) dq'
+    vx = -(-a1 * c1 * dq1 * dq1 - a3 * c13 * w13 * w13 + a2 * c2 * dq2 * dq2 + a4 * c24 * w24 * w24)
+    vy = -(-a1 * s1 * dq1 * dq1 - a3 * s13 * w13 * w13 + a2 * s2 * dq2 * dq2 + a4 * s24 * w24 * w24)
+    p11, p12, p21, p22 = -a3 * s13, a4 * s24, a3 * c13, -a4 * c24
+    det = p11 * p22 - p12 * p21
+    bias3 = (vx * p22 - p12 * vy) / det
+    bias4 = (p11 * vy - vx * p21) / det
+    # free-system terms, chain 1 (q1, q3) and chain 2 (q2, q4)
+    cos3 = c3 * cg3 - s3 * sg3  # cos(q3 + gamma3)
+    sin3 = s3 * cg3 + c3 * sg3
+    cos4 = c4 * cg4 - s4 * sg4
+    sin4 = s4 * cg4 + c4 * sg4
+    d11 = m1 * l1 * l1 + i1 + i3 + m3 * (a1 * a1 + l3 * l3 + 2.0 * a1 * l3 * cos3)
+    d13 = m3 * (l3 * l3 + a1 * l3 * cos3) + i3
+    d33 = m3 * l3 * l3 + i3
+    d22 = m2 * l2 * l2 + i2 + i4 + m4 * (a2 * a2 + l4 * l4 + 2.0 * a2 * l4 * cos4)
+    d24 = m4 * (l4 * l4 + a2 * l4 * cos4) + i4
+    d44 = m4 * l4 * l4 + i4
+    h1 = -m3 * a1 * l3 * sin3
+    h2 = -m4 * a2 * l4 * sin4
+    g1 = g * (m1 * l1 * (c1 * cg1 - s1 * sg1) + m3 * a1 * c1 + m3 * l3 * (c13 * cg3 - s13 * sg3))
+    g2 = g * (m2 * l2 * (c2 * cg2 - s2 * sg2) + m4 * a2 * c2 + m4 * l4 * (c24 * cg4 - s24 * sg4))
+    g3 = g * m3 * l3 * (c13 * cg3 - s13 * sg3)
+    g4 = g * m4 * l4 * (c24 * cg4 - s24 * sg4)
+    # W = C' dq' + D' (rho_dot dq) + g'   (rho_dot dq has zero actuated rows)
+    w1 = h1 * (2.0 * dq1 * dq3 + dq3 * dq3) + d13 * bias3 + g1
+    w3 = -h1 * dq1 * dq1 + d33 * bias3 + g3
+    w2 = h2 * (2.0 * dq2 * dq4 + dq4 * dq4) + d24 * bias4 + g2
+    w4 = -h2 * dq2 * dq2 + d44 * bias4 + g4
+    # D = rho^T D' rho with rho = [I; R], R = the passive rows
+    # rows of D' rho: q1 [d11 + d13 r30, d13 r31], q3 [d13 + d33 r30, d33 r31],
+    # q2 [d24 r40, d22 + d24 r41], q4 [d44 r40, d24 + d44 r41]
+    e10, e11 = d11 + d13 * r30, d13 * r31
+    e30, e31 = d13 + d33 * r30, d33 * r31
+    e20, e21 = d24 * r40, d22 + d24 * r41
+    e40, e41 = d44 * r40, d24 + d44 * r41
+    m00 = e10 + r30 * e30 + r40 * e40
+    m01 = e11 + r30 * e31 + r40 * e41
+    m10 = e20 + r31 * e30 + r41 * e40
+    m11 = e21 + r31 * e31 + r41 * e41
+    f0 = u[0] - (w1 + r30 * w3 + r40 * w4)
+    f1 = u[1] - (w2 + r31 * w3 + r41 * w4)
+    detm = m00 * m11 - m01 * m10
+    if not abs(detm.real) > 0:
+        return False
+    ddq[0] = (m11 * f0 - m01 * f1) / detm
+    ddq[1] = (m00 * f1 - m10 * f0) / detm
+    return True
+
+
+@numba.njit(cache=True, fastmath=FASTMATH)
+def reference_kernel(theta, t, r, dr):
+    """Task: the planar path of ``theta[TASK]`` at ``t`` mapped to actuated angles by the IK."""
+    x, y, vx, vy = planar_path(theta[TASK.start], theta[TASK.start + 1], theta[TASK.start + 2],
+                               theta[TASK.start + 3], theta[TASK.start + 4], theta[TASK.start + 5], t)
+    return inverse_kinematics_kernel(theta, x, y, vx, vy, r, dr)
+
+
+@numba.njit(cache=True, fastmath=FASTMATH)
+def manipulability_kernel(theta, q1, q2):
+    """``sqrt(det A) / tr A`` with ``A = J^-1 J^-T`` (= ``|det J| / ||J||_F^2``); 0 if no pose."""
+    ok, c1, s1, c2, s2, c13, s13, c24, s24, c3, s3, c4, s4, S, px, py = configuration(theta, q1, q2)
+    if not ok or not abs(S.real) > 0:
+        return 0.0 * c1
+    r30, r31, r40, r41 = passive_jacobian(theta, c1, s1, c2, s2, c13, s13, c24, s24)
+    j00, j01, j10, j11 = cartesian_jacobian(theta, c1, s1, c13, s13, r30, r31)
+    det = j00 * j11 - j01 * j10
+    norm2 = j00 * j00 + j01 * j01 + j10 * j10 + j11 * j11
+    return _abs_real(det) / norm2
+
+
+@numba.njit(cache=True, fastmath=FASTMATH)
+def cost_kernel(theta, t, q, dq, e, u, cost):
+    """Running cost ``[e1^2, e2^2, sqrt(det A) / tr A]`` (eq. 15 and 16 integrands)."""
+    cost[0] = e[0] * e[0]
+    cost[1] = e[1] * e[1]
+    cost[2] = manipulability_kernel(theta, q[0], q[1])
+
+
+# -- plain functions of one state ---------------------------------------------------------
+def pack_theta(length, mass, com_distance, com_angle, inertia, gains, *, gravity=GRAVITY, assembly=1,
+               singularity_tolerance=SINGULARITY_TOLERANCE, task=(0, 0.15, 0.30, 0.1, np.pi / 2, 0.0, 1, -1),
+               actuator=(0, 0.01, 0.01, 0.4, 0.4)):
+    """Kernel parameters ``theta`` (N, N_THETA) from physical parameters ((N, 5), (N, 4) x 4, (N, 6)).
+
+    Scalars and 1-d rows broadcast; complex inputs give a complex ``theta`` (complex step).
+    """
+    length, mass, com_distance, com_angle, inertia, gains = (np.atleast_2d(v) for v in (
+        length, mass, com_distance, com_angle, inertia, gains))
+    n = max(len(v) for v in (length, mass, com_distance, com_angle, inertia, gains))
+    dtype = np.result_type(*(v.dtype for v in (length, mass, com_distance, com_angle, inertia, gains)), float)
+    theta = np.empty((n, N_THETA), dtype=dtype)
+    theta[:, LENGTH] = length
+    theta[:, MASS] = mass
+    theta[:, COM_DISTANCE] = com_distance
+    theta[:, COS_COM_ANGLE] = np.cos(com_angle)
+    theta[:, SIN_COM_ANGLE] = np.sin(com_angle)
+    theta[:, INERTIA] = inertia
+    theta[:, G_INDEX] = gravity
+    theta[:, ASSEMBLY_INDEX] = assembly
+    theta[:, TOL_INDEX] = singularity_tolerance
+    theta[:, TASK] = np.asarray(task, dtype=float)
+    theta[:, ACTUATOR] = np.asarray(actuator, dtype=float)
+    theta[:, GAINS] = gains
+    return theta
+
+
+def _theta(params: Parameters, assembly=1, singularity_tolerance=0.0, ik_mode=(1, -1)) -> np.ndarray:
+    p = Parameters(*(np.asarray(v, dtype=float) for v in params))
+    for name, value, width in zip(Parameters._fields, p, (5, 4, 4, 4, 4)):
+        if value.shape != (width,):
+            raise ValueError(f"Parameters.{name} must have {width} values, got shape {value.shape}")
+    if assembly not in (1, -1):
+        raise ValueError(f"assembly must be +1 or -1, got {assembly!r}")
+    if tuple(ik_mode) not in IK_MODES:
+        raise ValueError(f"mode must be one of {IK_MODES}, got {ik_mode!r}")
+    task = (0, 0.0, 0.0, 0.0, 0.0, 0.0, ik_mode[0], ik_mode[1])
+    return pack_theta(p.length, p.mass, p.com_distance, p.com_angle, p.inertia, np.zeros(6), assembly=assembly,
+                      singularity_tolerance=singularity_tolerance, task=task)[0]
+
+
+def _pose(params, q, assembly):
+    theta = _theta(params, assembly)
+    pose = configuration(theta, float(q[0]), float(q[1]))
+    if not pose[0]:
+        raise AssemblyError(f"the loop cannot close at q = {list(map(float, q))} (assembly {assembly})")
+    return theta, pose
+
+
+def passive_angles(params: Parameters, q, assembly: int = 1) -> np.ndarray:
+    """``[q3, q4]`` (rad, in (-pi, pi]) closing the loop at actuated angles ``q`` (2,)."""
+    _, (ok, c1, s1, c2, s2, c13, s13, c24, s24, c3, s3, c4, s4, S, px, py) = _pose(params, q, assembly)
+    return np.array([np.arctan2(s3, c3), np.arctan2(s4, c4)])
+
+
+def full_coordinates(params: Parameters, q, assembly: int = 1) -> np.ndarray:
+    """``q' = [q1, q2, q3, q4]`` (4,)."""
+    return np.concatenate([np.asarray(q, dtype=float), passive_angles(params, q, assembly)])
+
+
+def forward_kinematics(params: Parameters, q, assembly: int = 1) -> np.ndarray:
+    """End effector ``(x, y)`` (2,), m."""
+    pose = _pose(params, q, assembly)[1]
+    return np.array([pose[14], pose[15]])
+
+
+def inverse_kinematics(params: Parameters, point, mode=(1, -1)) -> np.ndarray:
+    """Actuated angles ``[q1, q2]`` reaching ``point`` (2,) in working mode ``mode`` (signs)."""
+    theta = _theta(params, ik_mode=mode)
+    r, dr = np.empty(2), np.empty(2)
+    if not inverse_kinematics_kernel(theta, float(point[0]), float(point[1]), 0.0, 0.0, r, dr):
+        raise AssemblyError(f"point {list(map(float, point))} is out of reach")
+    return r
+
+
+def constraint(params: Parameters, qp) -> np.ndarray:
+    """Loop-closure residual ``phi(q')`` (2,), eq. 6."""
+    a1, a2, a3, a4, a5 = np.asarray(params.length, dtype=float)
+    q1, q2, q3, q4 = qp
+    return np.array([a1 * np.cos(q1) + a3 * np.cos(q1 + q3) - a2 * np.cos(q2) - a4 * np.cos(q2 + q4) - a5,
+                     a1 * np.sin(q1) + a3 * np.sin(q1 + q3) - a2 * np.sin(q2) - a4 * np.sin(q2 + q4)])
+
+
+def _trig(qp):
+    q1, q2, q3, q4 = (float(v) for v in qp)
+    return (np.cos(q1), np.sin(q1), np.cos(q2), np.sin(q2), np.cos(q1 + q3), np.sin(q1 + q3),
+            np.cos(q2 + q4), np.sin(q2 + q4), np.sin(q1 - q2 + q3 - q4))
+
+
+def rho(params: Parameters, qp) -> np.ndarray:
+    """``rho(q')`` (4, 2): ``dq' = rho dq`` (eq. 9)."""
+    r30, r31, r40, r41 = passive_jacobian(_theta(params), *_trig(qp)[:8])
+    return np.array([[1.0, 0.0], [0.0, 1.0], [r30, r31], [r40, r41]])
+
+
+def rho_dot(params: Parameters, qp, dqp) -> np.ndarray:
+    """Time derivative of ``rho`` (4, 2) along ``dq'`` (4,)."""
+    a1, a2, a3, a4, _ = np.asarray(params.length, dtype=float)
+    q1, q2, q3, q4 = qp
+    d1, d2, d3, d4 = dqp
+    c13, s13, c24, s24 = np.cos(q1 + q3), np.sin(q1 + q3), np.cos(q2 + q4), np.sin(q2 + q4)
+    c1, s1, c2, s2 = np.cos(q1), np.sin(q1), np.cos(q2), np.sin(q2)
+    w13, w24 = d1 + d3, d2 + d4
+    phi = np.array([[-a1 * s1 - a3 * s13, a2 * s2 + a4 * s24, -a3 * s13, a4 * s24],
+                    [a1 * c1 + a3 * c13, -a2 * c2 - a4 * c24, a3 * c13, -a4 * c24]])
+    dphi = np.array([[-a1 * c1 * d1 - a3 * c13 * w13, a2 * c2 * d2 + a4 * c24 * w24, -a3 * c13 * w13, a4 * c24 * w24],
+                     [-a1 * s1 * d1 - a3 * s13 * w13, a2 * s2 * d2 + a4 * s24 * w24, -a3 * s13 * w13, a4 * s24 * w24]])
+    r = rho(params, qp)
+    return np.vstack([np.zeros((2, 2)), -np.linalg.solve(phi[:, 2:], dphi @ r)])
+
+
+def jacobian(params: Parameters, q, assembly: int = 1) -> np.ndarray:
+    """Cartesian Jacobian ``d(x, y)/d(q1, q2)`` (2, 2), eq. 17."""
+    theta, (ok, c1, s1, c2, s2, c13, s13, c24, s24, c3, s3, c4, s4, S, px, py) = _pose(params, q, assembly)
+    r30, r31, r40, r41 = passive_jacobian(theta, c1, s1, c2, s2, c13, s13, c24, s24)
+    return np.array(cartesian_jacobian(theta, c1, s1, c13, s13, r30, r31)).reshape(2, 2)
+
+
+def singularity_measure(params: Parameters, qp) -> float:
+    """``sin(q1 - q2 + q3 - q4)``: zero at the parallel singularity (section 2.7)."""
+    q1, q2, q3, q4 = qp
+    return float(np.sin(q1 - q2 + q3 - q4))
+
+
+def is_singular(params: Parameters, q, assembly: int = 1, tolerance: float = SINGULARITY_TOLERANCE) -> bool:
+    """True when the loop cannot close at ``q`` or ``|sin(q1 - q2 + q3 - q4)| < tolerance``."""
+    try:
+        qp = full_coordinates(params, q, assembly)
+    except AssemblyError:
+        return True
+    return abs(singularity_measure(params, qp)) < tolerance
+
+
+def free_mass_matrix(params: Parameters, qp) -> np.ndarray:
+    """Free-system inertia ``D'(q')`` (4, 4), eq. 2 and 5."""
+    a1, a2 = float(params.length[0]), float(params.length[1])
+    m, lc, gam, inertia = (np.asarray(v, dtype=float) for v in params[1:])
+    q3, q4 = qp[2], qp[3]
+    D = np.zeros((4, 4))
+    for (i, j), (ml, mp, a, q, gp) in {(0, 2): (0, 2, a1, q3, gam[2]), (1, 3): (1, 3, a2, q4, gam[3])}.items():
+        c = np.cos(q + gp)
+        D[i, i] = m[ml] * lc[ml] ** 2 + inertia[ml] + inertia[mp] + m[mp] * (a * a + lc[mp] ** 2 + 2 * a * lc[mp] * c)
+        D[i, j] = D[j, i] = m[mp] * (lc[mp] ** 2 + a * lc[mp] * c) + inertia[mp]
+        D[j, j] = m[mp] * lc[mp] ** 2 + inertia[mp]
+    return D
+
+
+def free_coriolis_matrix(params: Parameters, qp, dqp) -> np.ndarray:
+    """Free-system Coriolis matrix ``C'(q', dq')`` (4, 4), eq. 3."""
+    a1, a2 = float(params.length[0]), float(params.length[1])
+    m, lc, gam = (np.asarray(v, dtype=float) for v in params[1:4])
+    C = np.zeros((4, 4))
+    for (i, j), (mp, a, q, gp) in {(0, 2): (2, a1, qp[2], gam[2]), (1, 3): (3, a2, qp[3], gam[3])}.items():
+        h = -m[mp] * a * lc[mp] * np.sin(q + gp)
+        C[i, i], C[i, j], C[j, i] = h * dqp[j], h * (dqp[i] + dqp[j]), -h * dqp[i]
+    return C
+
+
+def free_gravity(params: Parameters, qp) -> np.ndarray:
+    """Free-system gravity vector ``g'(q')`` (4,), eq. 4."""
+    a1, a2 = float(params.length[0]), float(params.length[1])
+    m, lc, gam = (np.asarray(v, dtype=float) for v in params[1:4])
+    q1, q2, q3, q4 = qp
+    g3 = m[2] * lc[2] * np.cos(q1 + q3 + gam[2])
+    g4 = m[3] * lc[3] * np.cos(q2 + q4 + gam[3])
+    return GRAVITY * np.array([m[0] * lc[0] * np.cos(q1 + gam[0]) + m[2] * a1 * np.cos(q1) + g3,
+                               m[1] * lc[1] * np.cos(q2 + gam[1]) + m[3] * a2 * np.cos(q2) + g4, g3, g4])
+
+
+def mass_matrix(params: Parameters, q, assembly: int = 1) -> np.ndarray:
+    """Reduced inertia ``D = rho^T D' rho`` (2, 2)."""
+    qp = full_coordinates(params, q, assembly)
+    r = rho(params, qp)
+    return r.T @ free_mass_matrix(params, qp) @ r
+
+
+def coriolis_matrix(params: Parameters, q, dq, assembly: int = 1) -> np.ndarray:
+    """Reduced Coriolis matrix ``C = rho^T C' rho + rho^T D' rho_dot`` (2, 2)."""
+    qp = full_coordinates(params, q, assembly)
+    r = rho(params, qp)
+    dqp = r @ np.asarray(dq, dtype=float)
+    return r.T @ free_coriolis_matrix(params, qp, dqp) @ r + r.T @ free_mass_matrix(params, qp) @ rho_dot(params, qp, dqp)
+
+
+def gravity_vector(params: Parameters, q, assembly: int = 1) -> np.ndarray:
+    """Reduced gravity ``rho^T g'`` (2,)."""
+    qp = full_coordinates(params, q, assembly)
+    return rho(params, qp).T @ free_gravity(params, qp)
+
+
+def forward_dynamics(params: Parameters, q, dq, tau, assembly: int = 1) -> np.ndarray:
+    """Actuated accelerations ``ddq`` (2,) under joint torques ``tau`` (2,), N m (the kernel's code)."""
+    theta = _theta(params, assembly)
+    ddq = np.empty(2)
+    if not dynamics_kernel(theta, np.asarray(q, dtype=float), np.asarray(dq, dtype=float),
+                           np.asarray(tau, dtype=float), ddq):
+        raise AssemblyError(f"no dynamics at q = {list(map(float, q))}: the loop cannot close or is singular")
+    return ddq
+
+
+def kinetic_energy(params: Parameters, q, dq, assembly: int = 1) -> float:
+    """``0.5 dq^T D dq``, J."""
+    dq = np.asarray(dq, dtype=float)
+    return float(0.5 * dq @ mass_matrix(params, q, assembly) @ dq)
+
+
+def potential_energy(params: Parameters, q, assembly: int = 1) -> float:
+    """Gravitational potential energy ``g sum m_i y_ci`` (zero at y = 0), J."""
+    a1, a2 = float(params.length[0]), float(params.length[1])
+    m, lc, gam = (np.asarray(v, dtype=float) for v in params[1:4])
+    q1, q2, q3, q4 = full_coordinates(params, q, assembly)
+    y = [lc[0] * np.sin(q1 + gam[0]), lc[1] * np.sin(q2 + gam[1]),
+         a1 * np.sin(q1) + lc[2] * np.sin(q1 + q3 + gam[2]), a2 * np.sin(q2) + lc[3] * np.sin(q2 + q4 + gam[3])]
+    return float(GRAVITY * np.dot(m, y))
+
+
+def manipulability(params: Parameters, q, assembly: int = 1) -> float:
+    """``sqrt(det A) / tr A`` with ``A = J^-1 J^-T`` at ``q`` (J3's integrand, in [0, 1/2])."""
+    _pose(params, q, assembly)
+    return float(manipulability_kernel(_theta(params, assembly), float(q[0]), float(q[1])))
