@@ -1,0 +1,199 @@
+"""The seed 001 problem: layout, the published designs, indices against independent
+recomputations, complex-step gradients against finite differences, bad input, options.
+
+The plant itself (reduced model against Lagrange multipliers, Jacobian, energy) is held in
+tests/test_five_bar_plant.py.
+"""
+
+import numpy as np
+import pytest
+
+from mechatron.plants import five_bar as plant
+from mechatron.problems import get_problem
+from mechatron.problems.base import FAILED_CONSTRAINT
+from mechatron.problems.five_bar import N_VAR, VARIABLE_NAMES, bounds
+from mechatron.simulation import simulate_reference
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return get_problem("five-bar")
+
+
+@pytest.fixture(scope="module")
+def designs(problem):
+    return problem.reference_designs()
+
+
+@pytest.fixture(scope="module")
+def recorded(problem, designs):
+    X = np.stack([designs["synergetic"], designs["sequential"]])
+    return problem.simulate(X, record=True)
+
+
+def _params(problem, x):
+    p = problem.physical_parameters(x[None])
+    return plant.Parameters(p["length"][0], p["mass"][0], p["com_distance"][0], p["com_angle"][0], p["inertia"][0])
+
+
+def test_layout_and_variants(problem, designs):
+    assert N_VAR == 51 and problem.n_var == 51
+    assert VARIABLE_NAMES[:6] == ["a1", "a2", "a3", "a4", "a5", "b1"]
+    assert VARIABLE_NAMES[45:] == ["kp1", "ki1", "kd1", "kp2", "ki2", "kd2"]
+    assert VARIABLE_NAMES[41:45] == ["k1", "k2", "k3", "k4"]
+    xl, xu = bounds("as-printed")
+    assert np.all(xl[:5] == 0.35) and np.all(problem.xl[:5] == 0.035)
+    for name, x in designs.items():
+        assert np.all(x >= problem.xl) and np.all(x <= problem.xu), name
+        assert np.all(problem.static_constraints(x[None]) <= 0), name  # Grashof and dependent bounds hold
+    # with the printed bounds the published optimum is outside the box
+    printed = get_problem("five-bar", variant="as-printed")
+    assert printed.simulate(designs["synergetic"][None]).status[0] == "infeasible"
+    # the printed a bounds make Grashof unsatisfiable: a1 + a2 - a3 >= 0.35 + 0.35 - 0.5 > 0
+    assert 2 * 0.35 - 0.5 > 0
+
+
+def test_published_synergetic_design(recorded, problem, designs):
+    """SPEC 5's checks: J3 near -0.929283, both peak torques near 5 N m and within it, unactuated
+    ranges near the paper's; J1 + J2 pinned (0.00203 in our model against the paper's 0.001160)."""
+    r = recorded
+    assert r.status[0] == "feasible" and r.samples[0] == 1001
+    assert abs(r.indices["J3"][0] - (-0.929283)) < 1.5e-3
+    assert np.all(r.max_abs_torque[0] <= 5.0) and np.all(r.max_abs_torque[0] > 4.95)
+    j12 = r.indices["J1"][0] + r.indices["J2"][0]
+    assert j12 == pytest.approx(0.0020299, rel=1e-3)  # measured: python -m mechatron evaluate five-bar
+    assert r.objectives[0, 0] == pytest.approx(j12 + r.indices["J3"][0], rel=1e-12)
+    params = _params(problem, designs["synergetic"])
+    q34 = np.array([plant.passive_angles(params, q) for q in r.state[0, :, :2]])
+    assert q34[:, 0].min() == pytest.approx(-2.58, abs=0.06) and q34[:, 0].max() == pytest.approx(-0.92, abs=0.06)
+    assert q34[:, 1].min() == pytest.approx(0.77, abs=0.06) and q34[:, 1].max() == pytest.approx(2.49, abs=0.06)
+    # the paper's trade-off (Table 5): synergetic tracks better, sequential has the better manipulability
+    assert j12 < r.indices["J1"][1] + r.indices["J2"][1]
+    assert r.indices["J3"][1] < r.indices["J3"][0]
+
+
+def test_indices_recomputed_from_the_recorded_motion(recorded, problem, designs):
+    """J1, J2 from the recorded errors and J3 from a finite-difference Jacobian of the forward
+    kinematics (left Riemann sums, as the simulator integrates)."""
+    r, dt, tf = recorded, problem.settings.dt, problem.settings.final_time
+    e = r.reference[0, :-1] - r.path[0, :-1]
+    assert r.indices["J1"][0] == pytest.approx(np.sum(e[:, 0] ** 2) * dt, rel=1e-12)
+    assert r.indices["J2"][0] == pytest.approx(np.sum(e[:, 1] ** 2) * dt, rel=1e-12)
+    params = _params(problem, designs["synergetic"])
+    h = 1e-6
+    total = 0.0
+    for q in r.state[0, :-1, :2]:
+        J = np.column_stack([(plant.forward_kinematics(params, q + h * d) - plant.forward_kinematics(params, q - h * d))
+                             / (2 * h) for d in np.eye(2)])
+        A = np.linalg.inv(J) @ np.linalg.inv(J).T
+        total += np.sqrt(np.linalg.det(A)) / np.trace(A) * dt
+    assert r.indices["J3"][0] == pytest.approx(-2 / tf * total, rel=1e-7)
+
+
+def test_reference_is_the_inverse_kinematics_of_the_circle(recorded, problem, designs):
+    params = _params(problem, designs["synergetic"])
+    t = problem.settings.time
+    for i in (0, 137, 500, 1000):
+        point = (0.15 + 0.1 * np.cos(np.pi / 2 * t[i]), 0.30 + 0.1 * np.sin(np.pi / 2 * t[i]))
+        q = recorded.reference[0, i]
+        assert plant.forward_kinematics(params, q) == pytest.approx(point, abs=1e-12)
+    theta = problem.design_map(designs["synergetic"][None])[0]
+    r, dr, rp, rm = (np.empty(2) for _ in range(4))
+    h = 1e-6
+    for ti in (0.3, 1.7, 4.2):
+        assert plant.reference_kernel(theta, ti, r, dr)
+        plant.reference_kernel(theta, ti + h, rp, np.empty(2))
+        plant.reference_kernel(theta, ti - h, rm, np.empty(2))
+        assert dr == pytest.approx((rp - rm) / (2 * h), rel=1e-7)
+
+
+def test_kernel_matches_the_plain_python_simulator(problem, designs):
+    theta = problem.design_map(designs["synergetic"][None])[0]
+    ref = simulate_reference(problem.closed_loop, theta, problem.settings)
+    r = problem.simulate_theta(theta[None])
+    assert ref["samples"] == r.samples[0] == 1001
+    np.testing.assert_allclose(r.indices["J1"][0], ref["costs"][0], rtol=1e-12)
+    np.testing.assert_allclose(r.max_abs_torque[0], ref["peak_input"], rtol=1e-12)
+
+
+def test_gradients_against_central_differences(problem, designs):
+    """Complex-step dF and the torque constraints' dG at the published optimum: norm-wise relative
+    error against central differences at most 1e-5 (measured ~2e-7: the differences' own error)."""
+    x = designs["synergetic"]
+    out = problem.evaluate(x[None], return_values_of=["F", "dF", "G", "dG"], return_as_dictionary=True)
+    assert out["dF"].shape == (1, 1, 51) and out["dG"].shape == (1, problem.n_ieq_constr, 51)
+    assert out["simulations"][0] > 1
+    steps = 1e-6 * np.maximum(np.abs(x), 1e-2)
+    plus = x[None] + np.diag(steps)
+    minus = x[None] - np.diag(steps)
+    rp, rm = problem.simulate(plus), problem.simulate(minus)
+    fd_F = (rp.objectives[:, 0] - rm.objectives[:, 0]) / (2 * steps)
+    fd_G = ((rp.G[:, :2] - rm.G[:, :2]) / (2 * steps)[:, None]).T
+    dF, dG = out["dF"][0, 0], out["dG"][0, :2]
+    assert np.linalg.norm(dF - fd_F) / np.linalg.norm(fd_F) < 1e-5
+    assert np.linalg.norm(dG - fd_G) / np.linalg.norm(fd_G) < 1e-5
+    # the static columns are linear: exact
+    static = slice(3, 3 + len(problem.static_constraint_names))
+    fd_S = ((rp.G[:, static] - rm.G[:, static]) / (2 * steps)[:, None]).T
+    np.testing.assert_allclose(out["dG"][0, static], fd_S, atol=1e-6)
+
+
+def test_bad_input_is_an_outcome(problem, designs):
+    x = designs["synergetic"]
+    bad = np.stack([x] * 6)
+    bad[0, 0] = np.nan
+    bad[1, 47] = np.inf
+    bad[2, 45] = 201.0  # kp1 just out of the box (<= 200): simulated, infeasible
+    bad[3, 4] = 0.5  # a5 = 0.5 with a1 + a2 + ... : the reference point is out of reach of link 2-4
+    bad[3, 1] = 0.05
+    bad[4, 2], bad[4, 3] = 0.2, 0.2  # short distal links: the circle is out of reach
+    bad[5, 5] = -1.0  # negative overhang: non-physical or out of box
+    r = problem.simulate(bad)
+    assert np.all(np.isfinite(r.objectives)) and np.all(np.isfinite(r.G))
+    assert np.all(np.isfinite(r.constraint_distance))
+    assert list(r.status[:2]) == ["failed", "failed"]
+    assert r.status[2] == "infeasible"
+    assert r.status[3] == "failed" and r.status[4] == "failed"
+    assert r.failure[3] in ("reference-unreachable", "singular-or-unassembled")
+    # failed designs rank below every infeasible one in pymoo's CV too
+    cv = np.maximum(r.G, 0).sum(axis=1)
+    assert cv[r.status == "failed"].min() >= FAILED_CONSTRAINT > cv[r.status == "infeasible"].max()
+    g = problem.gradients(bad)
+    assert np.all(np.isfinite(g["dF"])) and np.all(np.isfinite(g["dG"]))
+
+
+def test_singular_pose_fails(problem, designs):
+    """A pose at the parallel singularity (links 3 and 4 aligned) is a failed design."""
+    x = designs["synergetic"].copy()
+    params = _params(problem, x)
+    r = problem.simulate(x[None])
+    assert r.status[0] == "feasible"
+    tight = get_problem("five-bar", singularity_tolerance=0.999)  # nearly every pose counts as singular
+    assert tight.simulate(x[None]).failure[0] == "singular-or-unassembled"
+    assert plant.is_singular(params, [1.7453, 0.0], tolerance=0.999)
+
+
+def test_dead_zone_and_forms(problem, designs):
+    x = designs["synergetic"][None]
+    base = problem.simulate(x)
+    raw = get_problem("five-bar", dead_zone="uncompensated").simulate(x)
+    comp = get_problem("five-bar", dead_zone="compensated").simulate(x)
+    j = lambda r: r.indices["J1"][0] + r.indices["J2"][0]
+    assert j(raw) > j(base)
+    assert j(comp) == pytest.approx(j(base), rel=1e-9)
+    multi = get_problem("five-bar", form="multi-objective")
+    F = multi.simulate(x).objectives[0]
+    assert F == pytest.approx([j(base), base.indices["J3"][0]], rel=1e-12)
+    weighted = get_problem("five-bar", weights=(2.0, 1.0, 0.5)).simulate(x)
+    assert weighted.objectives[0, 0] == pytest.approx(
+        2 * base.indices["J1"][0] + base.indices["J2"][0] + 0.5 * base.indices["J3"][0], rel=1e-12)
+
+
+@pytest.mark.parametrize("option, value", [("form", "pareto"), ("path", "square"), ("dead_zone", "yes"),
+                                           ("ik_mode", (1, 0)), ("assembly", 2), ("weights", (1, 1)),
+                                           ("radius", -0.1), ("variant", "printed")])
+def test_bad_options_name_the_field(option, value):
+    with pytest.raises(ValueError, match=option):
+        get_problem("five-bar", **{option: value})
