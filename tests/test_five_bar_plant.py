@@ -379,6 +379,7 @@ def test_passive_angles_equal_printed_eq_7_8(plant, p, assembly, qp, dq, tau):
 
 def test_assembly_failure_raises(plant):
     p = published_params("synergetic")
+    p.length[4] = 0.5  # a Grashof design (Table 3) closes for every q; widen the base
     P = _P(plant, p)
     # links 1, 2 pointing away from each other: |AB| = a5 + a1 + a2 > a3 + a4
     q = np.array([math.pi, 0.0])
@@ -489,10 +490,13 @@ def _assembled_states(n=20, seed=5):
 
 def test_printed_rho_is_correct_and_printed_psi_has_an_index_typo(derived):
     """rho (9) spans the null space of Phi; psi(2,2) prints cos(q1') where the
-    derivative of phi_2 w.r.t. q2' has cos(q2'), which makes the printed rho_dot
-    wrong (by up to the size of rho_dot itself) unless q1' = +-q2'; with cos(q2')
-    it equals d rho/dt."""
-    rel_errs = []
+    derivative of phi_2 w.r.t. q2' has cos(q2').  In rho_dot = -psi^-1 psi_dot rho
+    the entry psi(2,2) itself drops out (rows 3-4 of psi force the first two
+    components of psi^-1 b to zero when b's last two rows vanish), but its time
+    derivative does not: with psi_dot of the printed psi, rho_dot is wrong (by
+    4 % to 340 % of its largest entry at these states) unless q1' = +-q2', and so
+    are C of (9) and the accelerations; with cos(q2') it equals d rho/dt."""
+    rel_errs, acc_errs = [], []
     for p, qp, dq in _assembled_states():
         a = fbs.param_args(p)
         Phi = derived.num["Phi"](*a, *qp)
@@ -508,10 +512,21 @@ def test_printed_rho_is_correct_and_printed_psi_has_an_index_typo(derived):
         assert diff[1, 1] == pytest.approx(-p.length[1] * (math.cos(qp[0]) - math.cos(qp[1])), rel=1e-12)
         good = fbs.printed_rho_dot(derived, a, qp, dqp, typo=False)
         _close(good, _rho_dot_oracle(derived, a, qp, dqp), rtol=1e-9, atol=1e-10)
+        # psi(2,2) alone is harmless: printed psi with the corrected psi_dot is exact
+        psidot_fixed = derived.num["printed_psidot_fixed"](*a, *qp, *dqp)
+        _close(-np.linalg.solve(psi_typo, psidot_fixed @ R), good, rtol=1e-9, atol=1e-10)
         bad = fbs.printed_rho_dot(derived, a, qp, dqp, typo=True)
         rel_errs.append(np.abs(bad - good).max() / np.abs(good).max())
-    assert min(rel_errs) > 1e-3
-    assert np.median(rel_errs) > 0.05
+        # reduced dynamics (9)-(10) with the printed rho_dot, tau = 0
+        Dp = derived.num["D"](*a, *qp)
+        rhs = -R.T @ (derived.num["C"](*a, *qp, *dqp) @ R + Dp @ bad) @ dq - R.T @ derived.num["G"](*a, *qp)
+        ddq_printed = np.linalg.solve(R.T @ Dp @ R, rhs)
+        ddq_true = fbs.lagrange_accelerations(derived, a, qp, dqp, np.zeros(2))[0][:2]
+        acc_errs.append(np.abs(ddq_printed - ddq_true).max() / np.abs(ddq_true).max())
+    assert min(rel_errs) > 0.01
+    assert np.median(rel_errs) > 0.3
+    assert np.median(acc_errs) > 1e-3 and max(acc_errs) > 1e-2
+
 
 
 def test_printed_jacobian_and_singularity_conditions(derived):
