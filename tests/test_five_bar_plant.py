@@ -528,7 +528,6 @@ def test_printed_rho_is_correct_and_printed_psi_has_an_index_typo(derived):
     assert np.median(acc_errs) > 1e-3 and max(acc_errs) > 1e-2
 
 
-
 def test_printed_jacobian_and_singularity_conditions(derived):
     """(17) equals d tip/dq' rho; det J = -a1 a2 sin q3' sin q4' / sin S, so
     section 2.7's two conditions det(J^-1) = 0 and sin S = 0 are the same one,
