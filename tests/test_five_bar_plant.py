@@ -158,9 +158,9 @@ def _tip(p, qp):
 # ==========================================================================
 # 1. Free system: D', C', g' (eq. 2-5) against the Lagrangian
 # ==========================================================================
-def test_printed_free_model_equals_derivation_symbolically():
+def test_printed_free_model_equals_derivation_symbolically(derived):
     """Eq. (2)-(5) as printed equal the Lagrangian derivation identically."""
-    d = fbs.derive()
+    d = derived
     for name in ("D", "C", "G"):
         diff = (d.sym["printed_" + name] - d.sym[name]).applyfunc(
             lambda e: sp.simplify(sp.expand(sp.expand_trig(e)))
@@ -269,6 +269,28 @@ def test_reduced_model_is_rho_projection_of_free_model(plant, derived, p, assemb
     np.testing.assert_allclose(Dm, Dm.T, atol=1e-14)
     _close(plant.coriolis_matrix(P, q, dq, assembly=assembly), C, rtol=1e-9, atol=1e-11, what="C")
     _close(plant.gravity_vector(P, q, assembly=assembly), G, rtol=1e-9, atol=1e-11, what="g")
+
+
+@pytest.mark.parametrize("p, assembly, qp, dq, tau", CASES)
+def test_reduced_ddot_minus_2c_is_skew_and_power_balances(plant, p, assembly, qp, dq, tau):
+    """dD/dt - 2C is skew for the reduced model (dD/dt by central difference along
+    the motion), so d(K + V)/dt = tau . dq; checked with forward_dynamics."""
+    P = _P(plant, p)
+    q = qp[:2]
+    h = 1e-6
+    Ddot = (np.asarray(plant.mass_matrix(P, q + h * dq, assembly=assembly))
+            - np.asarray(plant.mass_matrix(P, q - h * dq, assembly=assembly))) / (2 * h)
+    S = Ddot - 2.0 * np.asarray(plant.coriolis_matrix(P, q, dq, assembly=assembly))
+    np.testing.assert_allclose(S, -S.T, atol=1e-6 * max(1.0, np.abs(Ddot).max()))
+    ddq = np.asarray(plant.forward_dynamics(P, q, dq, tau, assembly=assembly))
+
+    def energy(t):  # along q + t dq + t^2/2 ddq, velocity dq + t ddq
+        qt, dqt = q + t * dq + 0.5 * t * t * ddq, dq + t * ddq
+        return float(plant.kinetic_energy(P, qt, dqt, assembly=assembly)
+                     + plant.potential_energy(P, qt, assembly=assembly))
+
+    power = (energy(h) - energy(-h)) / (2 * h)
+    assert power == pytest.approx(float(np.dot(tau, dq)), rel=1e-5, abs=1e-6)
 
 
 @pytest.mark.parametrize("p, assembly, qp, dq, tau", CASES)
