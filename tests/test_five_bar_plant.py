@@ -417,6 +417,27 @@ def test_assembly_failure_raises(plant):
             plant.inverse_kinematics(P, np.array(point))
 
 
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_non_finite_input_raises_value_error(plant, bad):
+    """Bad input gives a clear error (AssemblyError is a ValueError), never NaN."""
+    P = _P(plant, published_params("synergetic"))
+    for q in ([bad, 0.5], [1.7, bad]):
+        for f in (plant.passive_angles, plant.forward_kinematics, plant.jacobian, plant.mass_matrix):
+            with pytest.raises(ValueError):
+                f(P, np.array(q))
+        with pytest.raises(ValueError):
+            plant.forward_dynamics(P, np.array(q), np.zeros(2), np.zeros(2))
+        with pytest.raises(ValueError):
+            plant.inverse_kinematics(P, np.array(q))
+
+
+def test_parameter_shapes_are_checked(plant):
+    p = published_params("synergetic")
+    P = _P(plant, p)._replace(mass=np.ones(3))
+    with pytest.raises(ValueError, match="mass"):
+        plant.forward_dynamics(P, np.array([1.7, 0.0]), np.zeros(2), np.zeros(2))
+
+
 @pytest.mark.parametrize("stretched", [True, False], ids=["stretched", "folded"])
 def test_singularity_measure_vanishes_at_a_built_singular_pose(plant, stretched):
     """Links 3 and 4 collinear (end effector on line AB): sin(q1'-q2'+q3'-q4') = 0."""
