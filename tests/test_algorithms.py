@@ -272,3 +272,21 @@ def test_termination_given_to_minimize_sets_the_horizon():
     assert res.algorithm.config.max_generations == 20 and res.algorithm.state.last["phase"] == 2
     res = minimize(problem, MOEED(pop_size=20, second_pop_size=40, eef=0.5), ("n_evals", 1000), seed=1)
     assert res.algorithm.state.n_evaluations >= 1000 and res.algorithm.state.last["phase"] == 2
+
+
+def test_a_run_without_a_feasible_design_says_so():
+    from pymoo.core.problem import Problem
+
+    from mechatron.algorithms import EmptyArchiveWarning
+
+    class Infeasible(Problem):
+        def __init__(self):
+            super().__init__(n_var=2, n_obj=2, n_ieq_constr=1, xl=0.0, xu=1.0)
+
+        def _evaluate(self, X, out, *args, **kwargs):
+            out["F"] = X.copy()
+            out["G"] = np.ones((len(X), 1))  # violated everywhere
+
+    with pytest.warns(EmptyArchiveWarning, match="no feasible design was found in 120 evaluations"):
+        res = minimize(Infeasible(), MOEED(pop_size=20, second_pop_size=40, max_generations=5), seed=1)
+    assert res.X is None

@@ -64,3 +64,71 @@ def test_reproduce_end_to_end(tmp_path):
     assert again.exit_code == 0, again.output
     other = CliRunner().invoke(app, ["reproduce", "paper1", "--scale", "0.05", "--runs", "1", "--out", str(out)])
     assert other.exit_code != 0 and "another configuration" in other.output
+
+
+# -- claim verdicts --------------------------------------------------------------------------------
+def _results(n=0, D=float("nan"), S=float("nan"), minutes=(0.2, 0.0, 0.0, 0.0, 0.1), runs=1, marked=None):
+    """A results dict shaped like paper1.analyse's: ``n``, ``D``, ``S`` per experiment (exp1..exp5)."""
+    names = ["exp1", "exp2", "exp3", "exp4", "exp5"]
+    n, D, S = ({k: v for k, v in zip(names, x)} if isinstance(x, tuple) else dict.fromkeys(names, x)
+               for x in (n, D, S))
+
+    def rows(k, name):
+        return [dict(experiment=name, run=r + 1, sizes=[n[name]] * (8 if name == "exp5" else 4), n=n[name] + r, D=D[name] + 0.001 * r,
+                     S=S[name], minutes=minutes[k] + 0.01 * r, evaluations=1000, size_at_switch=min(n[name], 5))
+                for r in range(runs)]
+
+    table2 = {name: rows(k, name) for k, name in enumerate(names[:4])}
+    front = {name: dict(n=n[name], D=D[name], S=S[name]) for name in names}
+    dominance = {name: dict(mode_points=n["exp5"], dominated_by_moeed=n["exp5"] if n[name] else 0,
+                            moeed_points_dominated_by_mode=0) for name in names[:4]}
+    return dict(scale=0.01, runs=runs, table2=table2, table3=rows(4, "exp5"), table4=front, dominance=dominance,
+                filtered={name: [] for name in names}, marked=marked or {}, normalisers=dict(runs=[1, 1],
+                                                                                            filtered=[1, 1]))
+
+
+def test_no_claim_is_confirmed_on_empty_nan_or_tied_data():
+    """--scale 0.01 --runs 1: empty archives everywhere, D and S NaN, run times tied."""
+    verdicts = {text: v for text, v, _ in paper1.claims(_results())}
+    assert len(verdicts) == 12
+    assert not [t for t, v in verdicts.items() if v.status != "inconclusive"]
+    for text, v in verdicts.items():
+        assert v.reason, text
+    assert "no exhaustive exploitation ran" in next(v.reason for t, v in verdicts.items()
+                                                    if t.startswith("Run time grows"))
+
+
+def test_claims_decided_on_data_that_carry_them():
+    good = _results(n=(400, 500, 300, 200, 15), D=(0.3, 0.4, 0.5, 0.6, 1.1), S=(0.002, 0.001, 0.003, 0.002, 0.09),
+                    minutes=(36.0, 31.0, 26.0, 21.0, 30.0), runs=3)
+    verdicts = {text: v.status for text, v, _ in paper1.claims(good)}
+    assert verdicts["More exploitation generations give better trade-offs: D rises from EEF 0.4 to 0.9 (Table 2)"] \
+        == "confirmed"
+    assert verdicts["Filtered fronts: MOEED holds at least 10x MODE's non-dominated solutions (Table 4)"] \
+        == "confirmed"
+    assert verdicts["Every MODE solution is dominated by each MOEED experiment's filtered front (Table 4)"] \
+        == "confirmed"
+    assert verdicts["Best filtered front (lowest D) is experiment 2, worst is experiment 5 (Table 4)"] \
+        == "not confirmed"  # exp1 has the lowest D here
+    assert verdicts["Run time grows with the share of exploitation generations (Table 2)"] == "confirmed"
+    # ties do not pass a >=: run times 0.2, 0.0, 0.0, 0.0 do not "grow with the exploitation share"
+    tied = _results(n=(400, 500, 300, 200, 15), D=(0.3, 0.4, 0.5, 0.6, 1.1), S=0.002, minutes=(0.2, 0, 0, 0, 0))
+    v = next(v for t, v, _ in paper1.claims(tied) if t.startswith("Run time grows"))
+    assert v.status == "inconclusive" and "equal" in v.reason
+    # D's order within the run-to-run spread: inconclusive, not confirmed
+    close = _results(n=(400, 500, 300, 200, 15), D=(0.300, 0.3001, 0.3002, 0.3003, 1.1), S=0.002,
+                     minutes=(36.0, 31.0, 26.0, 21.0, 30.0), runs=3)
+    v = next(v for t, v, _ in paper1.claims(close) if t.startswith("More exploitation"))
+    assert v.status == "inconclusive" and "spread" in v.reason
+
+
+def test_report_marks_inconclusive_claims_and_missing_figures(tmp_path):
+    summary = paper1.write_report(_results(), tmp_path, "mechatron reproduce paper1 --scale 0.01 --runs 1",
+                                  {"Fig. 3, filtered fronts": "fig3.png"},
+                                  missing_figures={"Figs. 5-7": "experiment 2's filtered front is empty"})
+    text = summary.read_text()
+    section = text.split("## Claims of section 4")[1].split("\n## ")[0]
+    claims = [line for line in section.splitlines() if line.startswith("| ")][1:]  # below the header
+    assert len(claims) == 12 and all("*inconclusive*" in line for line in claims)
+    assert "| confirmed |" not in text
+    assert "Figs. 5-7 not drawn: experiment 2's filtered front is empty" in text

@@ -9,6 +9,7 @@ import csv
 import fcntl
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -410,3 +411,13 @@ def test_runner_imports_neither_cli_nor_plotting():
             "if m in sys.modules]; print(bad); sys.exit(bool(bad))")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_cli_says_when_a_run_ends_with_an_empty_archive(tmp_path):
+    out = tmp_path / "empty"
+    result = runner.invoke(app, ["optimize", "--evaluations", "200", "--seed", "3", "--out", str(out),
+                                 "--pop-size", "20", "--second-pop-size", "40"])
+    assert result.exit_code == 0, result.output
+    assert read_run_info(out)["summary"]["archive_size"] == 0
+    assert re.search(r"warning: the archive is empty: no feasible design was found in \d+ evaluations",
+                     " ".join(result.output.split()))

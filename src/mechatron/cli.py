@@ -263,6 +263,13 @@ def _print_summary(summary) -> None:
     for name, path in summary.paths.items():
         table.add_row(name, escape(str(path)))
     console.print(table)
+    _warn(summary)
+
+
+def _warn(summary) -> None:
+    """Print the run's warnings (e.g. an empty archive: no feasible design found)."""
+    for warning in summary.warnings:
+        err_console.print(f"[yellow]warning:[/yellow] {escape(warning)}", soft_wrap=True)
 
 
 def _drive(action, total: int | None, description: str, out: Path, resume_hint: str | None = None):
@@ -427,7 +434,8 @@ def reproduce(
     scale: float = typer.Option(1.0, "--scale", help="Share of the paper's generations (1 = 960,000 evaluations)."),
     runs: int = typer.Option(5, "--runs", help="Runs (seeds 1..R) per experiment (paper: 5)."),
 ) -> None:
-    """Reproduce seed 000 section 4: experiments 1-5, Tables 2-6, Figs. 3-7 and a claim-by-claim summary.
+    """Reproduce seed 000 section 4: experiments 1-5, Tables 2-6, Figs. 3-7 and a claim-by-claim summary
+    (confirmed, not confirmed, or inconclusive and why). Figs. 5-7 need a non-empty front in experiment 2.
 
     Every run is a resumable run directory under OUT/expK/runR: rerunning the command continues an
     interrupted reproduction and skips the finished runs."""
@@ -449,6 +457,7 @@ def reproduce(
                          config.engine_config().evaluations(), f"{name}/run{config.seed}", run_dir,
                          resume_hint=f"mechatron reproduce paper1 --scale {scale} --runs {runs} --out {out}")
         console.print(f"  {summary.status}: archive {summary.archive_size}, {summary.elapsed_seconds:,.0f} s")
+        _warn(summary)
     console.print("analysing ...")
     results = paper1.analyse(out, scale, runs)
     figures = {}
@@ -460,6 +469,13 @@ def reproduce(
     plot_fronts({"exp2": results["filtered"]["exp2"]}, path=out / "fig4_marked.png", marks={**marks, **ours},
                 title="experiment 2 and the marked designs (Fig. 4)")
     figures["Fig. 4, marked designs"] = "fig4_marked.png"
+    missing = {}
+    if not results["marked"]:
+        why = "experiment 2's filtered front is empty, so there are no marked designs"
+        missing = {"Figs. 5-6 (paths and torques of the marked designs)": why,
+                   "Fig. 7 (link shapes of the marked designs)": why}
+        err_console.print(f"[yellow]warning:[/yellow] Figs. 5-7 not drawn: {why} (a larger --scale finds some)",
+                          soft_wrap=True)
     problem = get_problem("serial-parallel-3dof")
     for label, m in results["marked"].items():
         x = np.asarray(m["x"])[None]
@@ -469,7 +485,7 @@ def reproduce(
         figures[f"Fig. 7, {label} link shapes"] = f"fig7_{label}_links.png"
     command = "mechatron reproduce " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else \
         f"mechatron reproduce paper1 --scale {scale} --runs {runs} --out {out}"
-    summary_path = paper1.write_report(results, out, command, figures)
+    summary_path = paper1.write_report(results, out, command, figures, missing)
     console.print(f"summary written to {escape(str(summary_path))}")
 
 

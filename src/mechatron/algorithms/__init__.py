@@ -1,7 +1,7 @@
 """Optimisers that run on any pymoo problem: MOEED and its MODE baseline (seed 000)."""
 
 from mechatron.algorithms.dominance import Evaluation, constrained_dominates, evaluate
-from mechatron.algorithms.moeed import MODE, MOEED, EngineState, MOEEDConfig, MOEEDEngine
+from mechatron.algorithms.moeed import MODE, MOEED, EmptyArchiveWarning, EngineState, MOEEDConfig, MOEEDEngine
 
 ALGORITHMS = {"moeed": MOEED, "mode": MODE}
 
@@ -14,5 +14,5 @@ def get_algorithm(name: str, **options):
     return ALGORITHMS[key](**options)
 
 
-__all__ = ["MODE", "MOEED", "EngineState", "Evaluation", "MOEEDConfig", "MOEEDEngine", "constrained_dominates",
+__all__ = ["MODE", "MOEED", "EmptyArchiveWarning", "EngineState", "Evaluation", "MOEEDConfig", "MOEEDEngine", "constrained_dominates",
            "evaluate", "get_algorithm"]

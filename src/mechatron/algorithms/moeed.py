@@ -33,6 +33,7 @@ bit-identical to an uninterrupted one.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -46,6 +47,10 @@ from mechatron.algorithms.de import BOUND_HANDLING, binomial_crossover, distinct
 from mechatron.algorithms.dominance import FEASIBLE, Evaluation, constrained_dominates, pareto_dominates
 
 PHASE2_SELECTION = ("non-dominated", "dominates-base")
+
+
+class EmptyArchiveWarning(UserWarning):
+    """A MOEED/MODE run ended with an empty external archive (no feasible design found)."""
 
 
 def check_moeed_eef(eef, alternative: str = "MODE") -> None:
@@ -326,6 +331,12 @@ class MOEED(Algorithm):
     def _advance(self, infills=None, **kwargs):
         self.engine.tell(self.state, infills.get("X"), self._evaluation(infills))
         self.pop = infills
+
+    def _finalize(self):
+        if self.state is not None and len(self.state.archive) == 0:
+            warnings.warn(f"{type(self).__name__} ended with an empty archive: no feasible design was found in "
+                          f"{self.state.n_evaluations:,} evaluations (res.X and res.F are None); a larger budget "
+                          f"or another seed may find one", EmptyArchiveWarning, stacklevel=2)
 
     def _set_optimum(self):
         A = self.state.archive

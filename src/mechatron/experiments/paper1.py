@@ -29,6 +29,7 @@ import numpy as np
 
 from mechatron import metrics
 from mechatron.algorithms import MOEEDConfig
+from mechatron.experiments.claims import Verdict, all_of, compare, missing, ordered, verdict
 from mechatron.experiments.runner import RunConfig, read_run_info, resume_run, start_run
 from mechatron.io import example_design_path, load_design, physical_arguments, write_bytes_atomic, write_json_atomic
 from mechatron.problems import get_problem
@@ -244,70 +245,106 @@ def _fmt(value, digits=4):
     return f"{value:.{digits}g}"
 
 
-def claims(results: dict) -> list[tuple[str, bool, str]]:
-    """Section 4's findings, each with whether our runs confirm it and the numbers."""
+def claims(results: dict) -> list[tuple[str, Verdict, str]]:
+    """Section 4's findings: ``(claim, verdict, numbers)`` each (:mod:`mechatron.experiments.claims`).
+
+    A claim is inconclusive, saying why, on empty fronts, NaN values or differences within
+    the run-to-run spread (ties, with one run per experiment).
+    """
     t2, t3, t4, dom = results["table2"], results["table3"], results["table4"], results["dominance"]
-    final = {name: _mean([r["n"] for r in rows]) for name, rows in t2.items()}
-    final["exp5"] = _mean([r["n"] for r in t3])
-    D = {name: _mean([r["D"] for r in rows]) for name, rows in t2.items()}
-    D["exp5"] = _mean([r["D"] for r in t3])
-    S = {name: _mean([r["S"] for r in rows]) for name, rows in t2.items()}
-    S["exp5"] = _mean([r["S"] for r in t3])
-    minutes = {name: _mean([r["minutes"] for r in rows]) for name, rows in t2.items()}
-    minutes["exp5"] = _mean([r["minutes"] for r in t3])
-    growth = {name: _mean([r["n"] / max(r["size_at_switch"], 1) for r in rows]) for name, rows in t2.items()}
+    rows = {**t2, "exp5": t3}
+
+    def per_run(key):
+        return {name: np.array([np.nan if r[key] is None else r[key] for r in runs_], dtype=float)
+                for name, runs_ in rows.items()}
+
+    final, D, S, minutes = per_run("n"), per_run("D"), per_run("S"), per_run("minutes")
+    growth = {name: np.array([r["n"] / max(r["size_at_switch"], 1) if r["n"] else np.nan for r in runs_], dtype=float)
+              for name, runs_ in t2.items()}
+    mean = {key: {n: _mean(v) for n, v in values.items()} for key, values in
+            (("final", final), ("D", D), ("S", S), ("minutes", minutes), ("growth", growth))}
     moeed = ["exp1", "exp2", "exp3", "exp4"]
     out = []
     out.append(("The archive grows at least 18x once exhaustive exploitation starts (Table 2)",
-                all(growth[n] >= 18 for n in moeed),
-                ", ".join(f"{n}: x{growth[n]:.1f}" for n in moeed) + " (final size / size at the switch)"))
-    order = sorted(moeed, key=lambda n: D[n])
+                all_of(compare(growth[n], 18, ">=", names=(f"{n} growth", "18")) if final[n].any()
+                       else verdict(None, f"{n}: empty archives") for n in moeed),
+                ", ".join(f"{n}: x{_fmt(mean['growth'][n], 3)}" for n in moeed) + " (final size / size at the switch)"))
     out.append(("More exploitation generations give better trade-offs: D rises from EEF 0.4 to 0.9 (Table 2)",
-                order == moeed, "mean D: " + ", ".join(f"{n} {D[n]:.4f}" for n in moeed)))
+                ordered({f"{n} D": D[n] for n in moeed}, increasing=True),
+                "mean D: " + ", ".join(f"{n} {_fmt(mean['D'][n])}" for n in moeed)))
+    idle = [n for n in moeed if not final[n].all()]  # an empty archive: phase 2 bred nothing from it
+    no_exploitation = verdict(None, f"empty archives in {', '.join(idle)}: no exhaustive exploitation ran") \
+        if idle else None
     out.append(("Run time grows with the share of exploitation generations (Table 2)",
-                all(minutes[a] >= minutes[b] for a, b in zip(moeed, moeed[1:])),
-                "mean minutes: " + ", ".join(f"{n} {minutes[n]:.1f}" for n in moeed)))
-    ratio = min(final[n] for n in moeed) / max(final["exp5"], 1e-300)
-    out.append(("MOEED finds at least 18x more non-dominated solutions than MODE (Tables 2-3)", ratio >= 18,
-                f"smallest MOEED mean {min(final[n] for n in moeed):.0f} vs MODE {final['exp5']:.0f}: x{ratio:.1f}"))
+                no_exploitation or ordered({f"{n} minutes": minutes[n] for n in moeed}, increasing=False),
+                "mean minutes: " + ", ".join(f"{n} {_fmt(mean['minutes'][n], 3)}" for n in moeed)))
+    smallest = min(moeed, key=lambda n: mean["final"][n])
+    empty = [n for n in moeed + ["exp5"] if not final[n].any()]
+    out.append(("MOEED finds at least 18x more non-dominated solutions than MODE (Tables 2-3)",
+                verdict(None, f"empty archives: {', '.join(empty)}") if empty else
+                compare(final[smallest], final["exp5"], ">=", factor=18, names=(f"{smallest} size", "MODE size")),
+                f"smallest MOEED mean {_fmt(mean['final'][smallest], 4)} vs MODE {_fmt(mean['final']['exp5'], 4)}"))
     out.append(("MOEED's fronts are closer to the origin than MODE's (lower D, Tables 2-3)",
-                all(D[n] < D["exp5"] for n in moeed), f"MODE D {D['exp5']:.4f}; MOEED {min(D[n] for n in moeed):.4f}"
-                f"-{max(D[n] for n in moeed):.4f}"))
+                all_of(compare(D[n], D["exp5"], "<", names=(f"{n} D", "MODE D")) for n in moeed),
+                f"MODE D {_fmt(mean['D']['exp5'])}; MOEED " + ", ".join(f"{n} {_fmt(mean['D'][n])}" for n in moeed)))
     out.append(("MOEED's fronts are more evenly spaced than MODE's (lower S, Tables 2-3)",
-                all(S[n] < S["exp5"] for n in moeed), f"MODE S {S['exp5']:.3g}; MOEED "
-                + ", ".join(f"{n} {S[n]:.3g}" for n in moeed)))
+                all_of(compare(S[n], S["exp5"], "<", names=(f"{n} S", "MODE S")) for n in moeed),
+                f"MODE S {_fmt(mean['S']['exp5'], 3)}; MOEED " + ", ".join(f"{n} {_fmt(mean['S'][n], 3)}" for n in moeed)))
     out.append(("At equal evaluations, exploitation costs time: experiment 1 slower than MODE (paper +18%)",
-                minutes["exp1"] > minutes["exp5"],
-                f"exp1 {minutes['exp1']:.1f} min vs MODE {minutes['exp5']:.1f} min "
-                f"({100 * (minutes['exp1'] / max(minutes['exp5'], 1e-9) - 1):+.0f}%)"))
+                no_exploitation if "exp1" in idle else
+                compare(minutes["exp1"], minutes["exp5"], ">", names=("exp1 minutes", "MODE minutes")),
+                f"exp1 {_fmt(mean['minutes']['exp1'], 3)} min vs MODE {_fmt(mean['minutes']['exp5'], 3)} min"
+                + (f" ({100 * (mean['minutes']['exp1'] / mean['minutes']['exp5'] - 1):+.0f}%)"
+                   if mean["minutes"]["exp5"] > 0 else "")))
     n4 = {n: t4[n]["n"] for n in t4}
+    empty4 = [n for n in t4 if n4[n] == 0]
     out.append(("Filtered fronts: MOEED holds at least 10x MODE's non-dominated solutions (Table 4)",
-                all(n4[n] >= 10 * n4["exp5"] for n in moeed),
+                verdict(None, f"empty filtered fronts: {', '.join(empty4)}") if empty4 else
+                all_of(compare(n4[n], n4["exp5"], ">=", factor=10, names=(f"{n} points", "MODE points"))
+                       for n in moeed),
                 ", ".join(f"{n} {n4[n]}" for n in moeed) + f" vs MODE {n4['exp5']}"))
     out.append(("Filtered fronts: MOEED's spacing S is lower than MODE's (Table 4)",
-                all(t4[n]["S"] < t4["exp5"]["S"] for n in moeed),
-                ", ".join(f"{n} {t4[n]['S']:.3g}" for n in moeed) + f" vs MODE {t4['exp5']['S']:.3g}"))
+                all_of(compare(t4[n]["S"], t4["exp5"]["S"], "<", names=(f"{n} S", "MODE S")) for n in moeed),
+                ", ".join(f"{n} {_fmt(t4[n]['S'], 3)}" for n in moeed) + f" vs MODE {_fmt(t4['exp5']['S'], 3)}"))
     out.append(("Every MODE solution is dominated by each MOEED experiment's filtered front (Table 4)",
-                all(d["dominated_by_moeed"] == d["mode_points"] for d in dom.values()),
+                verdict(None, f"empty filtered fronts: {', '.join(empty4)}") if empty4 else
+                verdict(all(d["dominated_by_moeed"] == d["mode_points"] for d in dom.values())),
                 ", ".join(f"{n}: {d['dominated_by_moeed']}/{d['mode_points']}" for n, d in dom.items())))
-    best = min(t4, key=lambda n: t4[n]["D"])
-    worst = max(t4, key=lambda n: t4[n]["D"])
-    out.append(("Best filtered front (lowest D) is experiment 2, worst is experiment 5 (Table 4)",
-                best == "exp2" and worst == "exp5", f"best {best}, worst {worst}"))
+    D4 = {n: t4[n]["D"] for n in t4}
+    reason = missing(**{f"{n} D": D4[n] for n in D4})
+    if reason is None:
+        best, worst = min(D4, key=D4.get), max(D4, key=D4.get)
+        ties = [n for n in D4 if n not in (best, worst) and D4[n] in (D4[best], D4[worst])]
+        best_worst = verdict(None, f"D ties: {', '.join([best, worst] + ties)}") if ties else \
+            verdict(best == "exp2" and worst == "exp5")
+        numbers = f"best {best}, worst {worst}"
+    else:
+        best_worst, numbers = verdict(None, reason), "–"
+    out.append(("Best filtered front (lowest D) is experiment 2, worst is experiment 5 (Table 4)", best_worst, numbers))
     m = results["marked"]
+    text5 = "Table 5: the triangle marker's J1 is less affected by the initial state than the square's"
     if "TM" in m and "SM" in m:
         done = {k: m[k]["table5"]["completed"] for k in ("TM", "SM")}
-        rel = {k: m[k]["table5"]["std"][0] / m[k]["table5"]["mean"][0] if m[k]["table5"]["std"] else np.nan
-               for k in ("TM", "SM")}
-        out.append(("Table 5: the triangle marker's J1 is less affected by the initial state than the square's",
-                    done["TM"] == 20 and done["SM"] == 20 and rel["TM"] < rel["SM"],
-                    f"perturbed starts completed: TM {done['TM']}/20, SM {done['SM']}/20; std/mean of J1: "
-                    f"TM {rel['TM']:.2f}, SM {rel['SM']:.2f}"))
+        rel = {k: m[k]["table5"]["std"][0] / m[k]["table5"]["mean"][0]
+               if m[k]["table5"]["std"] and m[k]["table5"]["mean"][0] else np.nan for k in ("TM", "SM")}
+        if done["TM"] < 20 or done["SM"] < 20:
+            table5 = verdict(False)
+        else:
+            table5 = compare(rel["TM"], rel["SM"], "<", names=("TM std/mean", "SM std/mean"))
+        out.append((text5, table5, f"perturbed starts completed: TM {done['TM']}/20, SM {done['SM']}/20; "
+                                   f"std/mean of J1: TM {_fmt(rel['TM'], 2)}, SM {_fmt(rel['SM'], 2)}"))
+    else:
+        out.append((text5, verdict(None, "no marked designs: experiment 2's filtered front is empty"), "–"))
     return out
 
 
-def write_report(results: dict, out: Path, command: str, figures: dict[str, str]) -> Path:
-    """Markdown summary + CSV tables under ``out``; returns the summary path."""
+def write_report(results: dict, out: Path, command: str, figures: dict[str, str],
+                 missing_figures: dict[str, str] | None = None) -> Path:
+    """Markdown summary + CSV tables under ``out``; returns the summary path.
+
+    ``figures`` ``{caption: file}`` are linked; ``missing_figures`` ``{figure: why}`` are the
+    figures not drawn, said so under "Figures".
+    """
     out = Path(out)
     scale = results["scale"]
     lines = [f"# Reproduction of seed 000 (Villarreal-Cervantes 2017), section 4", "",
@@ -320,8 +357,8 @@ def write_report(results: dict, out: Path, command: str, figures: dict[str, str]
              "S is Schott's spacing on raw objectives; the marked designs are the points of experiment 2's "
              "filtered front nearest in log10 objective space to the paper's markers.", "",
              "## Claims of section 4", "", "| claim | ours | numbers |", "|---|---|---|"]
-    for text, ok, numbers in claims(results):
-        lines.append(f"| {text} | {'confirmed' if ok else '**not confirmed**'} | {numbers} |")
+    for text, result, numbers in claims(results):
+        lines.append(f"| {text} | {result.markdown()} | {numbers} |")
     lines += ["", "## Table 2 (MOEED), mean over runs; paper's average in brackets", "",
               "| experiment | " + " | ".join(f"size @ {int(round(g * scale))}" for g in MOEED_CHECKPOINTS)
               + " | D | S | minutes (paper hours) |", "|---" * 8 + "|"]
@@ -372,8 +409,9 @@ def write_report(results: dict, out: Path, command: str, figures: dict[str, str]
                       f"median J1 {t5['median'][0]:.3g} ({p5['median'][0]}), J2 {t5['median'][1]:.3g} "
                       f"({p5['median'][1]})" + (f"; std J1 {t5['std'][0]:.3g} ({p5['std'][0]}), J2 "
                                                  f"{t5['std'][1]:.3g} ({p5['std'][1]})" if t5["std"] else "")]
-    if figures:
+    if figures or missing_figures:
         lines += ["", "## Figures", ""] + [f"- {text}: ![{text}]({path})" for text, path in figures.items()]
+        lines += [f"- {text} not drawn: {why}" for text, why in (missing_figures or {}).items()]
     summary = out / "summary.md"
     write_bytes_atomic(summary, ("\n".join(lines) + "\n").encode())
     runs_table = [["experiment", "run", "archive_sizes_at_checkpoints", "final_size", "D", "S", "minutes",

@@ -289,6 +289,14 @@ class RunSummary:
     already_complete: bool = False
     message: str = ""
 
+    @property
+    def warnings(self) -> list[str]:
+        """What the user should know about the result, e.g. that no feasible design was found."""
+        if self.status == "complete" and self.archive_size == 0:
+            return [f"the archive is empty: no feasible design was found in {self.evaluations:,} evaluations "
+                    f"(pareto.csv has no rows); a larger budget or another seed may find one"]
+        return []
+
 
 # -- low-level file helpers ------------------------------------------------------------
 def _cell(value) -> str:
