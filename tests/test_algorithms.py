@@ -290,3 +290,30 @@ def test_a_run_without_a_feasible_design_says_so():
     with pytest.warns(EmptyArchiveWarning, match="no feasible design was found in 120 evaluations"):
         res = minimize(Infeasible(), MOEED(pop_size=20, second_pop_size=40, max_generations=5), seed=1)
     assert res.X is None
+
+
+def test_budget_is_spent_as_asked_when_the_archive_stays_empty():
+    """Phase-2 generations with an empty archive breed BP trials, not BP2: the run goes on to its budget."""
+    from pymoo.core.problem import Problem
+
+    class Infeasible(Problem):
+        def __init__(self):
+            super().__init__(n_var=2, n_obj=2, n_ieq_constr=1, xl=0.0, xu=1.0)
+
+        def _evaluate(self, X, out, *args, **kwargs):
+            out["F"] = X.copy()
+            out["G"] = np.ones((len(X), 1))
+
+    problem = Infeasible()
+    config = MOEEDConfig.for_budget(2000, pop_size=20, second_pop_size=40, eef=0.5)
+    assert config.max_evaluations == 2000 and config.evaluations() >= 2000
+    engine = MOEEDEngine(config)
+    state = engine.start(problem.xl, problem.xu, np.random.default_rng(3))
+    while not engine.finished(state):
+        X = engine.ask(state)
+        engine.tell(state, X, evaluate(problem, X))
+    assert 2000 <= state.n_evaluations < 2000 + 40
+    assert state.generation > config.max_generations  # more, smaller generations than planned
+    # a budget below the initial population and one generation is refused, naming the minimum
+    with pytest.raises(ValueError, match=r"evaluations must be >= 200 \(the initial population of pop_size 100"):
+        MOEEDConfig.for_budget(50)

@@ -308,8 +308,8 @@ def test_bad_options_name_the_field(changes, message):
 
 def test_bad_problem_options_fail_before_touching_the_directory(tmp_path):
     for config, message in (
-            (RunConfig(problem="pymoo:nosuch", evaluations=100, seed=1), "unknown pymoo test problem 'nosuch'"),
-            (RunConfig(problem="serial-parallel-3dof", problem_options={"variant": "x"}, evaluations=100, seed=1),
+            (RunConfig(problem="pymoo:nosuch", evaluations=200, seed=1), "unknown pymoo test problem 'nosuch'"),
+            (RunConfig(problem="serial-parallel-3dof", problem_options={"variant": "x"}, evaluations=200, seed=1),
              "problem_options: variant must be one of")):
         with pytest.raises(ValueError, match=message):
             start_run(config, tmp_path / "never")
@@ -421,3 +421,16 @@ def test_cli_says_when_a_run_ends_with_an_empty_archive(tmp_path):
     assert read_run_info(out)["summary"]["archive_size"] == 0
     assert re.search(r"warning: the archive is empty: no feasible design was found in \d+ evaluations",
                      " ".join(result.output.split()))
+
+
+def test_cli_spends_the_budget_asked_and_says_so(tmp_path):
+    out = tmp_path / "budget"
+    result = runner.invoke(app, ["optimize", "--evaluations", "2000", "--seed", "3", "--out", str(out),
+                                 "--pop-size", "20", "--second-pop-size", "40", "--eef", "0.5"])
+    assert result.exit_code == 0, result.output
+    spent = read_run_info(out)["summary"]["evaluations"]
+    assert 2000 <= spent < 2040
+    assert f"{spent:,} (budget 2,000)" in result.output
+    small = runner.invoke(app, ["optimize", "--evaluations", "50", "--seed", "3", "--out", str(tmp_path / "small")])
+    assert small.exit_code == 2 and "evaluations must be >= 200" in small.output
+    assert not (tmp_path / "small").exists()

@@ -257,7 +257,10 @@ def _print_summary(summary) -> None:
     table.add_column("value", justify="right")
     table.add_row("status", summary.status)
     table.add_row("generations", f"{summary.generations:,}")
-    table.add_row("evaluations", f"{summary.evaluations:,}")
+    spent = f"{summary.evaluations:,}"
+    if summary.budget is not None:
+        spent += f" (budget {summary.budget:,})"
+    table.add_row("evaluations", spent)
     table.add_row("archive size", f"{summary.archive_size:,}")
     table.add_row("elapsed", f"{summary.elapsed_seconds:,.1f} s")
     for name, path in summary.paths.items():
@@ -374,7 +377,7 @@ def optimize(
         config.build_problem()
     except ValueError as error:
         raise _fail(str(error)) from None
-    total = config.engine_config().evaluations()
+    total = config.evaluations
     console.print(f"[bold]{config.algorithm}[/bold] on {escape(config.problem)} · {evaluations:,} evaluations "
                   f"· seed {seed} · {escape(str(out))}")
     summary = _drive(lambda update: start_run(config, out, progress=update), total, config.algorithm, out)
@@ -392,7 +395,7 @@ def resume(
     total = None
     try:
         info = read_run_info(out)
-        total = RunConfig.from_dict(info["config"]).engine_config().evaluations()
+        total = RunConfig.from_dict(info["config"]).evaluations
     except (RunError, ValueError):
         pass  # resume_run reports what is wrong (or resumes from the checkpoint alone)
     summary = _drive(lambda update: resume_run(out, progress=update), total, "resume", out)
@@ -421,8 +424,7 @@ def demo(
         raise _fail(str(error)) from None
     console.print(f"[bold]demo[/bold] · MOEED on serial-parallel-3dof · {evaluations:,} evaluations · seed 1 "
                   f"· {escape(str(out))}")
-    summary = _drive(lambda update: start_run(config, out, progress=update),
-                     config.engine_config().evaluations(), "moeed", out)
+    summary = _drive(lambda update: start_run(config, out, progress=update), config.evaluations, "moeed", out)
     _print_summary(summary)
     _write_front(out, out / "front.png")
 
@@ -454,7 +456,7 @@ def reproduce(
         console.print(f"[bold]{name}[/bold] run {config.seed} ({k}/{len(plan)}) · {config.algorithm} "
                       f"{config.algorithm_options} · {config.evaluations:,} evaluations")
         summary = _drive(lambda update: paper1.run_one(config, run_dir, progress=update),
-                         config.engine_config().evaluations(), f"{name}/run{config.seed}", run_dir,
+                         config.evaluations, f"{name}/run{config.seed}", run_dir,
                          resume_hint=f"mechatron reproduce paper1 --scale {scale} --runs {runs} --out {out}")
         console.print(f"  {summary.status}: archive {summary.archive_size}, {summary.elapsed_seconds:,.0f} s")
         _warn(summary)

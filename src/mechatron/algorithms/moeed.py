@@ -83,6 +83,7 @@ class MOEEDConfig:
     bound_handling: str = "clip"
     phase2_selection: str = "non-dominated"
     archive_initial: bool = True
+    max_evaluations: int | None = None  # a budget: run until it is spent (see ``for_budget``)
 
     def __post_init__(self) -> None:
         def positive_int(name, minimum=1):
@@ -93,6 +94,8 @@ class MOEEDConfig:
         positive_int("pop_size", 4)  # rand/1: r1, r2, r3 distinct and distinct from the target
         for name in ("second_pop_size", "archive_size", "grid_divisions", "cell_capacity", "max_generations"):
             positive_int(name)
+        if self.max_evaluations is not None:
+            positive_int("max_evaluations")
         if not (0.0 < self.eef <= 1.0):
             raise ValueError(f"eef must be in (0, 1] (1 = MODE, no exhaustive exploitation), got {self.eef!r}")
         object.__setattr__(self, "F", _interval("F", self.F, 0.0, 2.0))
@@ -107,11 +110,12 @@ class MOEEDConfig:
         return int(round(self.eef * self.max_generations))
 
     def evaluations(self, generations: int | None = None) -> int:
-        """Evaluations after ``generations`` (default: all), the initial population included.
+        """Evaluations after ``generations`` (default: ``max_generations``), the initial population included.
 
-        An upper bound: a phase-2 generation met with an empty archive (no feasible design
-        found yet) runs as a phase-1 generation of ``pop_size`` trials instead of
-        ``second_pop_size``; the state's ``n_evaluations`` is the true count.
+        The plan: a phase-2 generation met with an empty archive (no feasible design found
+        yet) runs as a phase-1 generation of ``pop_size`` trials instead of
+        ``second_pop_size``, so a run with ``max_evaluations`` then needs more generations
+        to spend its budget; the state's ``n_evaluations`` is the true count.
         """
         g = self.max_generations if generations is None else generations
         g1 = min(g, self.phase1_generations)
@@ -119,10 +123,20 @@ class MOEEDConfig:
 
     @classmethod
     def for_budget(cls, evaluations: int, **options) -> "MOEEDConfig":
-        """The configuration whose ``max_generations`` is the fewest reaching ``evaluations``."""
-        if not (isinstance(evaluations, (int, np.integer)) and evaluations > 0):
+        """The configuration that spends ``evaluations``: ``max_evaluations = evaluations`` and the
+        fewest ``max_generations`` reaching it as planned (the phase switch is taken from it).
+
+        A run stops at the first generation that reaches the budget, so it spends
+        ``evaluations`` plus less than one generation. ValueError for a budget below the
+        initial population and one generation.
+        """
+        if not (isinstance(evaluations, (int, np.integer)) and not isinstance(evaluations, bool)
+                and evaluations > 0):
             raise ValueError(f"evaluations must be a positive integer, got {evaluations!r}")
-        probe = cls(**{**options, "max_generations": 1})
+        probe = cls(**{**options, "max_generations": 1, "max_evaluations": int(evaluations)})
+        if evaluations < probe.evaluations():
+            raise ValueError(f"evaluations must be >= {probe.evaluations()} (the initial population of pop_size "
+                             f"{probe.pop_size} and one generation), got {evaluations!r}")
         low, high = 1, 1
         while replace(probe, max_generations=high).evaluations() < evaluations:  # evaluations rise with g
             low, high = high, 2 * high
@@ -163,7 +177,12 @@ class MOEEDEngine:
         return EngineState(rng=rng, xl=xl, xu=xu, archive=Archive.empty(len(xl), 0))
 
     def finished(self, state: EngineState) -> bool:
-        return state.generation >= self.config.max_generations and state.X is not None
+        """Budget spent (``max_evaluations``), else ``max_generations`` generations done."""
+        if state.X is None:
+            return False
+        if self.config.max_evaluations is not None:
+            return state.n_evaluations >= self.config.max_evaluations
+        return state.generation >= self.config.max_generations
 
     def phase(self, state: EngineState) -> int:
         """Phase of the *next* generation: 1 or 2."""
@@ -305,7 +324,7 @@ class MOEED(Algorithm):
             if generations != self.config.max_generations:
                 self.config = replace(self.config, max_generations=generations)
         elif isinstance(self.termination, MaximumFunctionCallTermination):
-            options = {k: v for k, v in self.config.__dict__.items() if k != "max_generations"}
+            options = {k: v for k, v in self.config.__dict__.items() if k not in ("max_generations", "max_evaluations")}
             self.config = MOEEDConfig.for_budget(int(self.termination.n_max_evals), **options)
         self.engine = MOEEDEngine(self.config)
 

@@ -102,7 +102,7 @@ RUN_JSON, CHECKPOINT, HISTORY, PARETO, PARETO_PARQUET, LOCK = (
     "run.json", "checkpoint.pkl", "history.csv", "pareto.csv", "pareto.parquet", ".lock")
 _RUN_FILES = (RUN_JSON, CHECKPOINT, HISTORY, PARETO, PARETO_PARQUET)
 _ENGINE_FIELDS = tuple(f.name for f in fields(MOEEDConfig))
-_OPTION_FIELDS = tuple(n for n in _ENGINE_FIELDS if n != "max_generations")  # derived from the budget
+_OPTION_FIELDS = tuple(n for n in _ENGINE_FIELDS if n not in ("max_generations", "max_evaluations"))  # the budget's
 
 
 # -- errors ---------------------------------------------------------------------------
@@ -149,8 +149,9 @@ class RunConfig:
     algorithm : ``"moeed"`` or ``"mode"`` (MOEED with ``eef = 1``, no exhaustive exploitation)
     algorithm_options : :class:`MOEEDConfig` fields except ``max_generations`` (derived from
         the budget), e.g. ``eef``, ``pop_size``, ``second_pop_size``; ``mode`` takes no ``eef``
-    evaluations : budget; the engine runs ``MOEEDConfig.for_budget(evaluations, **options)``,
-        the fewest generations reaching it (so it may spend slightly more)
+    evaluations : budget; the engine runs ``MOEEDConfig.for_budget(evaluations, **options)``
+        until the budget is spent (at most one generation more); at least the initial
+        population plus one generation (200 with the defaults)
     seed : non-negative integer seeding ``numpy.random.default_rng``
     checkpoint_seconds : checkpoint when this many seconds passed since the last one
         (``None``: never on time)
@@ -191,8 +192,9 @@ class RunConfig:
             raise ValueError(f"algorithm_options must be a dict, got {type(self.algorithm_options).__name__}")
         options = _json_canonical("algorithm_options", self.algorithm_options)
         valid = [n for n in _OPTION_FIELDS if not (self.algorithm == "mode" and n == "eef")]
-        if "max_generations" in options:
-            raise ValueError("algorithm_options: max_generations is derived from evaluations; set evaluations instead")
+        for derived in ("max_generations", "max_evaluations"):
+            if derived in options:
+                raise ValueError(f"algorithm_options: {derived} is derived from evaluations; set evaluations instead")
         if self.algorithm == "mode" and "eef" in options:
             raise ValueError("algorithm_options: mode has no eef option (it is MOEED with eef = 1); "
                              "use algorithm 'moeed' to set eef")
@@ -239,7 +241,8 @@ class RunConfig:
         try:
             return MOEEDConfig.for_budget(self.evaluations, **options)
         except ValueError as error:
-            raise ValueError(f"algorithm_options: {error}") from None
+            prefix = "" if str(error).startswith("evaluations") else "algorithm_options: "
+            raise ValueError(f"{prefix}{error}") from None
 
     def build_problem(self):
         """A fresh problem instance; ValueError naming ``problem``/``problem_options`` if it cannot be built."""
@@ -288,6 +291,7 @@ class RunSummary:
     paths: dict = field(default_factory=dict)
     already_complete: bool = False
     message: str = ""
+    budget: int | None = None  # the evaluations asked for (RunConfig.evaluations)
 
     @property
     def warnings(self) -> list[str]:
@@ -648,7 +652,7 @@ class _Driver:
         self.write_info()  # last: "complete" means every file above is final
         return RunSummary(out_dir=out, status="complete", generations=summary["generations"],
                           evaluations=summary["evaluations"], archive_size=summary["archive_size"],
-                          elapsed_seconds=elapsed, paths=paths)
+                          elapsed_seconds=elapsed, paths=paths, budget=self.config.evaluations)
 
 
 def _write_parquet(path: Path, header: list[str], columns: list[np.ndarray]) -> bool:
@@ -709,7 +713,8 @@ def _completed_summary(out: Path, info: dict) -> RunSummary | None:
                       evaluations=int(summary.get("evaluations", 0)),
                       archive_size=int(summary.get("archive_size", 0)),
                       elapsed_seconds=float(summary.get("elapsed_seconds", 0.0)), paths=paths,
-                      already_complete=True, message=f"the run in {out} is already complete; nothing to do")
+                      already_complete=True, message=f"the run in {out} is already complete; nothing to do",
+                      budget=(info.get("config") or {}).get("evaluations"))
 
 
 def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | None = None) -> RunSummary:
