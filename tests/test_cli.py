@@ -205,3 +205,72 @@ def test_bench_prints_rate():
     assert result.exit_code == 0, result.output
     assert "evaluations per second" in result.output
     assert "100.0%" in result.output  # every TM copy runs the full horizon
+
+
+# -- what a newcomer tripped over (issue 10) ------------------------------------------------
+def _flat(text):
+    return " ".join(text.split())
+
+
+def test_evaluate_says_why_sm_fails_and_what_to_try():
+    result = runner.invoke(app, ["evaluate", PROBLEM, "--design", "sm"])
+    assert result.exit_code == 0, result.output
+    out = _flat(result.output)
+    assert "the closed loop went unstable" in out and "at t = 0.2 s" in out
+    assert "try --integrator rk4" in out
+    rk4 = runner.invoke(app, ["evaluate", PROBLEM, "--design", "sm", "--integrator", "rk4"])
+    assert "feasible" in rk4.output and "failed:" not in rk4.output
+    assert "sm needs --integrator rk4" in _flat(runner.invoke(app, ["evaluate", "--help"]).output)
+
+
+def test_evaluate_clear_messages_before_any_work(tmp_path):
+    directory = runner.invoke(app, ["evaluate", PROBLEM, "--design", str(tmp_path)])
+    assert directory.exit_code == 2 and "is a directory, not a design file" in _flat(directory.output)
+    assert "Errno" not in directory.output
+    typo = runner.invoke(app, ["evaluate", PROBLEM, "--design", "tmx"])
+    assert typo.exit_code == 2 and "bundled example: tm, sm" in _flat(typo.output)
+    bad_plot = runner.invoke(app, ["evaluate", PROBLEM, "--design", "tm", "--plot", str(tmp_path / "out.pgx")])
+    assert bad_plot.exit_code == 2 and "extension '.pgx'; valid extensions:" in _flat(bad_plot.output)
+    assert "J1" not in bad_plot.output  # refused before simulating
+
+
+def test_help_is_not_cut_or_broken_mid_sentence():
+    for args in (["--help"], ["optimize", "--help"], ["demo", "--help"], ["reproduce", "--help"]):
+        result = runner.invoke(app, args, terminal_width=80, env={"COLUMNS": "80"})
+        assert result.exit_code == 0
+        assert "…" not in result.output, args  # no option name cut
+    text = runner.invoke(app, ["optimize", "--help"], terminal_width=80, env={"COLUMNS": "80"}).output
+    assert "--checkpoint-generations" in text
+    top = runner.invoke(app, ["--help"], terminal_width=80, env={"COLUMNS": "80"}).output
+    # the commands list shows one sentence per command, not a docstring broken at its line ends
+    assert "Run MOEED or MODE to a budget in a resumable run directory." in _flat(top)
+    assert "checkpoint.pkl" not in top
+
+
+def test_fronts_use_the_papers_markers_and_say_when_marks_coincide():
+    from matplotlib.markers import MarkerStyle
+
+    from mechatron.experiments import paper1
+    from mechatron.plotting import plot_fronts
+
+    def shape(collection):
+        return collection.get_paths()[0].vertices.round(6).tolist()
+
+    def marker(symbol):
+        style = MarkerStyle(symbol)
+        return style.get_path().transformed(style.get_transform()).vertices.round(6).tolist()
+
+    front = [[1e-7, 0.3], [1e-5, 0.2]]
+    results = {"marked": {"TM": {"F": front[0]}, "SM": {"F": front[1]}}}
+    marks = paper1.fig4_marks(results)
+    fig = plot_fronts({"exp2": front}, marks=marks)
+    by_label = {c.get_label(): c for c in fig.axes[0].collections}
+    assert shape(by_label["paper TM"]) == shape(by_label["ours TM"]) == marker("^")  # the triangle
+    assert shape(by_label["paper SM"]) == shape(by_label["ours SM"]) == marker("s")  # the square
+    same = paper1.fig4_marks({"marked": {"TM": {"F": front[0]}, "SM": {"F": front[0]}}})
+    assert "ours TM = ours SM (the same front point)" in same and len(same) == 3
+
+
+def test_front_axes_give_meaning_and_units(problem):
+    assert problem.objective_labels[0].startswith("J1, mean squared tracking error (m")
+    assert problem.objective_labels[1] == "J2, mean squared torque (N² m²)"

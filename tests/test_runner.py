@@ -434,3 +434,21 @@ def test_cli_spends_the_budget_asked_and_says_so(tmp_path):
     small = runner.invoke(app, ["optimize", "--evaluations", "50", "--seed", "3", "--out", str(tmp_path / "small")])
     assert small.exit_code == 2 and "evaluations must be >= 200" in small.output
     assert not (tmp_path / "small").exists()
+
+
+def test_cli_refuses_a_used_directory_before_the_banner_and_names_no_internals(tmp_path):
+    out = tmp_path / "used"
+    args = ["optimize", "--problem", "pymoo:zdt1", "--evaluations", "600", "--seed", "1", "--out", str(out),
+            "--pop-size", "10", "--second-pop-size", "20"]
+    assert runner.invoke(app, args).exit_code == 0
+    again = runner.invoke(app, args)
+    assert again.exit_code == 2 and "already holds a run" in again.output
+    assert "600 evaluations" not in again.output  # no banner before the error
+    assert "(resume_run)" not in again.output and "(start_run)" not in again.output
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert "(start_run)" not in runner.invoke(app, ["resume", str(empty)]).output
+    bad_plot = runner.invoke(app, args[:-6] + ["--out", str(tmp_path / "new"), "--plot", str(tmp_path / "f.xyz")])
+    assert bad_plot.exit_code == 2 and "valid extensions" in bad_plot.output and not (tmp_path / "new").exists()
+    plotted = runner.invoke(app, args[:-6] + ["--out", str(tmp_path / "new"), "--plot", str(tmp_path / "f.png")])
+    assert plotted.exit_code == 0 and (tmp_path / "f.png").read_bytes()[:4] == b"\x89PNG"

@@ -45,7 +45,29 @@ from mechatron.io import (
 )
 from mechatron.problems import get_problem, problem_names
 
+def _reflow(text: str | None) -> str | None:
+    """``text`` with each paragraph on one line, so that help is wrapped to the terminal, never mid-sentence."""
+    if not text:
+        return text
+    import inspect
+
+    return "\n\n".join(" ".join(p.split()) for p in inspect.cleandoc(text).split("\n\n"))
+
+
+class _Group(typer.core.TyperGroup):
+    """The command group, reflowing each command's docstring (typer keeps its line breaks)."""
+
+    def get_command(self, ctx, name):
+        command = super().get_command(ctx, name)
+        if command is not None and not getattr(command, "_reflowed", False):
+            command.help = _reflow(command.help)
+            command.short_help = command.short_help or (command.help or "").split("\n\n")[0]
+            command._reflowed = True
+        return command
+
+
 app = typer.Typer(
+    cls=_Group,
     name="mechatron",
     help="Structure-control co-design of mechatronic systems.",
     no_args_is_help=True,
@@ -91,6 +113,27 @@ def main(
     """Structure-control co-design of mechatronic systems."""
 
 
+def _check_plot(plot: Path | None) -> None:
+    """Exit 2 before any work if the figure ``plot`` cannot be written (format, directory)."""
+    if plot is not None:
+        from mechatron.plotting import check_figure_path
+
+        try:
+            check_figure_path(plot)
+        except ValueError as error:
+            raise _fail(str(error)) from None
+
+
+def _check_new_run(out: Path) -> None:
+    """Exit 2 before the banner if ``out`` cannot take a new run (holds one, in use, a file)."""
+    from mechatron.experiments import RunError, check_new_run_dir
+
+    try:
+        check_new_run_dir(out)
+    except RunError as error:
+        raise _fail(str(error)) from None
+
+
 def _fmt(value: float | None, unit: str = "") -> str:
     if value is None:
         return "—"
@@ -98,27 +141,56 @@ def _fmt(value: float | None, unit: str = "") -> str:
     return f"{text} {unit}" if unit else text
 
 
+_FAILURE_WHY = {
+    "diverged": "the closed loop went unstable: a state, a torque or a cost grew without bound",
+    "dynamics-singular": "the mass matrix became singular",
+    "kinematic-singularity": "the arm reached a kinematic singularity (its Jacobian lost rank)",
+    "reference-unreachable": "the reference left the arm's reach",
+    "invalid-design": "a parameter of the design is not finite",
+    "non-physical-geometry": "the link geometry is not physical (e.g. a link of non-positive mass), so it was "
+                             "not simulated",
+}
+
+
+def _failure_advice(summary: dict, problem, integrator: str) -> str:
+    """Why a design failed and what to try, for ``evaluate``'s output."""
+    failure = summary["failure"]
+    t = max(summary["samples"] - 1, 0) * problem.settings.dt
+    text = f"[red]failed[/red]: {_FAILURE_WHY.get(failure, failure)}"
+    if failure != "non-physical-geometry":
+        text += f" at t = {t:.3g} s ({summary['samples']} of {summary['n_samples']} samples)"
+    if failure == "diverged" and integrator == "euler":
+        text += (f". High gains can make the explicit Euler step (dt = {problem.settings.dt:g} s) unstable "
+                 "where the closed loop is not: try --integrator rk4 (the bundled sm design completes with it).")
+    elif failure == "diverged":
+        text += ". With RK4 too, the design's gains do not stabilise this task."
+    return text
+
+
 @app.command()
 def evaluate(
     problem_name: str = typer.Argument(..., metavar="PROBLEM", callback=_check_problem,
                                        help=f"Registered problem name ({', '.join(problem_names())})."),
     design: str = typer.Option(..., "--design", "-d", metavar="FILE.json",
-                               help=f"Design file (JSON), or a bundled example: {', '.join(EXAMPLE_DESIGNS)}."),
-    variant: Optional[Variant] = typer.Option(None, "--variant",
-                                              help="Bounds variant (default: the design file's, else corrected)."),
+                               help=f"Design file (JSON), or a bundled example: {', '.join(EXAMPLE_DESIGNS)} "
+                                    "(seed 000's Table 6; sm needs --integrator rk4)."),
+    variant: Optional[Variant] = typer.Option(None, "--variant", metavar="VARIANT",
+                                              help="Bounds variant: corrected or as-printed (default: the design "
+                                                   "file's, else corrected)."),
     integrator: Integrator = typer.Option(Integrator.euler, "--integrator", help="Time integrator."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Write the tracking figure (PNG, PDF, SVG)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write the result summary as JSON."),
 ) -> None:
     """Simulate one design and report objectives, constraints and peak torques."""
-    for target in (plot, json_out):  # before simulating, so a typo costs nothing
-        if target is not None and not target.parent.is_dir():
-            raise _fail(f"cannot write {target}: no directory {target.parent}")
+    _check_plot(plot)  # before simulating, so a typo costs nothing
+    if json_out is not None and not json_out.parent.is_dir():
+        raise _fail(f"cannot write {json_out}: no directory {json_out.parent}")
     path = resolve_design_path(design)
     try:
         design_dict = load_design(path)
     except FileNotFoundError:
-        raise _fail(f"design file not found: {path}") from None
+        raise _fail(f"design file not found: {path} (or give a bundled example: "
+                    f"{', '.join(EXAMPLE_DESIGNS)})") from None
     except (OSError, ValueError) as error:
         raise _fail(str(error)) from None
     named = design_dict.get("problem")
@@ -156,6 +228,8 @@ def evaluate(
         table.add_row(f"peak |u{j + 1}|", f"[red]{value}[/red]" if over else value, _fmt(limit, "N m"))
     table.add_row("samples", f"{summary['samples']} / {summary['n_samples']}", "")
     console.print(table)
+    if failed:
+        console.print(_failure_advice(summary, problem, integrator.value), soft_wrap=True)
 
     if plot is not None:
         from mechatron.plotting import plot_tracking
@@ -325,10 +399,11 @@ def _drive(action, total: int | None, description: str, out: Path, resume_hint: 
 
 
 def _write_front(out: Path, plot: Path) -> None:
-    from mechatron.experiments import load_front
+    from mechatron.experiments import load_front, read_run_info
     from mechatron.plotting import plot_front
 
     F, names = load_front(out)
+    names = read_run_info(out).get("objective_labels") or names  # with meaning and units where known
     if F.shape[1] != 2:
         err_console.print(f"[yellow]note:[/yellow] no front figure for {F.shape[1]} objectives")
         return
@@ -352,16 +427,20 @@ def optimize(
     pop_size: Optional[int] = typer.Option(None, "--pop-size", help="Base population BP (default 100)."),
     second_pop_size: Optional[int] = typer.Option(None, "--second-pop-size",
                                                   help="MOEED: phase-2 trials per generation BP2 (default 200)."),
-    variant: Optional[Variant] = typer.Option(None, "--variant", help="serial-parallel-3dof bounds variant "
-                                                                      "(default corrected)."),
+    variant: Optional[Variant] = typer.Option(None, "--variant", metavar="VARIANT",
+                                              help="serial-parallel-3dof bounds variant: corrected (default) or "
+                                                   "as-printed."),
     integrator: Optional[Integrator] = typer.Option(None, "--integrator",
                                                     help="serial-parallel-3dof integrator (default euler)."),
     checkpoint_seconds: float = typer.Option(60.0, "--checkpoint-seconds", help="Checkpoint interval (s)."),
     checkpoint_generations: Optional[int] = typer.Option(None, "--checkpoint-generations",
                                                          help="Also checkpoint every this many generations."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Also write the front figure (PNG, PDF, SVG)."),
 ) -> None:
-    """Run MOEED or MODE to a budget in a resumable run directory (run.json, checkpoint.pkl,
-    history.csv, pareto.csv). Continue an interrupted run with `mechatron resume`."""
+    """Run MOEED or MODE to a budget in a resumable run directory.
+
+    The directory gets run.json, checkpoint.pkl, history.csv, pareto.csv (and .lock, held while a
+    process runs there). Continue an interrupted run with `mechatron resume`."""
     from mechatron.experiments import RunConfig, start_run
 
     options = {k: v for k, v in (("eef", eef), ("pop_size", pop_size), ("second_pop_size", second_pop_size))
@@ -377,11 +456,15 @@ def optimize(
         config.build_problem()
     except ValueError as error:
         raise _fail(str(error)) from None
+    _check_plot(plot)
+    _check_new_run(out)
     total = config.evaluations
     console.print(f"[bold]{config.algorithm}[/bold] on {escape(config.problem)} · {evaluations:,} evaluations "
                   f"· seed {seed} · {escape(str(out))}")
     summary = _drive(lambda update: start_run(config, out, progress=update), total, config.algorithm, out)
     _print_summary(summary)
+    if plot is not None:
+        _write_front(out, plot)
 
 
 @app.command()
@@ -392,6 +475,7 @@ def resume(
     """Continue an interrupted run from its last checkpoint (a completed run is left as it is)."""
     from mechatron.experiments import RunConfig, RunError, read_run_info, resume_run
 
+    _check_plot(plot)
     total = None
     try:
         info = read_run_info(out)
@@ -411,8 +495,9 @@ def demo(
     out: Path = typer.Option(Path("runs/demo"), "--out", "-o", help="Run directory (must not hold a run yet)."),
     evaluations: int = typer.Option(DEMO_EVALUATIONS, "--evaluations", "-n", help="Evaluation budget."),
 ) -> None:
-    """A three-minute MOEED run on serial-parallel-3dof (eef 0.54, seed 1, BP 100, BP2 200), writing the
-    run files and front.png. The default budget (960,000 evaluations, 6,575 generations) took 3 min 14 s
+    """A three-minute MOEED run on serial-parallel-3dof, writing the run files and front.png.
+
+    MOEED with eef 0.54, seed 1, BP 100, BP2 200. The default budget (960,000 evaluations, 6,575 generations) took 3 min 14 s
     wall time on a 2-core machine, about 10 s of numba compilation included. An --out that already holds a run is an error (nothing is touched): choose another
     --out, or finish an interrupted demo with `mechatron resume DIR --plot DIR/front.png`."""
     from mechatron.experiments import RunConfig, start_run
@@ -422,6 +507,7 @@ def demo(
                            evaluations=evaluations, seed=1)
     except ValueError as error:
         raise _fail(str(error)) from None
+    _check_new_run(out)
     console.print(f"[bold]demo[/bold] · MOEED on serial-parallel-3dof · {evaluations:,} evaluations · seed 1 "
                   f"· {escape(str(out))}")
     summary = _drive(lambda update: start_run(config, out, progress=update), config.evaluations, "moeed", out)
@@ -436,8 +522,10 @@ def reproduce(
     scale: float = typer.Option(1.0, "--scale", help="Share of the paper's generations (1 = 960,000 evaluations)."),
     runs: int = typer.Option(5, "--runs", help="Runs (seeds 1..R) per experiment (paper: 5)."),
 ) -> None:
-    """Reproduce seed 000 section 4: experiments 1-5, Tables 2-6, Figs. 3-7 and a claim-by-claim summary
-    (confirmed, not confirmed, or inconclusive and why). Figs. 5-7 need a non-empty front in experiment 2.
+    """Reproduce seed 000 section 4 (MOEED vs MODE), claim by claim.
+
+    Experiments 1-5, Tables 2-6, Figs. 3-7 and a summary whose claims are confirmed, not confirmed,
+    or inconclusive and why. Figs. 5-7 need a non-empty front in experiment 2.
 
     Every run is a resumable run directory under OUT/expK/runR: rerunning the command continues an
     interrupted reproduction and skips the finished runs."""
@@ -463,13 +551,15 @@ def reproduce(
     console.print("analysing ...")
     results = paper1.analyse(out, scale, runs)
     figures = {}
-    marks = {f"paper {label}": target for label, target in paper1.MARKERS.items()}
     fronts = {name: results["filtered"][name] for name, *_ in paper1.EXPERIMENTS}
-    plot_fronts(fronts, path=out / "fig3_filtered_fronts.png", title="filtered Pareto fronts (Fig. 3)")
+    labels = get_problem("serial-parallel-3dof").objective_labels
+    plot_fronts(fronts, path=out / "fig3_filtered_fronts.png", title="filtered Pareto fronts (Fig. 3)", labels=labels)
     figures["Fig. 3, filtered fronts"] = "fig3_filtered_fronts.png"
-    ours = {f"ours {label}": m["F"] for label, m in results["marked"].items()}
-    plot_fronts({"exp2": results["filtered"]["exp2"]}, path=out / "fig4_marked.png", marks={**marks, **ours},
-                title="experiment 2 and the marked designs (Fig. 4)")
+    plot_fronts({"exp2": results["filtered"]["exp2"]}, path=out / "fig4_marked.png", marks=paper1.fig4_marks(results),
+                title="experiment 2 and the marked designs (Fig. 4)", labels=labels)
+    if paper1.same_marked_point(results):
+        err_console.print("[yellow]note:[/yellow] both marked designs (TM, SM) are the same point of experiment 2's "
+                          "front", soft_wrap=True)
     figures["Fig. 4, marked designs"] = "fig4_marked.png"
     missing = {}
     if not results["marked"]:

@@ -173,6 +173,9 @@ def load_design(path: str | os.PathLike, problem: CoDesignProblem | None = None)
     ``"design.json: 'x' must have 64 values, got 63"``); FileNotFoundError if absent.
     """
     where = os.fspath(path)
+    if Path(path).is_dir():
+        raise ValueError(f"{where} is a directory, not a design file; give a JSON design file "
+                         f"(or a bundled example: {', '.join(EXAMPLE_DESIGNS)})")
     try:
         text = Path(path).read_text(encoding="utf-8")
     except UnicodeDecodeError as error:

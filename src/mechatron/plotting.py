@@ -9,6 +9,7 @@ or with ``fig.savefig``.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -16,10 +17,26 @@ from matplotlib.figure import Figure
 
 from mechatron.geometry import LinkShape, outline
 
-__all__ = ["plot_tracking", "plot_link_shapes", "plot_front", "plot_fronts"]
+__all__ = ["check_figure_path", "plot_tracking", "plot_link_shapes", "plot_front", "plot_fronts"]
 
 _DEFAULT_OUTPUTS = (("X", "m"), ("Z", "m"), (r"$\phi$", "rad"))
 _JOINT_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+
+
+def check_figure_path(path) -> Path:
+    """``path`` as a Path if a figure can be written there (checked before any work), else a
+    ValueError naming the problem: an extension matplotlib cannot write, or no such directory."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    path = Path(path)
+    formats = sorted(FigureCanvasBase.get_supported_filetypes())
+    suffix = path.suffix.lower().lstrip(".")
+    if suffix not in formats:
+        given = f"extension {path.suffix!r}" if path.suffix else "no extension"
+        raise ValueError(f"cannot write the figure {path}: {given}; valid extensions: {', '.join(formats)}")
+    if not path.parent.is_dir():
+        raise ValueError(f"cannot write the figure {path}: no directory {path.parent}")
+    return path
 
 
 def _save(fig: Figure, path) -> None:
@@ -184,8 +201,9 @@ def plot_fronts(fronts: dict, path=None, labels: Sequence[str] = ("J1", "J2"), t
     axes, each front's point count in the legend. Points with a value <= 0 cannot sit on
     log axes: they are left out and counted in the legend (with no positive point at all
     the axes are linear). Non-finite rows are not drawn. ``marks`` ``{name: (f1, f2)}``
-    adds filled markers (e.g. the paper's chosen designs). Returns the figure; writes it
-    to ``path`` if given.
+    adds filled markers (e.g. the paper's chosen designs); a mark may also be a dict
+    ``{"point": (f1, f2), "marker": "^", "filled": False, "color": ...}``. Returns the
+    figure; writes it to ``path`` if given.
     """
     cleaned = {}
     for name, F in fronts.items():
@@ -213,8 +231,15 @@ def plot_fronts(fronts: dict, path=None, labels: Sequence[str] = ("J1", "J2"), t
         ax.scatter(F[:, 0], F[:, 1], s=marker_size, facecolors="none", linewidths=0.8, label=label,
                    **_FRONT_STYLES[k % len(_FRONT_STYLES)])
         drawn += len(F)
-    for k, (name, point) in enumerate((marks or {}).items()):
-        ax.scatter([point[0]], [point[1]], s=70, marker="*^s"[k % 3], color="tab:red", zorder=5, label=name)
+    for k, (name, mark) in enumerate((marks or {}).items()):
+        style = dict(mark) if isinstance(mark, dict) else {"point": mark}
+        point = style.pop("point")
+        style.setdefault("marker", "*^s"[k % 3])
+        if style.pop("filled", True):
+            style.setdefault("color", "tab:red")
+        else:
+            style = {"facecolors": "none", "edgecolors": style.pop("color", "black"), "linewidths": 1.5, **style}
+        ax.scatter([point[0]], [point[1]], s=70, zorder=5, label=name, **style)
     if use_log:
         ax.set_xscale("log")
         ax.set_yscale("log")

@@ -45,6 +45,7 @@ EXPERIMENTS = [  # (name, algorithm, eef, paper generations)
 MOEED_CHECKPOINTS = (3000, 4000, 5000, 6000)  # Table 2 columns
 MODE_CHECKPOINTS = (3000, 4000, 5000, 6000, 7000, 8000, 9000, 9600)  # Table 3 columns
 MARKERS = {"TM": (5.22e-8, 0.231), "SM": (9.9e-6, 0.211)}
+MARKER_SHAPES = {"TM": "^", "SM": "s"}  # the paper's triangle (TM) and square (SM) markers
 
 # The paper's figures, for the side-by-side tables.
 PAPER_TABLE2_AVERAGE = {
@@ -229,6 +230,27 @@ def analyse(out: Path, scale: float = 1.0, runs: int = 5, problem_options=None) 
                 normalisers=dict(runs=scale_runs.tolist(), filtered=scale_filtered.tolist()))
 
 
+def same_marked_point(results: dict) -> bool:
+    """Whether both marked designs are the same point of experiment 2's filtered front."""
+    m = results["marked"]
+    return "TM" in m and "SM" in m and m["TM"]["F"] == m["SM"]["F"]
+
+
+def fig4_marks(results: dict) -> dict:
+    """Fig. 4's marks for :func:`mechatron.plotting.plot_fronts`: the paper's TM (triangle) and
+    SM (square) filled, ours open with the same shapes; one mark, so labelled, when both of ours
+    are the same front point."""
+    marks = {f"paper {label}": dict(point=target, marker=MARKER_SHAPES[label])
+             for label, target in MARKERS.items()}
+    if same_marked_point(results):
+        marks["ours TM = ours SM (the same front point)"] = dict(point=results["marked"]["TM"]["F"], marker="D",
+                                                                filled=False)
+        return marks
+    for label, m in results["marked"].items():
+        marks[f"ours {label}"] = dict(point=m["F"], marker=MARKER_SHAPES[label], filled=False)
+    return marks
+
+
 # -- report ---------------------------------------------------------------------------------------
 
 
@@ -387,9 +409,13 @@ def write_report(results: dict, out: Path, command: str, figures: dict[str, str]
         lines.append(f"| {name} | {row['n']} ({p[0]}) | {_fmt(row['D'])} ({p[1]}) | {_fmt(row['S'])} ({p[2]}) |")
     lines += ["", "MODE's filtered-front points dominated by each MOEED filtered front: "
               + ", ".join(f"{n} {d['dominated_by_moeed']}/{d['mode_points']}" for n, d in results["dominance"].items())]
+    if same_marked_point(results):
+        lines += ["", "Both marked designs are the same point of experiment 2's filtered front (the one nearest "
+                      "to both of the paper's markers), so the two sections below describe one design."]
     for label, m in results["marked"].items():
         p6 = PAPER_TABLE6[label]
-        lines += ["", f"## Marked design {label} (paper J = {m['target']}; ours J1 = {m['F'][0]:.3g}, "
+        shape = {"^": "triangle", "s": "square"}[MARKER_SHAPES[label]]
+        lines += ["", f"## Marked design {label}, the paper's {shape} (paper J = {m['target']}; ours J1 = {m['F'][0]:.3g}, "
                       f"J2 = {m['F'][1]:.3g}, run {m['run']})", "",
                   "| link | m (kg) | l_c (m) | gamma (rad) | I (kg m^2) | length a (m) |", "|---|---|---|---|---|---|"]
         ph = m["physical"]

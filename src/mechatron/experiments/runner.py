@@ -84,6 +84,7 @@ __all__ = [
     "RunExistsError",
     "RunInUseError",
     "RunSummary",
+    "check_new_run_dir",
     "load_checkpoint",
     "load_front",
     "read_run_info",
@@ -548,6 +549,7 @@ def _initial_info(config: RunConfig, engine_cfg: MOEEDConfig, problem) -> dict:
         "problem": _describe(problem, config),
         "variable_names": _names(problem, "variable_names", "x", int(problem.n_var)),
         "objective_names": _names(problem, "objective_names", "f", int(problem.n_obj)),
+        "objective_labels": _names(problem, "objective_labels", "f", int(problem.n_obj)),
         "versions": _versions(),
         "mechatron_version": __version__,
         "timings": {"created": now, "last_started": now, "finished": None, "elapsed_seconds": 0.0,
@@ -668,6 +670,25 @@ def _write_parquet(path: Path, header: list[str], columns: list[np.ndarray]) -> 
     return True
 
 
+def _refuse_existing(out: Path) -> None:
+    existing = _existing_run_files(out)
+    if existing:
+        raise RunExistsError(f"{out} already holds a run ({', '.join(existing)}); nothing was changed. "
+                             f"Continue it with `mechatron resume {out}` or choose another --out")
+
+
+def check_new_run_dir(out_dir: str | os.PathLike) -> None:
+    """Whether a new run may start in ``out_dir`` (touches nothing): :class:`RunError` if it is
+    not a directory, :class:`RunInUseError` if a process runs there, :class:`RunExistsError` if
+    it already holds a run."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise RunError(f"{out} exists and is not a directory; choose another --out")
+    if out.exists():
+        _refuse_if_locked(out)
+        _refuse_existing(out)
+
+
 def start_run(config: RunConfig, out_dir: str | os.PathLike,
               progress: Callable[[dict], Any] | None = None) -> RunSummary:
     """Run ``config`` to completion in a new run directory ``out_dir`` (created if needed).
@@ -680,23 +701,12 @@ def start_run(config: RunConfig, out_dir: str | os.PathLike,
     if not isinstance(config, RunConfig):
         raise TypeError(f"config must be a RunConfig, got {type(config).__name__}")
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise RunError(f"{out} exists and is not a directory; choose another --out")
+    check_new_run_dir(out)
     problem = config.build_problem()  # before touching anything
     engine_cfg = config.engine_config()
-
-    def refuse_existing():
-        existing = _existing_run_files(out)
-        if existing:
-            raise RunExistsError(f"{out} already holds a run ({', '.join(existing)}); nothing was changed. "
-                                 f"Continue it with `mechatron resume {out}` (resume_run) or choose another --out")
-
-    if out.exists():
-        _refuse_if_locked(out)
-        refuse_existing()
     out.mkdir(parents=True, exist_ok=True)
     with _RunLock(out):
-        refuse_existing()  # again, now that no one else can be starting here
+        _refuse_existing(out)  # again, now that no one else can be starting here
         info = _initial_info(config, engine_cfg, problem)
         driver = _Driver(out, config, problem, engine_cfg, info, None, [], 0.0, progress)
         driver.write_info()
@@ -730,7 +740,7 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
         raise RunError(f"no run directory {out}")
     if not _existing_run_files(out):
         raise RunError(f"{out} holds no run (no {RUN_JSON} or {CHECKPOINT}); start one with `mechatron optimize "
-                       f"--out {out}` (start_run)")
+                       f"--out {out}`")
     with _RunLock(out):
         info = read_run_info(out) if (out / RUN_JSON).exists() else None
         if info is not None:

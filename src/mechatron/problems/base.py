@@ -107,6 +107,7 @@ class CoDesignProblem(Problem):
     ----------
     xl, xu : (n_var,) box bounds
     variable_names, objective_names, static_constraint_names : labels
+    objective_labels : axis labels of the objectives, with meaning and units (default: the names)
     static_constraint_scale : (n_static,) positive normalisers of the static constraints
     closed_loop, settings : what :func:`mechatron.simulation.simulate_batch` runs
     executor : None (in-process, parallel over the cores) or a ``distributed.Client``
@@ -117,12 +118,16 @@ class CoDesignProblem(Problem):
     failure_names: dict = FAILURE_NAMES  # outcome code -> why a design failed (a study case may rename)
 
     def __init__(self, *, xl, xu, variable_names, objective_names, static_constraint_names,
-                 static_constraint_scale, closed_loop, settings, executor=None):
+                 static_constraint_scale, closed_loop, settings, executor=None, objective_labels=None):
         xl, xu = np.asarray(xl, dtype=float), np.asarray(xu, dtype=float)
         if xl.shape != xu.shape or xl.ndim != 1 or np.any(xl > xu):
             raise ValueError("xl and xu must be 1-d of equal length with xl <= xu")
         self.variable_names = list(variable_names)
         self.objective_names = list(objective_names)
+        self.objective_labels = list(objective_labels) if objective_labels is not None else list(objective_names)
+        if len(self.objective_labels) != len(self.objective_names):
+            raise ValueError(f"objective_labels must have {len(self.objective_names)} entries (one per objective), "
+                             f"got {len(self.objective_labels)}")
         self.static_constraint_names = list(static_constraint_names)
         self.static_constraint_scale = np.asarray(static_constraint_scale, dtype=float)
         if self.static_constraint_scale.shape != (len(self.static_constraint_names),) or np.any(

@@ -33,6 +33,7 @@ VARIABLE_NAMES = [f"{p}{link}" for p in SHAPE_FIELDS for link in range(1, N_LINK
 N_VAR = len(VARIABLE_NAMES)  # 64
 INITIAL_STATE = (1.6, 2.76, 0.82, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 TORQUE_LIMIT = 10.0  # N m
+OBJECTIVE_LABELS = ("J1, mean squared tracking error (m² + rad²)", "J2, mean squared torque (N² m²)")
 VARIANTS = ("corrected", "as-printed")
 
 
@@ -135,6 +136,7 @@ class SerialParallel3DOF(CoDesignProblem):
                  for p, q in (("h", ""), ("i", "h"), ("j", ""), ("k", "j")) for l in range(1, 6)]
         super().__init__(
             xl=xl, xu=xu, variable_names=VARIABLE_NAMES, objective_names=["J1", "J2"],
+            objective_labels=OBJECTIVE_LABELS,
             static_constraint_names=names,
             static_constraint_scale=np.concatenate([(xu - xl)[35:55]]),
             closed_loop=CLOSED_LOOP,
