@@ -452,3 +452,31 @@ def test_cli_refuses_a_used_directory_before_the_banner_and_names_no_internals(t
     assert bad_plot.exit_code == 2 and "valid extensions" in bad_plot.output and not (tmp_path / "new").exists()
     plotted = runner.invoke(app, args[:-6] + ["--out", str(tmp_path / "new"), "--plot", str(tmp_path / "f.png")])
     assert plotted.exit_code == 0 and (tmp_path / "f.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_export_a_pareto_row_as_a_design_file_round_trip(tmp_path, moderate_design):
+    import numpy as np
+
+    from mechatron.experiments import runner as run_module
+    from mechatron.io import evaluate_design, load_design
+    from mechatron.problems import get_problem
+
+    problem = get_problem("serial-parallel-3dof", variant="as-printed")
+    X = np.stack([moderate_design, moderate_design * (1 + 1e-3 * np.arange(64) / 64)])
+    F = problem.simulate(X).objectives
+    out = tmp_path / "run"
+    out.mkdir()
+    config = RunConfig(problem="serial-parallel-3dof", problem_options={"variant": "as-printed"}, evaluations=200,
+                       seed=1)
+    (out / "run.json").write_text(json.dumps({"status": "complete", "config": config.to_dict(),
+                                              "variable_names": problem.variable_names,
+                                              "objective_names": problem.objective_names}))
+    header, columns = run_module._pareto_table(problem, X, F)
+    (out / "pareto.csv").write_bytes(run_module._csv_bytes(header, zip(*columns)))
+    result = runner.invoke(app, ["export", str(out), "--row", "1", "--out", str(tmp_path / "d.json")])
+    assert result.exit_code == 0, result.output
+    design = load_design(tmp_path / "d.json")
+    assert design["x"] == X[1].tolist() and design["variant"] == "as-printed" and "row 1" in design["note"]
+    np.testing.assert_array_equal(evaluate_design(problem, design).objectives[0], F[1])
+    bad = runner.invoke(app, ["export", str(out), "--row", "2", "--out", str(tmp_path / "e.json")])
+    assert bad.exit_code == 2 and "row must be an integer in 0..1" in bad.output

@@ -491,6 +491,26 @@ def resume(
 
 
 @app.command()
+def export(
+    out: Path = typer.Argument(..., metavar="RUN_DIR", help="A completed run directory."),
+    row: int = typer.Option(..., "--row", "-k", help="Row of pareto.csv (0 = the first archive member)."),
+    design_file: Path = typer.Option(..., "--out", "-o", help="Design file to write (JSON)."),
+) -> None:
+    """Write one pareto.csv row of a run as a design file, for `mechatron evaluate --design`."""
+    from mechatron.experiments import RunError, design_from_pareto
+    from mechatron.io import save_design
+
+    try:
+        design = design_from_pareto(out, row)
+        save_design(design_file, **design)
+    except (RunError, ValueError) as error:
+        raise _fail(str(error)) from None
+    except OSError as error:
+        raise _fail(f"cannot write {design_file}: {error}") from None
+    console.print(f"design written to {escape(str(design_file))} ({escape(design['note'])})")
+
+
+@app.command()
 def demo(
     out: Path = typer.Option(Path("runs/demo"), "--out", "-o", help="Run directory (must not hold a run yet)."),
     evaluations: int = typer.Option(DEMO_EVALUATIONS, "--evaluations", "-n", help="Evaluation budget."),

@@ -33,9 +33,12 @@ Files in the run directory:
   vector (columns ``problem.variable_names``, else ``x1..xn``), the objectives
   (``problem.objective_names``, else ``f1..fm``) and, for problems with
   ``physical_parameters``, ``mass_1..5, com_distance_1..5, com_angle_1..5, inertia_1..5,
-  length_1..5, gains_1..9``. Floats are written with ``repr`` (exact round trip).
+  length_1..5, gains_1..9``. Floats are written with ``repr`` (exact round trip); a row
+  becomes a design file with ``mechatron export RUN --row K --out design.json``
+  (:func:`design_from_pareto`).
   ``pareto.parquet`` holds the same table when ``pyarrow`` is importable.
-- ``.lock``: ``fcntl.flock``-ed while a process runs in the directory.
+- ``.lock``: ``fcntl.flock``-ed while a process runs in the directory (it holds that process's
+  id). It stays in a finished run, unlocked and harmless: only a held lock means "in use".
 
 Determinism: every random draw comes from the generator in the engine state, seeded by
 ``seed``; checkpoints are taken only between generations and change nothing, so timing
@@ -85,6 +88,7 @@ __all__ = [
     "RunInUseError",
     "RunSummary",
     "check_new_run_dir",
+    "design_from_pareto",
     "load_checkpoint",
     "load_front",
     "read_run_info",
@@ -520,6 +524,31 @@ def load_front(out_dir: str | os.PathLike) -> tuple[np.ndarray, list[str]]:
     index = [header.index(n) for n in names]
     F = np.array([[float(r[i]) for i in index] for r in body], dtype=float).reshape(len(body), len(names))
     return F, list(names)
+
+
+def design_from_pareto(out_dir: str | os.PathLike, row: int) -> dict:
+    """Row ``row`` (0 = the first archive member) of a completed run's ``pareto.csv`` as a design
+    dict for :func:`mechatron.io.save_design`: ``problem``, ``variant`` (where the run set one),
+    ``x`` (the exact design vector) and a ``note`` naming the run, the row and its objectives."""
+    out = Path(out_dir)
+    info = read_run_info(out)
+    config = RunConfig.from_dict(info["config"])
+    if config.problem.startswith(PYMOO_PREFIX):
+        raise RunError(f"{out} is a run on {config.problem}; design files are for {', '.join(problem_names())}")
+    with open(out / PARETO, newline="", encoding="utf-8") as handle:
+        rows = list(csv.reader(handle))
+    header, body = rows[0], rows[1:]
+    if not body:
+        raise RunError(f"{out / PARETO} has no rows: the run's archive is empty")
+    if not (_is_int(row) and 0 <= row < len(body)):
+        raise ValueError(f"row must be an integer in 0..{len(body) - 1} (the rows of {out / PARETO}), got {row!r}")
+    values = dict(zip(header, body[row]))
+    x = [float(values[name]) for name in info["variable_names"]]
+    objectives = ", ".join(f"{name} = {values[name]}" for name in info["objective_names"])
+    design = {"problem": config.problem, "x": x, "note": f"row {row} of {out / PARETO} ({objectives})"}
+    if "variant" in config.problem_options:
+        design["variant"] = config.problem_options["variant"]
+    return design
 
 
 # -- the run ------------------------------------------------------------------------------
