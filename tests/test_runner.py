@@ -9,6 +9,7 @@ import csv
 import fcntl
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -307,8 +308,8 @@ def test_bad_options_name_the_field(changes, message):
 
 def test_bad_problem_options_fail_before_touching_the_directory(tmp_path):
     for config, message in (
-            (RunConfig(problem="pymoo:nosuch", evaluations=100, seed=1), "unknown pymoo test problem 'nosuch'"),
-            (RunConfig(problem="serial-parallel-3dof", problem_options={"variant": "x"}, evaluations=100, seed=1),
+            (RunConfig(problem="pymoo:nosuch", evaluations=200, seed=1), "unknown pymoo test problem 'nosuch'"),
+            (RunConfig(problem="serial-parallel-3dof", problem_options={"variant": "x"}, evaluations=200, seed=1),
              "problem_options: variant must be one of")):
         with pytest.raises(ValueError, match=message):
             start_run(config, tmp_path / "never")
@@ -410,3 +411,72 @@ def test_runner_imports_neither_cli_nor_plotting():
             "if m in sys.modules]; print(bad); sys.exit(bool(bad))")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_cli_says_when_a_run_ends_with_an_empty_archive(tmp_path):
+    out = tmp_path / "empty"
+    result = runner.invoke(app, ["optimize", "--evaluations", "200", "--seed", "3", "--out", str(out),
+                                 "--pop-size", "20", "--second-pop-size", "40"])
+    assert result.exit_code == 0, result.output
+    assert read_run_info(out)["summary"]["archive_size"] == 0
+    assert re.search(r"warning: the archive is empty: no feasible design was found in \d+ evaluations",
+                     " ".join(result.output.split()))
+
+
+def test_cli_spends_the_budget_asked_and_says_so(tmp_path):
+    out = tmp_path / "budget"
+    result = runner.invoke(app, ["optimize", "--evaluations", "2000", "--seed", "3", "--out", str(out),
+                                 "--pop-size", "20", "--second-pop-size", "40", "--eef", "0.5"])
+    assert result.exit_code == 0, result.output
+    spent = read_run_info(out)["summary"]["evaluations"]
+    assert 2000 <= spent < 2040
+    assert f"{spent:,} (budget 2,000)" in result.output
+    small = runner.invoke(app, ["optimize", "--evaluations", "50", "--seed", "3", "--out", str(tmp_path / "small")])
+    assert small.exit_code == 2 and "evaluations must be >= 200" in small.output
+    assert not (tmp_path / "small").exists()
+
+
+def test_cli_refuses_a_used_directory_before_the_banner_and_names_no_internals(tmp_path):
+    out = tmp_path / "used"
+    args = ["optimize", "--problem", "pymoo:zdt1", "--evaluations", "600", "--seed", "1", "--out", str(out),
+            "--pop-size", "10", "--second-pop-size", "20"]
+    assert runner.invoke(app, args).exit_code == 0
+    again = runner.invoke(app, args)
+    assert again.exit_code == 2 and "already holds a run" in again.output
+    assert "600 evaluations" not in again.output  # no banner before the error
+    assert "(resume_run)" not in again.output and "(start_run)" not in again.output
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert "(start_run)" not in runner.invoke(app, ["resume", str(empty)]).output
+    bad_plot = runner.invoke(app, args[:-6] + ["--out", str(tmp_path / "new"), "--plot", str(tmp_path / "f.xyz")])
+    assert bad_plot.exit_code == 2 and "valid extensions" in bad_plot.output and not (tmp_path / "new").exists()
+    plotted = runner.invoke(app, args[:-6] + ["--out", str(tmp_path / "new"), "--plot", str(tmp_path / "f.png")])
+    assert plotted.exit_code == 0 and (tmp_path / "f.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_export_a_pareto_row_as_a_design_file_round_trip(tmp_path, moderate_design):
+    import numpy as np
+
+    from mechatron.experiments import runner as run_module
+    from mechatron.io import evaluate_design, load_design
+    from mechatron.problems import get_problem
+
+    problem = get_problem("serial-parallel-3dof", variant="as-printed")
+    X = np.stack([moderate_design, moderate_design * (1 + 1e-3 * np.arange(64) / 64)])
+    F = problem.simulate(X).objectives
+    out = tmp_path / "run"
+    out.mkdir()
+    config = RunConfig(problem="serial-parallel-3dof", problem_options={"variant": "as-printed"}, evaluations=200,
+                       seed=1)
+    (out / "run.json").write_text(json.dumps({"status": "complete", "config": config.to_dict(),
+                                              "variable_names": problem.variable_names,
+                                              "objective_names": problem.objective_names}))
+    header, columns = run_module._pareto_table(problem, X, F)
+    (out / "pareto.csv").write_bytes(run_module._csv_bytes(header, zip(*columns)))
+    result = runner.invoke(app, ["export", str(out), "--row", "1", "--out", str(tmp_path / "d.json")])
+    assert result.exit_code == 0, result.output
+    design = load_design(tmp_path / "d.json")
+    assert design["x"] == X[1].tolist() and design["variant"] == "as-printed" and "row 1" in design["note"]
+    np.testing.assert_array_equal(evaluate_design(problem, design).objectives[0], F[1])
+    bad = runner.invoke(app, ["export", str(out), "--row", "2", "--out", str(tmp_path / "e.json")])
+    assert bad.exit_code == 2 and "row must be an integer in 0..1" in bad.output

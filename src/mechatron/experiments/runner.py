@@ -33,9 +33,12 @@ Files in the run directory:
   vector (columns ``problem.variable_names``, else ``x1..xn``), the objectives
   (``problem.objective_names``, else ``f1..fm``) and, for problems with
   ``physical_parameters``, ``mass_1..5, com_distance_1..5, com_angle_1..5, inertia_1..5,
-  length_1..5, gains_1..9``. Floats are written with ``repr`` (exact round trip).
+  length_1..5, gains_1..9``. Floats are written with ``repr`` (exact round trip); a row
+  becomes a design file with ``mechatron export RUN --row K --out design.json``
+  (:func:`design_from_pareto`).
   ``pareto.parquet`` holds the same table when ``pyarrow`` is importable.
-- ``.lock``: ``fcntl.flock``-ed while a process runs in the directory.
+- ``.lock``: ``fcntl.flock``-ed while a process runs in the directory (it holds that process's
+  id). It stays in a finished run, unlocked and harmless: only a held lock means "in use".
 
 Determinism: every random draw comes from the generator in the engine state, seeded by
 ``seed``; checkpoints are taken only between generations and change nothing, so timing
@@ -84,6 +87,8 @@ __all__ = [
     "RunExistsError",
     "RunInUseError",
     "RunSummary",
+    "check_new_run_dir",
+    "design_from_pareto",
     "load_checkpoint",
     "load_front",
     "read_run_info",
@@ -102,7 +107,7 @@ RUN_JSON, CHECKPOINT, HISTORY, PARETO, PARETO_PARQUET, LOCK = (
     "run.json", "checkpoint.pkl", "history.csv", "pareto.csv", "pareto.parquet", ".lock")
 _RUN_FILES = (RUN_JSON, CHECKPOINT, HISTORY, PARETO, PARETO_PARQUET)
 _ENGINE_FIELDS = tuple(f.name for f in fields(MOEEDConfig))
-_OPTION_FIELDS = tuple(n for n in _ENGINE_FIELDS if n != "max_generations")  # derived from the budget
+_OPTION_FIELDS = tuple(n for n in _ENGINE_FIELDS if n not in ("max_generations", "max_evaluations"))  # the budget's
 
 
 # -- errors ---------------------------------------------------------------------------
@@ -149,8 +154,9 @@ class RunConfig:
     algorithm : ``"moeed"`` or ``"mode"`` (MOEED with ``eef = 1``, no exhaustive exploitation)
     algorithm_options : :class:`MOEEDConfig` fields except ``max_generations`` (derived from
         the budget), e.g. ``eef``, ``pop_size``, ``second_pop_size``; ``mode`` takes no ``eef``
-    evaluations : budget; the engine runs ``MOEEDConfig.for_budget(evaluations, **options)``,
-        the fewest generations reaching it (so it may spend slightly more)
+    evaluations : budget; the engine runs ``MOEEDConfig.for_budget(evaluations, **options)``
+        until the budget is spent (at most one generation more); at least the initial
+        population plus one generation (200 with the defaults)
     seed : non-negative integer seeding ``numpy.random.default_rng``
     checkpoint_seconds : checkpoint when this many seconds passed since the last one
         (``None``: never on time)
@@ -191,8 +197,9 @@ class RunConfig:
             raise ValueError(f"algorithm_options must be a dict, got {type(self.algorithm_options).__name__}")
         options = _json_canonical("algorithm_options", self.algorithm_options)
         valid = [n for n in _OPTION_FIELDS if not (self.algorithm == "mode" and n == "eef")]
-        if "max_generations" in options:
-            raise ValueError("algorithm_options: max_generations is derived from evaluations; set evaluations instead")
+        for derived in ("max_generations", "max_evaluations"):
+            if derived in options:
+                raise ValueError(f"algorithm_options: {derived} is derived from evaluations; set evaluations instead")
         if self.algorithm == "mode" and "eef" in options:
             raise ValueError("algorithm_options: mode has no eef option (it is MOEED with eef = 1); "
                              "use algorithm 'moeed' to set eef")
@@ -239,7 +246,8 @@ class RunConfig:
         try:
             return MOEEDConfig.for_budget(self.evaluations, **options)
         except ValueError as error:
-            raise ValueError(f"algorithm_options: {error}") from None
+            prefix = "" if str(error).startswith("evaluations") else "algorithm_options: "
+            raise ValueError(f"{prefix}{error}") from None
 
     def build_problem(self):
         """A fresh problem instance; ValueError naming ``problem``/``problem_options`` if it cannot be built."""
@@ -288,6 +296,15 @@ class RunSummary:
     paths: dict = field(default_factory=dict)
     already_complete: bool = False
     message: str = ""
+    budget: int | None = None  # the evaluations asked for (RunConfig.evaluations)
+
+    @property
+    def warnings(self) -> list[str]:
+        """What the user should know about the result, e.g. that no feasible design was found."""
+        if self.status == "complete" and self.archive_size == 0:
+            return [f"the archive is empty: no feasible design was found in {self.evaluations:,} evaluations "
+                    f"(pareto.csv has no rows); a larger budget or another seed may find one"]
+        return []
 
 
 # -- low-level file helpers ------------------------------------------------------------
@@ -509,6 +526,31 @@ def load_front(out_dir: str | os.PathLike) -> tuple[np.ndarray, list[str]]:
     return F, list(names)
 
 
+def design_from_pareto(out_dir: str | os.PathLike, row: int) -> dict:
+    """Row ``row`` (0 = the first archive member) of a completed run's ``pareto.csv`` as a design
+    dict for :func:`mechatron.io.save_design`: ``problem``, ``variant`` (where the run set one),
+    ``x`` (the exact design vector) and a ``note`` naming the run, the row and its objectives."""
+    out = Path(out_dir)
+    info = read_run_info(out)
+    config = RunConfig.from_dict(info["config"])
+    if config.problem.startswith(PYMOO_PREFIX):
+        raise RunError(f"{out} is a run on {config.problem}; design files are for {', '.join(problem_names())}")
+    with open(out / PARETO, newline="", encoding="utf-8") as handle:
+        rows = list(csv.reader(handle))
+    header, body = rows[0], rows[1:]
+    if not body:
+        raise RunError(f"{out / PARETO} has no rows: the run's archive is empty")
+    if not (_is_int(row) and 0 <= row < len(body)):
+        raise ValueError(f"row must be an integer in 0..{len(body) - 1} (the rows of {out / PARETO}), got {row!r}")
+    values = dict(zip(header, body[row]))
+    x = [float(values[name]) for name in info["variable_names"]]
+    objectives = ", ".join(f"{name} = {values[name]}" for name in info["objective_names"])
+    design = {"problem": config.problem, "x": x, "note": f"row {row} of {out / PARETO} ({objectives})"}
+    if "variant" in config.problem_options:
+        design["variant"] = config.problem_options["variant"]
+    return design
+
+
 # -- the run ------------------------------------------------------------------------------
 def _versions() -> dict:
     import numba
@@ -536,6 +578,7 @@ def _initial_info(config: RunConfig, engine_cfg: MOEEDConfig, problem) -> dict:
         "problem": _describe(problem, config),
         "variable_names": _names(problem, "variable_names", "x", int(problem.n_var)),
         "objective_names": _names(problem, "objective_names", "f", int(problem.n_obj)),
+        "objective_labels": _names(problem, "objective_labels", "f", int(problem.n_obj)),
         "versions": _versions(),
         "mechatron_version": __version__,
         "timings": {"created": now, "last_started": now, "finished": None, "elapsed_seconds": 0.0,
@@ -640,7 +683,7 @@ class _Driver:
         self.write_info()  # last: "complete" means every file above is final
         return RunSummary(out_dir=out, status="complete", generations=summary["generations"],
                           evaluations=summary["evaluations"], archive_size=summary["archive_size"],
-                          elapsed_seconds=elapsed, paths=paths)
+                          elapsed_seconds=elapsed, paths=paths, budget=self.config.evaluations)
 
 
 def _write_parquet(path: Path, header: list[str], columns: list[np.ndarray]) -> bool:
@@ -656,6 +699,25 @@ def _write_parquet(path: Path, header: list[str], columns: list[np.ndarray]) -> 
     return True
 
 
+def _refuse_existing(out: Path) -> None:
+    existing = _existing_run_files(out)
+    if existing:
+        raise RunExistsError(f"{out} already holds a run ({', '.join(existing)}); nothing was changed. "
+                             f"Continue it with `mechatron resume {out}` or choose another --out")
+
+
+def check_new_run_dir(out_dir: str | os.PathLike) -> None:
+    """Whether a new run may start in ``out_dir`` (touches nothing): :class:`RunError` if it is
+    not a directory, :class:`RunInUseError` if a process runs there, :class:`RunExistsError` if
+    it already holds a run."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise RunError(f"{out} exists and is not a directory; choose another --out")
+    if out.exists():
+        _refuse_if_locked(out)
+        _refuse_existing(out)
+
+
 def start_run(config: RunConfig, out_dir: str | os.PathLike,
               progress: Callable[[dict], Any] | None = None) -> RunSummary:
     """Run ``config`` to completion in a new run directory ``out_dir`` (created if needed).
@@ -668,23 +730,12 @@ def start_run(config: RunConfig, out_dir: str | os.PathLike,
     if not isinstance(config, RunConfig):
         raise TypeError(f"config must be a RunConfig, got {type(config).__name__}")
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise RunError(f"{out} exists and is not a directory; choose another --out")
+    check_new_run_dir(out)
     problem = config.build_problem()  # before touching anything
     engine_cfg = config.engine_config()
-
-    def refuse_existing():
-        existing = _existing_run_files(out)
-        if existing:
-            raise RunExistsError(f"{out} already holds a run ({', '.join(existing)}); nothing was changed. "
-                                 f"Continue it with `mechatron resume {out}` (resume_run) or choose another --out")
-
-    if out.exists():
-        _refuse_if_locked(out)
-        refuse_existing()
     out.mkdir(parents=True, exist_ok=True)
     with _RunLock(out):
-        refuse_existing()  # again, now that no one else can be starting here
+        _refuse_existing(out)  # again, now that no one else can be starting here
         info = _initial_info(config, engine_cfg, problem)
         driver = _Driver(out, config, problem, engine_cfg, info, None, [], 0.0, progress)
         driver.write_info()
@@ -701,7 +752,8 @@ def _completed_summary(out: Path, info: dict) -> RunSummary | None:
                       evaluations=int(summary.get("evaluations", 0)),
                       archive_size=int(summary.get("archive_size", 0)),
                       elapsed_seconds=float(summary.get("elapsed_seconds", 0.0)), paths=paths,
-                      already_complete=True, message=f"the run in {out} is already complete; nothing to do")
+                      already_complete=True, message=f"the run in {out} is already complete; nothing to do",
+                      budget=(info.get("config") or {}).get("evaluations"))
 
 
 def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | None = None) -> RunSummary:
@@ -717,7 +769,7 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
         raise RunError(f"no run directory {out}")
     if not _existing_run_files(out):
         raise RunError(f"{out} holds no run (no {RUN_JSON} or {CHECKPOINT}); start one with `mechatron optimize "
-                       f"--out {out}` (start_run)")
+                       f"--out {out}`")
     with _RunLock(out):
         info = read_run_info(out) if (out / RUN_JSON).exists() else None
         if info is not None:
