@@ -1,18 +1,23 @@
-"""Optimisers that run on any pymoo problem: MOEED and its MODE baseline (seed 000)."""
+"""Optimisers that run on any pymoo problem: MOEED and its MODE baseline (seed 000), the hybrid
+DE + SQP and DE alone (seed 001)."""
 
-from mechatron.algorithms.dominance import Evaluation, constrained_dominates, evaluate
+from mechatron.algorithms.dominance import Evaluation, best_index, constrained_dominates, evaluate
+from mechatron.algorithms.hybrid import DE, HybridConfig, HybridDESQP, HybridEngine, HybridState
 from mechatron.algorithms.moeed import MODE, MOEED, EngineState, MOEEDConfig, MOEEDEngine
 
-ALGORITHMS = {"moeed": MOEED, "mode": MODE}
+ALGORITHMS = {"moeed": MOEED, "mode": MODE, "de": DE, "hybrid": HybridDESQP}
+SINGLE_OBJECTIVE = ("de", "hybrid")
 
 
 def get_algorithm(name: str, **options):
-    """``MOEED`` or ``MODE`` by name (case-insensitive), built with ``options``."""
+    """An algorithm by name (case-insensitive: moeed, mode, de, hybrid), built with ``options``."""
     key = name.lower()
     if key not in ALGORITHMS:
-        raise ValueError(f"unknown algorithm {name!r}; valid names: {', '.join(sorted(ALGORITHMS))}")
+        listed = sorted(ALGORITHMS, key=lambda k: (k in SINGLE_OBJECTIVE, k))  # seed 000's, then seed 001's
+        raise ValueError(f"unknown algorithm {name!r}; valid names: {', '.join(listed)}")
     return ALGORITHMS[key](**options)
 
 
-__all__ = ["MODE", "MOEED", "EngineState", "Evaluation", "MOEEDConfig", "MOEEDEngine", "constrained_dominates",
-           "evaluate", "get_algorithm"]
+__all__ = ["DE", "MODE", "MOEED", "EngineState", "Evaluation", "HybridConfig", "HybridDESQP", "HybridEngine",
+           "HybridState", "MOEEDConfig", "MOEEDEngine", "SINGLE_OBJECTIVE", "best_index", "constrained_dominates", "evaluate",
+           "get_algorithm"]

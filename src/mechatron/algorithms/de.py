@@ -29,6 +29,19 @@ def binomial_crossover(target, mutant, crossover_rate: float, rng: np.random.Gen
     return np.where(take, mutant, target)
 
 
+def rand1_bin(P, F: float, CR: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """DE/rand/1/bin on a population ``P`` (N, D): one trial per target, before bound handling.
+
+    ``r1, r2, r3`` are distinct and distinct from the target; trial = ``x_r1 + F (x_r2 - x_r3)``
+    where crossed (:func:`binomial_crossover`), the target elsewhere. Returns (trials (N, D),
+    base vectors ``x_r1`` (N, D), the parents for ``handle_bounds``).
+    """
+    n = len(P)
+    r = distinct_indices(rng, n, 3, exclude=np.arange(n))
+    mutant = P[r[:, 0]] + F * (P[r[:, 1]] - P[r[:, 2]])
+    return binomial_crossover(P, mutant, CR, rng), P[r[:, 0]]
+
+
 def handle_bounds(trial, xl, xu, method: str, rng: np.random.Generator, parent=None) -> np.ndarray:
     """Bring trial vectors (N, D) back into ``[xl, xu]``.
 

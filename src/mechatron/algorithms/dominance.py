@@ -39,6 +39,12 @@ class Evaluation:
         return Evaluation(self.F[index], self.violation_count[index], self.constraint_distance[index],
                           self.tier[index])
 
+    def where(self, mask, other: "Evaluation") -> "Evaluation":
+        """Rows of ``self`` where ``mask`` (N,) bool, else of ``other`` (the same length)."""
+        return Evaluation(*(np.where(mask[:, None] if v.ndim == 2 else mask, v, w) for v, w in
+                            ((self.F, other.F), (self.violation_count, other.violation_count),
+                             (self.constraint_distance, other.constraint_distance), (self.tier, other.tier))))
+
     @staticmethod
     def concatenate(parts: list["Evaluation"]) -> "Evaluation":
         return Evaluation(*(np.concatenate([getattr(p, k) for p in parts]) for k in
@@ -104,3 +110,29 @@ def constrained_dominates(a: Evaluation, b: Evaluation, rng: np.random.Generator
         | (both_infeasible & (fewer | closer))
         | (both_failed & coin)
     )
+
+
+def best_index(evaluation: Evaluation) -> int:
+    """Index of the best design of a single-objective batch (Mezura-Montes and Coello Coello 2005).
+
+    The feasible design of least ``F[:, 0]`` if any; else the infeasible one with the fewest
+    violated constraints, then the smallest constraint distance; failed designs last. Ties
+    go to the lowest index. ValueError for an empty batch.
+    """
+    if len(evaluation) == 0:
+        raise ValueError("best_index of an empty batch")
+    tier = evaluation.tier
+    infeasible = tier == INFEASIBLE
+    J = np.where(tier == FEASIBLE, evaluation.F[:, 0], 0.0)
+    count = np.where(infeasible, evaluation.violation_count, 0)
+    distance = np.where(infeasible, evaluation.constraint_distance, 0.0)
+    return int(np.lexsort((np.arange(len(tier)), J, distance, count, tier))[0])
+
+
+def population_evaluation(pop, ranked: bool) -> Evaluation:
+    """The :class:`Evaluation` of a pymoo population: from its ranking keys (``ranked``, a
+    :class:`mechatron.problems.CoDesignProblem` evaluated them) or from its ``F``/``G``/``H``."""
+    if ranked:
+        return Evaluation(pop.get("F"), pop.get("violation_count").astype(int), pop.get("constraint_distance"),
+                          pop.get("tier").astype(int))
+    return Evaluation.from_constraints(pop.get("F"), pop.get("G"), pop.get("H"))

@@ -42,8 +42,9 @@ from pymoo.core.population import Population
 from pymoo.termination.max_gen import MaximumGenerationTermination
 
 from mechatron.algorithms.archive import Archive, accept, grid_cells
-from mechatron.algorithms.de import BOUND_HANDLING, binomial_crossover, distinct_indices, handle_bounds
-from mechatron.algorithms.dominance import FEASIBLE, Evaluation, constrained_dominates, pareto_dominates
+from mechatron.algorithms.de import BOUND_HANDLING, binomial_crossover, distinct_indices, handle_bounds, rand1_bin
+from mechatron.algorithms.dominance import (FEASIBLE, Evaluation, constrained_dominates, pareto_dominates,
+                                           population_evaluation)
 
 PHASE2_SELECTION = ("non-dominated", "dominates-base")
 
@@ -174,11 +175,7 @@ class MOEEDEngine:
         F = rng.uniform(*c.F)
         CR = rng.uniform(*c.CR)
         if self.phase(state) == 1 or len(state.archive) == 0:
-            r = distinct_indices(rng, c.pop_size, 3, exclude=np.arange(c.pop_size))
-            P = state.X
-            mutant = P[r[:, 0]] + F * (P[r[:, 1]] - P[r[:, 2]])
-            trial = binomial_crossover(P, mutant, CR, rng)
-            parent = P[r[:, 0]]
+            trial, parent = rand1_bin(state.X, F, CR, rng)
             state.pending = {"kind": "phase1"}
         else:
             base, r2, r3 = self._phase2_parents(state)
@@ -229,11 +226,7 @@ class MOEEDEngine:
         elif kind == "phase1":
             wins = constrained_dominates(evaluation, state.evaluation, rng)
             state.X = np.where(wins[:, None], X, state.X)
-            state.evaluation = Evaluation(*(np.where(wins[:, None] if v.ndim == 2 else wins, v, w) for v, w in
-                                            ((evaluation.F, state.evaluation.F),
-                                             (evaluation.violation_count, state.evaluation.violation_count),
-                                             (evaluation.constraint_distance, state.evaluation.constraint_distance),
-                                             (evaluation.tier, state.evaluation.tier))))
+            state.evaluation = evaluation.where(wins, state.evaluation)
             offered = wins & feasible
             state.generation += 1
         elif kind == "phase2":
@@ -308,10 +301,7 @@ class MOEED(Algorithm):
             self.evaluator = Evaluator(evaluate_values_of=["F", "G", "violation_count", "constraint_distance", "tier"])
 
     def _evaluation(self, pop: Population) -> Evaluation:
-        if "tier" in self.evaluator.evaluate_values_of:
-            return Evaluation(pop.get("F"), pop.get("violation_count").astype(int), pop.get("constraint_distance"),
-                              pop.get("tier").astype(int))
-        return Evaluation.from_constraints(pop.get("F"), pop.get("G"), pop.get("H"))
+        return population_evaluation(pop, "tier" in self.evaluator.evaluate_values_of)
 
     def _initialize_infill(self):
         self.state = self.engine.start(self.problem.xl, self.problem.xu, self.random_state)

@@ -1,0 +1,550 @@
+"""Hybrid DE + SQP (seed 001 section 3, Fig. 5) as an ask/tell engine and a pymoo algorithm.
+
+Exploratory search (generations ``1 .. switch_generation``): DE/rand/1/bin on ``pop_size``
+members, ``F`` and ``CR`` drawn per generation from ``U[F]`` and ``U[CR]`` (paper:
+U[0.3, 0.9] and U[0.8, 1]); a trial replaces its target when it constrained-dominates it
+(:func:`mechatron.algorithms.dominance.constrained_dominates`: feasible by J, feasible
+over infeasible over failed, infeasible by violation count then distance, a coin between
+two failed designs: section 3.1). Trial components outside the box go half-way between
+the base vector and the violated bound (``bound_handling="midpoint"``; the paper is silent).
+
+Fine search (one step after the last DE generation): the population's Mezura-Coello best
+(:func:`~mechatron.algorithms.dominance.best_index`) starts ``scipy.optimize.minimize``
+(``"SLSQP"``, or ``"trust-constr"`` with BFGS Hessians) on ``F[:, 0]`` subject to ``G <= 0``
+(and ``H == 0``), the box as bounds, ``maxiter = sqp_max_iter``, ``ftol = sqp_tol``
+(SLSQP; trust-constr: ``gtol = xtol = sqp_tol``). Derivatives come from the problem in
+pymoo's convention (``dF`` (N, n_obj, n_var), ``dG`` (N, n_ieq, n_var)); a problem that does not
+provide them (pymoo returns inf) gets forward differences (one batch of ``n_var``
+evaluations per gradient, relative step ``fd_step``), counted like any evaluation. F, G and
+their derivatives at an ``x`` are evaluated once and shared by the objective, constraint and
+gradient callbacks. A failed design met by the SQP (tier 2, or non-finite values) is given
+``FAILURE_VALUE`` for J and every constraint, zero gradients, and values are clipped to
+``+-FAILURE_VALUE``, so SLSQP backtracks instead of crashing; the result is the
+Mezura-Coello best of every design the SQP evaluated and the start, so never worse than the
+start. With ``sqp_max_iter = 0`` there is no fine search (DE alone).
+
+Counting: ``n_evaluations`` counts every closed-loop simulation: one per design, plus, where
+the problem reports ``out["simulations"]`` (N,) for a gradient evaluation, those. FE are
+the completed ones and FNE the failed ones (tier 2), so ``FE + FNE = n_evaluations``.
+
+The state (:class:`HybridState`) is plain and picklable with its own generator; the SQP is
+one step, so a run resumed during it repeats it from its (deterministic) start.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from pymoo.core.algorithm import Algorithm
+from pymoo.core.evaluator import Evaluator
+from pymoo.core.population import Population
+from pymoo.core.termination import NoTermination
+
+from mechatron.algorithms.de import BOUND_HANDLING, handle_bounds, rand1_bin
+from mechatron.algorithms.dominance import (FAILED, FEASIBLE, Evaluation, best_index, constrained_dominates,
+                                            population_evaluation)
+from mechatron.algorithms.moeed import _interval
+
+SQP_METHODS = ("SLSQP", "trust-constr")
+FAILURE_VALUE = 1e10
+"""J and every constraint value handed to the SQP for a failed design; the clip for all others."""
+
+PYMOO_OPTIONS = ("output", "display", "callback", "archive", "save_history", "verbose", "seed", "evaluator")
+"""Keyword options passed on to ``pymoo.core.algorithm.Algorithm``."""
+
+
+def refuse_unknown_options(owner: str, options: dict, valid) -> None:
+    """TypeError naming the unknown keys of ``options`` and the ``valid`` ones."""
+    unknown = [k for k in options if k not in valid]
+    if unknown:
+        raise TypeError(f"{owner}: unknown option(s) {', '.join(map(repr, unknown))}; "
+                        f"valid options: {', '.join(valid)}")
+
+
+def _integer(name: str, value, minimum: int) -> None:
+    if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= minimum):
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class HybridConfig:
+    """Frozen hyper-parameters (seed 001 section 3.3 defaults); see the module docstring."""
+
+    pop_size: int = 100
+    switch_generation: int = 1600
+    sqp_max_iter: int = 50
+    sqp_tol: float = 1e-10
+    F: tuple = (0.3, 0.9)
+    CR: tuple = (0.8, 1.0)
+    bound_handling: str = "midpoint"
+    sqp_method: str = "SLSQP"
+    fd_step: float = 1.4901161193847656e-08  # sqrt(machine epsilon)
+
+    def __post_init__(self) -> None:
+        _integer("pop_size", self.pop_size, 4)  # rand/1: r1, r2, r3 distinct and distinct from the target
+        _integer("switch_generation", self.switch_generation, 0)
+        _integer("sqp_max_iter", self.sqp_max_iter, 0)
+        for name in ("sqp_tol", "fd_step"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 < value < 1):
+                raise ValueError(f"{name} must be a number in (0, 1), got {value!r}")
+        object.__setattr__(self, "F", _interval("F", self.F, 0.0, 2.0))
+        object.__setattr__(self, "CR", _interval("CR", self.CR, 0.0, 1.0))
+        if self.bound_handling not in BOUND_HANDLING:
+            raise ValueError(f"bound_handling must be one of {BOUND_HANDLING}, got {self.bound_handling!r}")
+        if self.sqp_method not in SQP_METHODS:
+            raise ValueError(f"sqp_method must be one of {SQP_METHODS}, got {self.sqp_method!r}")
+
+    def evaluations(self, generations: int | None = None) -> int:
+        """Evaluations of the DE phase after ``generations`` (default: ``switch_generation``),
+        the initial population included; the SQP's come on top."""
+        g = self.switch_generation if generations is None else generations
+        return self.pop_size * (1 + g)
+
+    @classmethod
+    def for_budget(cls, evaluations: int, **options) -> "HybridConfig":
+        """The configuration whose DE phase is the fewest generations reaching ``evaluations``."""
+        if not (isinstance(evaluations, (int, np.integer)) and not isinstance(evaluations, bool) and evaluations > 0):
+            raise ValueError(f"evaluations must be a positive integer, got {evaluations!r}")
+        probe = cls(**{**options, "switch_generation": 0})
+        return replace(probe, switch_generation=max(0, -(-int(evaluations) // probe.pop_size) - 1))
+
+
+@dataclass
+class HybridState:
+    """Evolving state of a run (picklable; holds its generator)."""
+
+    rng: np.random.Generator
+    xl: np.ndarray
+    xu: np.ndarray
+    generation: int = 0  # completed DE generations (0: initial population evaluated)
+    n_evaluations: int = 0  # every simulation, gradients included
+    n_completed: int = 0  # FE
+    n_failed: int = 0  # FNE
+    X: np.ndarray | None = None  # population (NP, n_var)
+    evaluation: Evaluation | None = None
+    sqp_done: bool = False
+    sqp: dict = field(default_factory=dict)  # the fine search's outcome (iterations, message, x, ...)
+    pending: dict = field(default_factory=dict)
+    last: dict = field(default_factory=dict)  # statistics of the last step
+
+
+@dataclass
+class Derivatives:
+    """One batched evaluation with derivatives (pymoo's convention; batch axis first).
+
+    F (N, n_obj), G (N, n_ieq), H (N, n_eq); dF (N, n_obj, n_var), dG (N, n_ieq, n_var),
+    dH (N, n_eq, n_var), inf where the problem gave none; simulations (N,) int spent per row;
+    provided: whether the problem gave derivatives (None: undecided, every row failed).
+    """
+
+    evaluation: Evaluation
+    F: np.ndarray
+    G: np.ndarray
+    H: np.ndarray
+    dF: np.ndarray | None
+    dG: np.ndarray | None
+    dH: np.ndarray | None
+    simulations: np.ndarray
+    provided: bool | None
+
+
+def evaluate_with_gradients(problem, X, gradients: bool = True) -> Derivatives:
+    """Evaluate ``X`` (N, n_var) on any pymoo problem, with ``dF``/``dG``/``dH`` if ``gradients``."""
+    from mechatron.problems.base import CoDesignProblem
+
+    X = np.atleast_2d(np.asarray(X, dtype=float))
+    n_ieq, n_eq = int(getattr(problem, "n_ieq_constr", 0)), int(getattr(problem, "n_eq_constr", 0))
+    keys = ["F"] + (["G"] if n_ieq else []) + (["H"] if n_eq else [])
+    if gradients:
+        keys += ["dF"] + (["dG"] if n_ieq else []) + (["dH"] if n_eq else []) + ["simulations"]
+    ranked = isinstance(problem, CoDesignProblem)
+    if ranked:
+        keys += ["violation_count", "constraint_distance", "tier"]
+    out = problem.evaluate(X, return_values_of=keys, return_as_dictionary=True)
+    n = len(X)
+    F = np.asarray(out["F"], dtype=float).reshape(n, -1)
+    G = np.asarray(out.get("G", np.zeros((n, 0))), dtype=float).reshape(n, n_ieq)
+    H = np.asarray(out.get("H", np.zeros((n, 0))), dtype=float).reshape(n, n_eq)
+    if ranked:
+        evaluation = Evaluation(F, np.asarray(out["violation_count"]).astype(int),
+                                np.asarray(out["constraint_distance"], dtype=float),
+                                np.asarray(out["tier"]).astype(int))
+    else:
+        evaluation = Evaluation.from_constraints(F, G, H)
+    simulations = np.ones(n, dtype=int)
+    dF = dG = dH = None
+    provided = None
+    if gradients:
+        dF = np.asarray(out["dF"], dtype=float).reshape(n, F.shape[1], X.shape[1])
+        dG = np.asarray(out.get("dG", np.zeros((n, 0, X.shape[1]))), dtype=float).reshape(n, n_ieq, X.shape[1])
+        dH = np.asarray(out.get("dH", np.zeros((n, 0, X.shape[1]))), dtype=float).reshape(n, n_eq, X.shape[1])
+        completed = evaluation.tier != FAILED
+        if completed.any():  # pymoo fills what the problem did not set with inf
+            provided = not np.all(np.isinf(dF[completed]))
+        spent = np.asarray(out["simulations"], dtype=float).reshape(n)
+        if np.all(np.isfinite(spent)):
+            simulations = np.maximum(1, np.rint(spent)).astype(int)
+    return Derivatives(evaluation, F, G, H, dF, dG, dH, simulations, provided)
+
+
+class _FineSearch:
+    """The SQP's view of the problem: cached evaluations by ``x``, finite values, counts, best seen."""
+
+    def __init__(self, problem, config: HybridConfig, start_x, start_eval: Evaluation, count):
+        self.problem, self.config, self.count = problem, config, count
+        self.xl, self.xu = np.asarray(problem.xl, dtype=float), np.asarray(problem.xu, dtype=float)
+        self.cache: dict[bytes, dict] = {}
+        self.gradients: bool | None = None  # does the problem provide derivatives?
+        self.fd_evaluations = 0
+        self.evaluations = 0
+        self.best_x, self.best_eval = np.array(start_x, dtype=float), start_eval
+        self.callback_error: BaseException | None = None
+
+    def _consider(self, X, evaluation: Evaluation) -> None:
+        both = Evaluation.concatenate([self.best_eval, evaluation])
+        k = best_index(both)
+        if k > 0:
+            self.best_x, self.best_eval = np.array(X[k - 1], dtype=float), evaluation.take([k - 1])
+
+    def _spend(self, d: Derivatives) -> None:
+        self.evaluations += int(d.simulations.sum())
+        self.count(d)
+
+    @staticmethod
+    def _safe(values, failed: bool):
+        if failed:
+            return np.full(np.shape(values), FAILURE_VALUE)
+        return np.clip(np.nan_to_num(values, nan=FAILURE_VALUE, posinf=FAILURE_VALUE, neginf=-FAILURE_VALUE),
+                       -FAILURE_VALUE, FAILURE_VALUE)
+
+    def point(self, x, need_gradient: bool) -> dict:
+        x = np.asarray(x, dtype=float)
+        key = x.tobytes()
+        record = self.cache.get(key)
+        if record is None:
+            d = evaluate_with_gradients(self.problem, x[None], gradients=self.gradients is not False)
+            self._spend(d)
+            if d.provided is not None and self.gradients is None:
+                self.gradients = d.provided
+            failed = bool(d.evaluation.tier[0] == FAILED)
+            record = {"failed": failed, "f": float(self._safe(d.F[0, 0], failed)), "G": self._safe(d.G[0], failed),
+                      "H": self._safe(d.H[0], failed), "grad": None}
+            if d.dF is not None and d.provided:
+                record["grad"] = self._gradients(failed, d.dF[0, :1], d.dG[0], d.dH[0])
+            self._consider(x[None], d.evaluation)
+            self.cache[key] = record
+        if need_gradient and record["grad"] is None:
+            record["grad"] = self._finite_differences(x, record)
+        return record
+
+    def _gradients(self, failed: bool, dF, dG, dH) -> dict:
+        def safe(d):
+            if failed:
+                return np.zeros(np.shape(d))
+            return np.clip(np.nan_to_num(d, nan=0.0, posinf=0.0, neginf=0.0), -FAILURE_VALUE, FAILURE_VALUE)
+
+        return {"f": safe(dF[0]), "G": safe(dG), "H": safe(dH)}
+
+    def _finite_differences(self, x, record) -> dict:
+        """Forward differences, stepping backward where ``x + h`` leaves the box; one batch of n_var."""
+        n = len(x)
+        if record["failed"]:  # nothing to difference
+            return self._gradients(True, np.zeros((1, n)), np.zeros((len(record["G"]), n)),
+                                   np.zeros((len(record["H"]), n)))
+        h = self.config.fd_step * np.maximum(1.0, np.abs(x))
+        h = np.where(x + h > self.xu, -h, h)
+        X = x[None, :] + np.diag(h)
+        d = evaluate_with_gradients(self.problem, X, gradients=False)
+        self._spend(d)
+        self.fd_evaluations += n
+        self._consider(X, d.evaluation)
+        ok = (d.evaluation.tier != FAILED)[:, None]  # a failed neighbour: that partial derivative is 0
+        f = np.where(ok[:, 0], (self._safe(d.F[:, 0], False) - record["f"]) / h, 0.0)
+        G = np.where(ok, (self._safe(d.G, False) - record["G"]) / h[:, None], 0.0).T
+        H = np.where(ok, (self._safe(d.H, False) - record["H"]) / h[:, None], 0.0).T
+        return self._gradients(False, f[None], G, H)
+
+    def _guard(self, function):
+        def wrapped(x):
+            try:
+                return function(x)
+            except BaseException as error:
+                self.callback_error = error
+                raise
+
+        return wrapped
+
+    def run(self) -> dict:
+        from scipy.optimize import BFGS, Bounds, NonlinearConstraint, minimize
+
+        c = self.config
+        x0 = np.clip(self.best_x, self.xl, self.xu)
+        fun = self._guard(lambda x: self.point(x, False)["f"])
+        jac = self._guard(lambda x: self.point(x, True)["grad"]["f"])
+        bounds = Bounds(self.xl, self.xu)
+        n_ieq, n_eq = int(getattr(self.problem, "n_ieq_constr", 0)), int(getattr(self.problem, "n_eq_constr", 0))
+        if c.sqp_method == "SLSQP":  # scipy's convention: c(x) >= 0
+            constraints = []
+            if n_ieq:
+                constraints.append({"type": "ineq", "fun": self._guard(lambda x: -self.point(x, False)["G"]),
+                                    "jac": self._guard(lambda x: -self.point(x, True)["grad"]["G"])})
+            if n_eq:
+                constraints.append({"type": "eq", "fun": self._guard(lambda x: self.point(x, False)["H"]),
+                                    "jac": self._guard(lambda x: self.point(x, True)["grad"]["H"])})
+            options = {"maxiter": c.sqp_max_iter, "ftol": c.sqp_tol}
+            kwargs = {}
+        else:
+            constraints = []
+            if n_ieq:
+                constraints.append(NonlinearConstraint(self._guard(lambda x: self.point(x, False)["G"]), -np.inf, 0.0,
+                                                       jac=self._guard(lambda x: self.point(x, True)["grad"]["G"]),
+                                                       hess=BFGS()))
+            if n_eq:
+                constraints.append(NonlinearConstraint(self._guard(lambda x: self.point(x, False)["H"]), 0.0, 0.0,
+                                                       jac=self._guard(lambda x: self.point(x, True)["grad"]["H"]),
+                                                       hess=BFGS()))
+            options = {"maxiter": c.sqp_max_iter, "gtol": c.sqp_tol, "xtol": c.sqp_tol}
+            kwargs = {"hess": BFGS()}
+            bounds = Bounds(self.xl, self.xu, keep_feasible=True)
+        iterations, message, success = 0, "", False
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # scipy's remarks are kept in the message instead
+                res = minimize(fun, x0, jac=jac, method=c.sqp_method, bounds=bounds, constraints=constraints,
+                               options=options, **kwargs)
+            iterations, message, success = int(res.nit), str(res.message), bool(res.success)
+        except Exception as error:
+            if error is self.callback_error:
+                raise  # the problem itself failed: not an SQP outcome
+            message = f"SQP stopped: {type(error).__name__}: {error}"
+        return {"iterations": iterations, "message": message, "success": success,
+                "gradients": "problem" if self.gradients else "finite differences",
+                "fd_evaluations": self.fd_evaluations, "evaluations": self.evaluations,
+                "distinct_points": len(self.cache)}
+
+
+class HybridEngine:
+    """Ask/tell engine over a :class:`HybridConfig`; all randomness from ``state.rng``."""
+
+    def __init__(self, config: HybridConfig):
+        self.config = config
+
+    def start(self, xl, xu, rng: np.random.Generator) -> HybridState:
+        return HybridState(rng=rng, xl=np.asarray(xl, dtype=float), xu=np.asarray(xu, dtype=float))
+
+    def phase(self, state: HybridState) -> str:
+        """Phase of the *next* step: ``"de"`` or ``"sqp"`` (``"done"`` when finished)."""
+        c = self.config
+        if state.X is None or state.generation < c.switch_generation:
+            return "de"
+        if c.sqp_max_iter > 0 and not state.sqp_done:
+            return "sqp"
+        return "done"
+
+    def finished(self, state: HybridState) -> bool:
+        return self.phase(state) == "done"
+
+    def ask(self, state: HybridState) -> np.ndarray:
+        """Designs to evaluate next: the initial population, or one generation of DE trials."""
+        c, rng = self.config, state.rng
+        if state.X is None:
+            state.pending = {"kind": "initial"}
+            return state.xl + rng.random((c.pop_size, len(state.xl))) * (state.xu - state.xl)
+        F, CR = rng.uniform(*c.F), rng.uniform(*c.CR)
+        trial, parent = rand1_bin(state.X, F, CR, rng)
+        state.pending = {"kind": "de", "F": F, "CR": CR}
+        return handle_bounds(trial, state.xl, state.xu, c.bound_handling, rng, parent=parent)
+
+    def _count(self, state: HybridState, evaluation: Evaluation, simulations=None) -> tuple[int, int]:
+        spent = np.ones(len(evaluation), dtype=int) if simulations is None else np.asarray(simulations, dtype=int)
+        failed = int(spent[evaluation.tier == FAILED].sum())
+        completed = int(spent.sum()) - failed
+        state.n_evaluations += completed + failed
+        state.n_completed += completed
+        state.n_failed += failed
+        return completed, failed
+
+    def tell(self, state: HybridState, X: np.ndarray, evaluation: Evaluation) -> None:
+        """Selection (section 3.1) for the designs of the last :meth:`ask`."""
+        kind = state.pending.get("kind")
+        completed, failed = self._count(state, evaluation)
+        if kind == "initial":
+            state.X, state.evaluation = np.array(X, dtype=float), evaluation
+            replaced = len(X)
+        elif kind == "de":
+            wins = constrained_dominates(evaluation, state.evaluation, state.rng)
+            state.X = np.where(wins[:, None], X, state.X)
+            state.evaluation = evaluation.where(wins, state.evaluation)
+            state.generation += 1
+            replaced = int(wins.sum())
+        else:
+            raise RuntimeError("tell() without a matching ask()")
+        state.last = {"phase": "de", "evaluated": completed + failed, "FE_generation": completed,
+                      "FNE_generation": failed, "replaced": replaced}
+        state.pending = {}
+
+    def sqp(self, state: HybridState, problem, count=None) -> None:
+        """The fine search from the population's best; ``count(Derivatives)`` hears of every evaluation."""
+        if self.phase(state) != "sqp":
+            raise RuntimeError("sqp() outside the fine-search phase")
+        k = best_index(state.evaluation)
+        totals = {"completed": 0, "failed": 0}
+
+        def spend(d: Derivatives) -> None:
+            completed, failed = self._count(state, d.evaluation, d.simulations)
+            totals["completed"] += completed
+            totals["failed"] += failed
+            if count is not None:
+                count(d)
+
+        search = _FineSearch(problem, self.config, state.X[k], state.evaluation.take([k]), spend)
+        outcome = search.run()
+        state.sqp = {**outcome, "start_x": state.X[k].copy(), "start_J": float(state.evaluation.F[k, 0]),
+                     "start_tier": int(state.evaluation.tier[k]), "x": search.best_x,
+                     "evaluation": search.best_eval}
+        state.sqp_done = True
+        state.last = {"phase": "sqp", "evaluated": totals["completed"] + totals["failed"],
+                      "FE_generation": totals["completed"], "FNE_generation": totals["failed"],
+                      "sqp_iterations": outcome["iterations"], "sqp_evaluations": outcome["evaluations"],
+                      "sqp_fd_evaluations": outcome["fd_evaluations"], "sqp_message": outcome["message"]}
+
+    def step(self, state: HybridState, problem) -> None:
+        """One generation (DE: ask, evaluate, tell) or the whole fine search, on ``problem``."""
+        from mechatron.algorithms.dominance import evaluate
+
+        if self.phase(state) == "sqp":
+            self.sqp(state, problem)
+        else:
+            X = self.ask(state)
+            self.tell(state, X, evaluate(problem, X))
+
+    def best(self, state: HybridState) -> tuple[np.ndarray, Evaluation]:
+        """The Mezura-Coello best design (n_var,) and its :class:`Evaluation` (1 row): of the
+        population, and of the fine search when it ran."""
+        k = best_index(state.evaluation)
+        x, ev = state.X[k], state.evaluation.take([k])
+        if state.sqp_done:
+            both = Evaluation.concatenate([ev, state.sqp["evaluation"]])
+            if best_index(both) == 1:
+                x, ev = state.sqp["x"], state.sqp["evaluation"]
+        return np.array(x, dtype=float), ev
+
+    def history_row(self, state: HybridState) -> dict:
+        """Per-step record: counts (cumulative and of the step), best J and feasibility, means."""
+        ev = state.evaluation
+        _, best = self.best(state)
+        completed = ev.tier != FAILED
+        row = {"generation": state.generation + (1 if state.last.get("phase") == "sqp" else 0),
+               "phase": state.last.get("phase", "de"), "evaluations": state.n_evaluations,
+               "evaluated": state.last.get("evaluated", 0), "FE": state.n_completed, "FNE": state.n_failed,
+               "FE_generation": state.last.get("FE_generation", 0),
+               "FNE_generation": state.last.get("FNE_generation", 0),
+               "best_J": float(best.F[0, 0]), "best_feasible": bool(best.tier[0] == FEASIBLE),
+               "best_tier": int(best.tier[0]), "best_violation_count": int(best.violation_count[0]),
+               "mean_J": float(ev.F[completed, 0].mean()) if completed.any() else None,
+               "mean_violations": float(ev.violation_count.mean()),
+               "feasible_fraction": float(np.mean(ev.tier == FEASIBLE)),
+               "failed_fraction": float(np.mean(ev.tier == FAILED))}
+        if state.last.get("phase") == "sqp":
+            row.update({k: state.last[k] for k in ("sqp_iterations", "sqp_evaluations", "sqp_fd_evaluations",
+                                                   "sqp_message")})
+        return row
+
+
+class HybridDESQP(Algorithm):
+    """Hybrid DE + SQP (seed 001 Fig. 5) as a pymoo algorithm, for single-objective problems.
+
+    ``minimize(problem, HybridDESQP(pop_size=60, switch_generation=150), seed=4)`` runs DE for
+    ``switch_generation`` generations, then the SQP from the best member; ``res.X``/``res.F``
+    are the best design and its J (returned even when infeasible; ``res.G``/``res.CV`` are then one
+    value: 0 feasible, else the constraint distance, inf failed), ``res.algorithm.state`` the
+    :class:`HybridState` (``.sqp``: the fine search) and ``res.algorithm.history`` the
+    per-step rows of :meth:`HybridEngine.history_row`. With ``sqp_max_iter=0`` it is DE
+    alone: stopped by the termination given to ``minimize`` (e.g. ``("n_eval", 10_000)``),
+    else after ``switch_generation`` generations. A termination given also stops the hybrid
+    early. ``res.algorithm.evaluator.n_eval`` counts every simulation (gradients included).
+    Options are the fields of :class:`HybridConfig`, ``termination`` and pymoo's
+    ``PYMOO_OPTIONS``; others raise TypeError.
+    """
+
+    def __init__(self, pop_size=100, switch_generation=1600, sqp_max_iter=50, sqp_tol=1e-10, F=(0.3, 0.9),
+                 CR=(0.8, 1.0), bound_handling="midpoint", sqp_method="SLSQP", fd_step=1.4901161193847656e-08,
+                 termination=None, **kwargs):
+        refuse_unknown_options(type(self).__name__, kwargs, PYMOO_OPTIONS)
+        self.config = HybridConfig(pop_size=pop_size, switch_generation=switch_generation, sqp_max_iter=sqp_max_iter,
+                                   sqp_tol=sqp_tol, F=F, CR=CR, bound_handling=bound_handling, sqp_method=sqp_method,
+                                   fd_step=fd_step)
+        self.engine_decides = termination is None
+        super().__init__(termination=NoTermination() if termination is None else termination, **kwargs)
+        self.engine = HybridEngine(self.config)
+        self.state: HybridState | None = None
+        self.history: list = []
+        self._ranked = False
+
+    def _setup(self, problem, **kwargs):
+        from mechatron.problems.base import CoDesignProblem
+
+        if int(problem.n_obj) != 1:
+            raise ValueError(f"{type(self).__name__} is single-objective (n_obj == 1); the problem has "
+                             f"n_obj = {problem.n_obj}: use MOEED or MODE, or the problem's weighted-sum form")
+        if not isinstance(self.termination, NoTermination):
+            self.engine_decides = False  # minimize() was given a termination
+        self.return_least_infeasible = True  # res.X is the best design, feasible or not
+        self.history = []
+        self._ranked = isinstance(problem, CoDesignProblem)
+        if self._ranked:
+            self.evaluator = Evaluator(evaluate_values_of=["F", "G", "violation_count", "constraint_distance", "tier"])
+
+    def _finished(self) -> bool:
+        if self.config.sqp_max_iter == 0 and not self.engine_decides:
+            return False  # DE alone runs until the termination given
+        return self.engine.finished(self.state)
+
+    def _record(self) -> None:
+        self.history.append(self.engine.history_row(self.state))
+        if self._finished():
+            self.termination.terminate()
+
+    def _initialize_infill(self):
+        self.state = self.engine.start(self.problem.xl, self.problem.xu, self.random_state)
+        return Population.new(X=self.engine.ask(self.state))
+
+    def _initialize_advance(self, infills=None, **kwargs):
+        self.engine.tell(self.state, infills.get("X"), population_evaluation(infills, self._ranked))
+        self._record()
+
+    def _infill(self):
+        if self.engine.phase(self.state) == "sqp":
+            return None  # the fine search evaluates on its own in _advance
+        return Population.new(X=self.engine.ask(self.state))  # DE alone may go past switch_generation
+
+    def _advance(self, infills=None, **kwargs):
+        if infills is None:
+            before = self.state.n_evaluations
+            self.engine.sqp(self.state, self.problem)
+            self.evaluator.n_eval += self.state.n_evaluations - before
+        else:
+            self.engine.tell(self.state, infills.get("X"), population_evaluation(infills, self._ranked))
+            self.pop = infills
+        self._record()
+
+    def _set_optimum(self):
+        x, ev = self.engine.best(self.state)
+        # one ranking column for pymoo's feasibility: 0 feasible, else the constraint distance (inf: failed)
+        cv = np.where(ev.tier == FEASIBLE, 0.0,
+                      np.where(ev.tier == FAILED, np.inf, np.maximum(ev.constraint_distance, 1e-300)))
+        self.opt = Population.new(X=x[None], F=ev.F[:, :1], G=cv[:, None])
+
+
+class DE(HybridDESQP):
+    """Differential evolution alone with the section 3.1 selection (``HybridDESQP`` with
+    ``sqp_max_iter = 0``): ``max_generations`` generations, or the termination given."""
+
+    def __init__(self, pop_size=100, max_generations=1600, F=(0.3, 0.9), CR=(0.8, 1.0), bound_handling="midpoint",
+                 termination=None, **kwargs):
+        refuse_unknown_options("DE", kwargs, PYMOO_OPTIONS)
+        super().__init__(pop_size=pop_size, switch_generation=max_generations, sqp_max_iter=0, F=F, CR=CR,
+                         bound_handling=bound_handling, termination=termination, **kwargs)
