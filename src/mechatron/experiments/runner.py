@@ -1,7 +1,9 @@
 """Resumable, reproducible optimisation runs on disk.
 
 A run is a :class:`RunConfig` (problem, algorithm, budget, seed) driven through the
-ask/tell :class:`~mechatron.algorithms.MOEEDEngine` in a run directory::
+ask/tell :class:`~mechatron.algorithms.MOEEDEngine` (``moeed``, ``mode``) or
+:class:`~mechatron.algorithms.HybridEngine` (``hybrid``, ``de``: single-objective) in a run
+directory::
 
     from mechatron.experiments import RunConfig, start_run, resume_run
 
@@ -34,7 +36,13 @@ Files in the run directory:
   (``problem.objective_names``, else ``f1..fm``) and, for problems with
   ``physical_parameters``, ``mass_1..5, com_distance_1..5, com_angle_1..5, inertia_1..5,
   length_1..5, gains_1..9``. Floats are written with ``repr`` (exact round trip).
-  ``pareto.parquet`` holds the same table when ``pyarrow`` is importable.
+  ``pareto.parquet`` holds the same table when ``pyarrow`` is importable. For ``hybrid``
+  and ``de`` it has one row: the best design (Mezura-Coello: best feasible J, else least
+  violation).
+- ``best.json`` (at completion, ``hybrid`` and ``de``): the best design ``x``, its
+  objective ``F``, ``status`` (feasible, infeasible, failed), violation count and constraint
+  distance, the phase that found it, the fine search's outcome (``sqp``) and, for problems
+  with ``physical_parameters``, those.
 - ``.lock``: ``fcntl.flock``-ed while a process runs in the directory.
 
 Determinism: every random draw comes from the generator in the engine state, seeded by
@@ -70,8 +78,9 @@ import numpy as np
 
 from mechatron import __version__
 from mechatron.algorithms.dominance import evaluate
+from mechatron.algorithms.hybrid import HybridConfig, HybridEngine, HybridState
 from mechatron.algorithms.moeed import EngineState, MOEEDConfig, MOEEDEngine, check_moeed_eef
-from mechatron.algorithms import ALGORITHMS as _ALGORITHM_CLASSES
+from mechatron.algorithms import ALGORITHMS as _ALGORITHM_CLASSES, SINGLE_OBJECTIVE
 from mechatron.io import write_bytes_atomic, write_json_atomic
 from mechatron.problems import get_problem, problem_names
 
@@ -100,9 +109,12 @@ CHECKPOINT_VERSION = 1
 
 RUN_JSON, CHECKPOINT, HISTORY, PARETO, PARETO_PARQUET, LOCK = (
     "run.json", "checkpoint.pkl", "history.csv", "pareto.csv", "pareto.parquet", ".lock")
-_RUN_FILES = (RUN_JSON, CHECKPOINT, HISTORY, PARETO, PARETO_PARQUET)
+BEST = "best.json"
+_RUN_FILES = (RUN_JSON, CHECKPOINT, HISTORY, PARETO, PARETO_PARQUET, BEST)
 _ENGINE_FIELDS = tuple(f.name for f in fields(MOEEDConfig))
 _OPTION_FIELDS = tuple(n for n in _ENGINE_FIELDS if n != "max_generations")  # derived from the budget
+_HYBRID_OPTIONS = tuple(f.name for f in fields(HybridConfig) if f.name != "switch_generation")  # ditto
+_DE_OPTIONS = ("pop_size", "F", "CR", "bound_handling")
 
 
 # -- errors ---------------------------------------------------------------------------
@@ -146,11 +158,17 @@ class RunConfig:
         (``pymoo.problems.get_problem(NAME, **problem_options)``, e.g. ``"pymoo:zdt1"``)
     problem_options : keyword arguments of the problem (e.g. ``variant``, ``integrator``);
         JSON-serialisable
-    algorithm : ``"moeed"`` or ``"mode"`` (MOEED with ``eef = 1``, no exhaustive exploitation)
+    algorithm : ``"moeed"`` or ``"mode"`` (MOEED with ``eef = 1``, no exhaustive exploitation);
+        ``"hybrid"`` (DE then SQP) or ``"de"`` (DE alone) for single-objective problems
     algorithm_options : :class:`MOEEDConfig` fields except ``max_generations`` (derived from
-        the budget), e.g. ``eef``, ``pop_size``, ``second_pop_size``; ``mode`` takes no ``eef``
+        the budget), e.g. ``eef``, ``pop_size``, ``second_pop_size``; ``mode`` takes no ``eef``;
+        ``hybrid``: :class:`~mechatron.algorithms.HybridConfig` fields except
+        ``switch_generation`` (derived from the budget), e.g. ``pop_size``, ``sqp_max_iter``;
+        ``de``: ``pop_size``, ``F``, ``CR``, ``bound_handling``
     evaluations : budget; the engine runs ``MOEEDConfig.for_budget(evaluations, **options)``,
-        the fewest generations reaching it (so it may spend slightly more)
+        the fewest generations reaching it (so it may spend slightly more); for ``hybrid``
+        the budget of the DE phase (``HybridConfig.for_budget``), the SQP's evaluations
+        coming on top
     seed : non-negative integer seeding ``numpy.random.default_rng``
     checkpoint_seconds : checkpoint when this many seconds passed since the last one
         (``None``: never on time)
@@ -191,8 +209,12 @@ class RunConfig:
             raise ValueError(f"algorithm_options must be a dict, got {type(self.algorithm_options).__name__}")
         options = _json_canonical("algorithm_options", self.algorithm_options)
         valid = [n for n in _OPTION_FIELDS if not (self.algorithm == "mode" and n == "eef")]
-        if "max_generations" in options:
-            raise ValueError("algorithm_options: max_generations is derived from evaluations; set evaluations instead")
+        derived = "max_generations"
+        if self.algorithm in SINGLE_OBJECTIVE:
+            valid = list(_HYBRID_OPTIONS if self.algorithm == "hybrid" else _DE_OPTIONS)
+            derived = "switch_generation"
+        if derived in options:
+            raise ValueError(f"algorithm_options: {derived} is derived from evaluations; set evaluations instead")
         if self.algorithm == "mode" and "eef" in options:
             raise ValueError("algorithm_options: mode has no eef option (it is MOEED with eef = 1); "
                              "use algorithm 'moeed' to set eef")
@@ -230,9 +252,17 @@ class RunConfig:
 
         self.engine_config()  # option values (F, CR, bound_handling, ...) checked by MOEEDConfig
 
-    def engine_config(self) -> MOEEDConfig:
-        """The resolved engine configuration: ``MOEEDConfig.for_budget(evaluations, ...)``."""
+    def engine_config(self) -> MOEEDConfig | HybridConfig:
+        """The resolved engine configuration: ``MOEEDConfig.for_budget(evaluations, ...)`` (or
+        ``HybridConfig.for_budget``, with ``sqp_max_iter = 0`` for ``de``)."""
         options = dict(self.algorithm_options)
+        if self.algorithm in SINGLE_OBJECTIVE:
+            if self.algorithm == "de":
+                options["sqp_max_iter"] = 0
+            try:
+                return HybridConfig.for_budget(self.evaluations, **options)
+            except ValueError as error:
+                raise ValueError(f"algorithm_options: {error}") from None
         if self.algorithm == "mode":
             options["eef"] = 1.0
             options.setdefault("pop_size", 100)
@@ -242,7 +272,15 @@ class RunConfig:
             raise ValueError(f"algorithm_options: {error}") from None
 
     def build_problem(self):
-        """A fresh problem instance; ValueError naming ``problem``/``problem_options`` if it cannot be built."""
+        """A fresh problem instance; ValueError naming ``problem``/``problem_options`` if it cannot be
+        built, or ``algorithm`` if a single-objective algorithm meets several objectives."""
+        problem = self._build_problem()
+        if self.algorithm in SINGLE_OBJECTIVE and int(problem.n_obj) != 1:
+            raise ValueError(f"algorithm: {self.algorithm} is single-objective (n_obj == 1), but {self.problem} "
+                             f"has {problem.n_obj} objectives; use moeed or mode, or a single-objective form")
+        return problem
+
+    def _build_problem(self):
         if self.problem.startswith(PYMOO_PREFIX):
             from pymoo.problems import get_problem as pymoo_get_problem
 
@@ -288,6 +326,7 @@ class RunSummary:
     paths: dict = field(default_factory=dict)
     already_complete: bool = False
     message: str = ""
+    best: dict | None = None  # hybrid and de: J, status, SQP iterations of the best design
 
 
 # -- low-level file helpers ------------------------------------------------------------
@@ -401,7 +440,7 @@ class _EnvelopeUnpickler(pickle.Unpickler):
         raise pickle.UnpicklingError(f"unexpected object {module}.{name} in the checkpoint envelope")
 
 
-def _checkpoint_bytes(config: RunConfig, state: EngineState, history: list, elapsed: float) -> bytes:
+def _checkpoint_bytes(config: RunConfig, state: EngineState | HybridState, history: list, elapsed: float) -> bytes:
     payload = pickle.dumps({"config": config.to_dict(), "state": state, "history": history,
                             "elapsed_seconds": float(elapsed), "mechatron_version": __version__},
                            protocol=pickle.HIGHEST_PROTOCOL)
@@ -411,7 +450,7 @@ def _checkpoint_bytes(config: RunConfig, state: EngineState, history: list, elap
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict:
-    """The checkpoint in ``path``: ``{"config" (dict), "state" (EngineState), "history" (list of
+    """The checkpoint in ``path``: ``{"config" (dict), "state" (EngineState or HybridState), "history" (list of
     dicts), "elapsed_seconds", "mechatron_version"}``.
 
     Raises :class:`CheckpointError` naming the file if it is unreadable, truncated, damaged
@@ -442,7 +481,7 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
         raise CheckpointError(f"the checkpoint {path} cannot be loaded ({type(error).__name__}: {error}); "
                               f"{hint}") from None
     if not (isinstance(data, dict) and isinstance(data.get("config"), dict)
-            and isinstance(data.get("state"), EngineState) and isinstance(data.get("history"), list)):
+            and isinstance(data.get("state"), (EngineState, HybridState)) and isinstance(data.get("history"), list)):
         raise CheckpointError(f"the checkpoint {path} does not hold a run (config, engine state, history); {hint}")
     return data
 
@@ -519,11 +558,49 @@ def _versions() -> dict:
             "platform": platform.platform()}
 
 
-def _engine_dict(cfg: MOEEDConfig) -> dict:
+def _engine_dict(cfg: MOEEDConfig | HybridConfig) -> dict:
     out = json.loads(json.dumps(asdict(cfg)))
+    if isinstance(cfg, HybridConfig):
+        out["de_evaluations"] = cfg.evaluations()  # the SQP's come on top
+        return out
     out["phase1_generations"] = cfg.phase1_generations
     out["total_evaluations"] = cfg.evaluations()
     return out
+
+
+def _engine(cfg: MOEEDConfig | HybridConfig):
+    return HybridEngine(cfg) if isinstance(cfg, HybridConfig) else MOEEDEngine(cfg)
+
+
+def _finite(value):
+    """``value`` as a float, or None when not finite (strict JSON)."""
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _best_record(problem, config: RunConfig, engine: HybridEngine, state: HybridState) -> dict:
+    """What ``best.json`` holds (module docstring)."""
+    x, ev = engine.best(state)
+    tier = int(ev.tier[0])
+    sqp = None
+    if state.sqp_done:
+        s = state.sqp
+        sqp = {k: s[k] for k in ("iterations", "message", "success", "gradients", "evaluations", "fd_evaluations")}
+        sqp.update(start_J=_finite(s["start_J"]), start_status=("feasible", "infeasible", "failed")[s["start_tier"]],
+                   improved=bool(not np.array_equal(x, s["start_x"])))
+    record = {"problem": config.problem, "problem_options": config.problem_options, "algorithm": config.algorithm,
+              "x": [float(v) for v in x], "F": [_finite(v) for v in ev.F[0]],
+              "objective_names": _names(problem, "objective_names", "f", int(problem.n_obj)),
+              "variable_names": _names(problem, "variable_names", "x", int(problem.n_var)),
+              "status": ("feasible", "infeasible", "failed")[tier],
+              "violation_count": int(ev.violation_count[0]),
+              "constraint_distance": _finite(ev.constraint_distance[0]),
+              "found_by": "sqp" if sqp is not None and sqp["improved"] else "de", "sqp": sqp}
+    physical = getattr(problem, "physical_parameters", None)
+    if callable(physical):
+        record["physical_parameters"] = {k: np.asarray(v, dtype=float).reshape(-1).tolist()
+                                         for k, v in physical(x[None]).items()}
+    return record
 
 
 def _initial_info(config: RunConfig, engine_cfg: MOEEDConfig, problem) -> dict:
@@ -545,21 +622,23 @@ def _initial_info(config: RunConfig, engine_cfg: MOEEDConfig, problem) -> dict:
     }
 
 
-def _paths(out_dir: Path, parquet: bool) -> dict:
+def _paths(out_dir: Path, parquet: bool, best: bool = False) -> dict:
     paths = {"run": out_dir / RUN_JSON, "checkpoint": out_dir / CHECKPOINT, "history": out_dir / HISTORY,
              "pareto": out_dir / PARETO}
     if parquet:
         paths["pareto_parquet"] = out_dir / PARETO_PARQUET
+    if best:
+        paths["best"] = out_dir / BEST
     return paths
 
 
 class _Driver:
     """The generation loop of one process on one run directory (the lock is held)."""
 
-    def __init__(self, out_dir: Path, config: RunConfig, problem, engine_cfg: MOEEDConfig, info: dict,
-                 state: EngineState | None, history: list, elapsed: float, progress):
+    def __init__(self, out_dir: Path, config: RunConfig, problem, engine_cfg: MOEEDConfig | HybridConfig,
+                 info: dict, state: EngineState | HybridState | None, history: list, elapsed: float, progress):
         self.out, self.config, self.problem, self.info = out_dir, config, problem, info
-        self.engine = MOEEDEngine(engine_cfg)
+        self.engine = _engine(engine_cfg)
         self.state = state if state is not None else self.engine.start(
             problem.xl, problem.xu, np.random.default_rng(config.seed))
         self.history, self.elapsed_before, self.progress = history, float(elapsed), progress
@@ -593,8 +672,11 @@ class _Driver:
         try:
             while not engine.finished(state):
                 consistent = False
-                X = engine.ask(state)
-                engine.tell(state, X, evaluate(self.problem, X))
+                if isinstance(engine, HybridEngine):
+                    engine.step(state, self.problem)  # a DE generation or the whole fine search
+                else:
+                    X = engine.ask(state)
+                    engine.tell(state, X, evaluate(self.problem, X))
                 row = engine.history_row(state)
                 row["elapsed_seconds"] = self.elapsed()
                 self.history.append(row)
@@ -626,21 +708,32 @@ class _Driver:
             self.checkpoint()
         else:
             self.write_history()
-        A = state.archive
-        header, columns = _pareto_table(self.problem, A.X, A.F)
-        write_bytes_atomic(out / PARETO, _csv_bytes(header, zip(*columns) if len(A) else []))
+        hybrid = isinstance(self.engine, HybridEngine)
+        best = None
+        if hybrid:  # single objective: the best design is the front
+            best = _best_record(self.problem, self.config, self.engine, state)
+            X, ev = self.engine.best(state)
+            front_X, front_F = X[None], ev.F
+            write_json_atomic(out / BEST, best)
+        else:
+            front_X, front_F = state.archive.X, state.archive.F
+        header, columns = _pareto_table(self.problem, front_X, front_F)
+        write_bytes_atomic(out / PARETO, _csv_bytes(header, zip(*columns) if len(front_X) else []))
         parquet = _write_parquet(out / PARETO_PARQUET, header, columns)
         elapsed = self.elapsed()
-        paths = _paths(out, parquet)
+        paths = _paths(out, parquet, best=hybrid)
         summary = {"generations": int(state.generation), "evaluations": int(state.n_evaluations),
-                   "failed_evaluations": int(state.n_failed), "archive_size": len(A),
+                   "failed_evaluations": int(state.n_failed), "archive_size": len(front_X),
                    "elapsed_seconds": elapsed}
+        if best is not None:
+            summary["best"] = {"F": best["F"], "status": best["status"], "found_by": best["found_by"],
+                               "sqp_iterations": best["sqp"]["iterations"] if best["sqp"] else None}
         self.info.update(status="complete", summary=summary, files={k: p.name for k, p in paths.items()})
         self.info["timings"].update(finished=_now(), elapsed_seconds=elapsed)
         self.write_info()  # last: "complete" means every file above is final
         return RunSummary(out_dir=out, status="complete", generations=summary["generations"],
                           evaluations=summary["evaluations"], archive_size=summary["archive_size"],
-                          elapsed_seconds=elapsed, paths=paths)
+                          elapsed_seconds=elapsed, paths=paths, best=summary.get("best"))
 
 
 def _write_parquet(path: Path, header: list[str], columns: list[np.ndarray]) -> bool:
@@ -701,7 +794,8 @@ def _completed_summary(out: Path, info: dict) -> RunSummary | None:
                       evaluations=int(summary.get("evaluations", 0)),
                       archive_size=int(summary.get("archive_size", 0)),
                       elapsed_seconds=float(summary.get("elapsed_seconds", 0.0)), paths=paths,
-                      already_complete=True, message=f"the run in {out} is already complete; nothing to do")
+                      already_complete=True, message=f"the run in {out} is already complete; nothing to do",
+                      best=summary.get("best"))
 
 
 def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | None = None) -> RunSummary:
