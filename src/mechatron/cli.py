@@ -8,6 +8,9 @@
     mechatron optimize --problem serial-parallel-3dof --algorithm moeed --eef 0.54 --evaluations 960000
                        --seed 1 --out runs/NAME [--pop-size 100] [--second-pop-size 200] [--variant corrected]
                        [--integrator euler] [--checkpoint-seconds 60]
+    mechatron optimize --problem PROBLEM --algorithm hybrid --switch-generation 1600 --population 100
+                       [--sqp-max-iter 50] --seed 4 --out runs/NAME      (or --evaluations N for the DE phase)
+    mechatron optimize --problem PROBLEM --algorithm de --evaluations 160100 --seed 4 --out runs/NAME
     mechatron resume runs/NAME [--plot front.png]
     mechatron demo [--out runs/demo] [--evaluations 960000]
     mechatron --version
@@ -233,19 +236,24 @@ def _run_progress(total: int | None, description: str):
         BarColumn(bar_width=16),
         TextColumn("gen {task.fields[generation]}"),
         TextColumn("{task.fields[evals]} evals"),
-        TextColumn("archive {task.fields[archive]}"),
+        TextColumn("{task.fields[archive]}"),
         TextColumn("feasible {task.fields[feasible]}"),
         TextColumn("ETA"),
         TimeRemainingColumn(compact=True),
         console=console,
     )
     of = f"/{total:,}" if total is not None else ""
-    task = progress.add_task(description, total=total, generation=0, archive=0, feasible="—", evals=f"0{of}")
+    task = progress.add_task(description, total=total, generation=0, archive="archive 0", feasible="—",
+                             evals=f"0{of}")
 
     def update(row: dict) -> None:
         share = row.get("feasible_fraction")
+        if "archive_size" in row:
+            archive = f"archive {row['archive_size']}"
+        else:  # single objective (hybrid, de): the best design
+            archive = f"{row.get('phase', '')} best J {row['best_J']:.6g}" + ("" if row["best_feasible"] else " (infeasible)")
         progress.update(task, completed=row["evaluations"], generation=row["generation"],
-                        evals=f"{row['evaluations']:,}{of}", archive=row["archive_size"],
+                        evals=f"{row['evaluations']:,}{of}", archive=archive,
                         feasible="—" if share is None else f"{share:.0%}")
 
     return progress, update
@@ -258,7 +266,13 @@ def _print_summary(summary) -> None:
     table.add_row("status", summary.status)
     table.add_row("generations", f"{summary.generations:,}")
     table.add_row("evaluations", f"{summary.evaluations:,}")
-    table.add_row("archive size", f"{summary.archive_size:,}")
+    if summary.best is not None:  # hybrid, de
+        table.add_row("best J", ", ".join(_fmt(v) for v in summary.best["F"]))
+        table.add_row("best status", f"{summary.best['status']} (found by {summary.best['found_by']})")
+        if summary.best.get("sqp_iterations") is not None:
+            table.add_row("SQP iterations", str(summary.best["sqp_iterations"]))
+    else:
+        table.add_row("archive size", f"{summary.archive_size:,}")
     table.add_row("elapsed", f"{summary.elapsed_seconds:,.1f} s")
     for name, path in summary.paths.items():
         table.add_row(name, escape(str(path)))
@@ -333,29 +347,54 @@ def _write_front(out: Path, plot: Path) -> None:
 def optimize(
     problem_name: str = typer.Option("serial-parallel-3dof", "--problem",
                                      help=f"Problem: {', '.join(problem_names())}, or pymoo:NAME (e.g. pymoo:zdt1)."),
-    algorithm: str = typer.Option("moeed", "--algorithm", help="moeed or mode (MOEED with eef = 1)."),
-    evaluations: int = typer.Option(..., "--evaluations", "-n", help="Evaluation budget (e.g. 960000)."),
+    algorithm: str = typer.Option("moeed", "--algorithm", help="moeed, mode (MOEED with eef = 1), or for one "
+                                                               "objective hybrid (DE then SQP) or de (DE alone)."),
+    evaluations: Optional[int] = typer.Option(None, "--evaluations", "-n",
+                                              help="Evaluation budget (e.g. 960000); hybrid: of the DE phase "
+                                                   "(or give --switch-generation)."),
     seed: int = typer.Option(..., "--seed", help="Random seed (non-negative integer)."),
     out: Path = typer.Option(..., "--out", "-o", help="Run directory (must not hold a run yet)."),
     eef: Optional[float] = typer.Option(None, "--eef", help="MOEED: share of generations before the exhaustive "
                                                             "exploitation, in (0, 1) (default 0.54)."),
-    pop_size: Optional[int] = typer.Option(None, "--pop-size", help="Base population BP (default 100)."),
+    pop_size: Optional[int] = typer.Option(None, "--pop-size", "--population",
+                                           help="Population: MOEED's base population BP, the hybrid's NP "
+                                                "(default 100)."),
     second_pop_size: Optional[int] = typer.Option(None, "--second-pop-size",
                                                   help="MOEED: phase-2 trials per generation BP2 (default 200)."),
     variant: Optional[Variant] = typer.Option(None, "--variant", help="serial-parallel-3dof bounds variant "
                                                                       "(default corrected)."),
     integrator: Optional[Integrator] = typer.Option(None, "--integrator",
                                                     help="serial-parallel-3dof integrator (default euler)."),
+    switch_generation: Optional[int] = typer.Option(None, "--switch-generation",
+                                                    help="hybrid: DE generations before the SQP (G_max; "
+                                                         "instead of --evaluations)."),
+    sqp_max_iter: Optional[int] = typer.Option(None, "--sqp-max-iter",
+                                               help="hybrid: SQP iterations (default 50; 0 = DE alone)."),
     checkpoint_seconds: float = typer.Option(60.0, "--checkpoint-seconds", help="Checkpoint interval (s)."),
     checkpoint_generations: Optional[int] = typer.Option(None, "--checkpoint-generations",
                                                          help="Also checkpoint every this many generations."),
 ) -> None:
-    """Run MOEED or MODE to a budget in a resumable run directory (run.json, checkpoint.pkl,
-    history.csv, pareto.csv). Continue an interrupted run with `mechatron resume`."""
+    """Run MOEED or MODE (or, for one objective, the hybrid DE + SQP or DE alone) to a budget in a
+    resumable run directory (run.json, checkpoint.pkl, history.csv, pareto.csv; best.json for hybrid
+    and de). Continue an interrupted run with `mechatron resume`."""
     from mechatron.experiments import RunConfig, start_run
 
-    options = {k: v for k, v in (("eef", eef), ("pop_size", pop_size), ("second_pop_size", second_pop_size))
-               if v is not None}
+    options = {k: v for k, v in (("eef", eef), ("pop_size", pop_size), ("second_pop_size", second_pop_size),
+                                 ("sqp_max_iter", sqp_max_iter)) if v is not None}
+    if switch_generation is not None:
+        if algorithm.lower() != "hybrid":
+            raise _fail(f"--switch-generation applies to --algorithm hybrid, not {algorithm!r}; "
+                        f"set --evaluations instead")
+        if evaluations is not None:
+            raise _fail("give --evaluations or --switch-generation, not both (the DE phase runs the fewest "
+                        "generations reaching --evaluations)")
+        if switch_generation < 0:
+            raise _fail(f"--switch-generation must be an integer >= 0, got {switch_generation}")
+        size = pop_size if pop_size is not None else 100
+        evaluations = size * (switch_generation + 1) if size > 0 else 1  # pop_size itself is checked below
+    elif evaluations is None:
+        raise _fail("--evaluations is required (the evaluation budget)"
+                    + ("; or give --switch-generation" if algorithm.lower() == "hybrid" else ""))
     problem_options = {k: v.value for k, v in (("variant", variant), ("integrator", integrator)) if v is not None}
     if problem_options and problem_name.startswith("pymoo:"):
         raise _fail(f"--{' and --'.join(problem_options)} apply to mechatron problems "
@@ -367,8 +406,13 @@ def optimize(
         config.build_problem()
     except ValueError as error:
         raise _fail(str(error)) from None
-    total = config.engine_config().evaluations()
-    console.print(f"[bold]{config.algorithm}[/bold] on {escape(config.problem)} · {evaluations:,} evaluations "
+    engine = config.engine_config()
+    total = engine.evaluations()
+    budget = f"{evaluations:,} evaluations"
+    if config.algorithm == "hybrid":
+        budget = (f"DE {engine.switch_generation:,} generations ({total:,} evaluations), then SQP "
+                  f"<= {engine.sqp_max_iter} iterations")
+    console.print(f"[bold]{config.algorithm}[/bold] on {escape(config.problem)} · {budget} "
                   f"· seed {seed} · {escape(str(out))}")
     summary = _drive(lambda update: start_run(config, out, progress=update), total, config.algorithm, out)
     _print_summary(summary)
