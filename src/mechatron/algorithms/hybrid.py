@@ -12,7 +12,9 @@ Fine search (one step after the last DE generation): the population's Mezura-Coe
 (:func:`~mechatron.algorithms.dominance.best_index`) starts ``scipy.optimize.minimize``
 (``"SLSQP"``, or ``"trust-constr"`` with BFGS Hessians) on ``F[:, 0]`` subject to ``G <= 0``
 (and ``H == 0``), the box as bounds, ``maxiter = sqp_max_iter``, ``ftol = sqp_tol``
-(SLSQP; trust-constr: ``gtol = xtol = sqp_tol``). Derivatives come from the problem in
+(SLSQP; trust-constr: ``gtol = xtol = sqp_tol``), each ``G`` tightened by ``sqp_margin``
+(1e-9) so that a converged point, which SQP meets to ~1e-12, is feasible by the problem's
+strict ``G <= 0`` (else the best *feasible* point seen, an earlier iterate, would win). Derivatives come from the problem in
 pymoo's convention (``dF`` (N, n_obj, n_var), ``dG`` (N, n_ieq, n_var)); a problem that does not
 provide them (pymoo returns inf) gets forward differences (one batch of ``n_var``
 evaluations per gradient, relative step ``fd_step``), counted like any evaluation. F, G and
@@ -81,12 +83,13 @@ class HybridConfig:
     bound_handling: str = "midpoint"
     sqp_method: str = "SLSQP"
     fd_step: float = 1.4901161193847656e-08  # sqrt(machine epsilon)
+    sqp_margin: float = 1e-9
 
     def __post_init__(self) -> None:
         _integer("pop_size", self.pop_size, 4)  # rand/1: r1, r2, r3 distinct and distinct from the target
         _integer("switch_generation", self.switch_generation, 0)
         _integer("sqp_max_iter", self.sqp_max_iter, 0)
-        for name in ("sqp_tol", "fd_step"):
+        for name in ("sqp_tol", "fd_step", "sqp_margin"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0 < value < 1):
                 raise ValueError(f"{name} must be a number in (0, 1), got {value!r}")
@@ -230,7 +233,8 @@ class _FineSearch:
             if d.provided is not None and self.gradients is None:
                 self.gradients = d.provided
             failed = bool(d.evaluation.tier[0] == FAILED)
-            record = {"failed": failed, "f": float(self._safe(d.F[0, 0], failed)), "G": self._safe(d.G[0], failed),
+            G = self._safe(d.G[0], failed) + (0.0 if failed else self.config.sqp_margin)  # aim inside
+            record = {"failed": failed, "f": float(self._safe(d.F[0, 0], failed)), "G": G,
                       "H": self._safe(d.H[0], failed), "grad": None}
             if d.dF is not None and d.provided:
                 record["grad"] = self._gradients(failed, d.dF[0, :1], d.dG[0], d.dH[0])
@@ -263,7 +267,7 @@ class _FineSearch:
         self._consider(X, d.evaluation)
         ok = (d.evaluation.tier != FAILED)[:, None]  # a failed neighbour: that partial derivative is 0
         f = np.where(ok[:, 0], (self._safe(d.F[:, 0], False) - record["f"]) / h, 0.0)
-        G = np.where(ok, (self._safe(d.G, False) - record["G"]) / h[:, None], 0.0).T
+        G = np.where(ok, (self._safe(d.G, False) + self.config.sqp_margin - record["G"]) / h[:, None], 0.0).T
         H = np.where(ok, (self._safe(d.H, False) - record["H"]) / h[:, None], 0.0).T
         return self._gradients(False, f[None], G, H)
 
@@ -472,11 +476,11 @@ class HybridDESQP(Algorithm):
 
     def __init__(self, pop_size=100, switch_generation=1600, sqp_max_iter=50, sqp_tol=1e-10, F=(0.3, 0.9),
                  CR=(0.8, 1.0), bound_handling="midpoint", sqp_method="SLSQP", fd_step=1.4901161193847656e-08,
-                 termination=None, **kwargs):
+                 sqp_margin=1e-9, termination=None, **kwargs):
         refuse_unknown_options(type(self).__name__, kwargs, PYMOO_OPTIONS)
         self.config = HybridConfig(pop_size=pop_size, switch_generation=switch_generation, sqp_max_iter=sqp_max_iter,
                                    sqp_tol=sqp_tol, F=F, CR=CR, bound_handling=bound_handling, sqp_method=sqp_method,
-                                   fd_step=fd_step)
+                                   fd_step=fd_step, sqp_margin=sqp_margin)
         self.engine_decides = termination is None
         super().__init__(termination=NoTermination() if termination is None else termination, **kwargs)
         self.engine = HybridEngine(self.config)
