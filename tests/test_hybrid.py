@@ -123,7 +123,7 @@ def test_mezura_coello_best():
 def test_de_phase_counts_and_the_sqp_counts_every_simulation():
     problem = Toy()
     res = minimize(problem, HybridDESQP(pop_size=10, switch_generation=5, sqp_max_iter=30), seed=4)
-    state, history = res.algorithm.state, res.algorithm.history
+    state, history = res.algorithm.state, res.algorithm.history_rows
     assert [row["phase"] for row in history] == ["de"] * 6 + ["sqp"]
     assert [row["evaluations"] for row in history[:6]] == [10 * (g + 1) for g in range(6)]
     sqp = history[-1]
@@ -140,7 +140,7 @@ def test_de_phase_counts_and_the_sqp_counts_every_simulation():
 def test_fnes_are_counted_per_generation():
     problem = Toy()
     res = minimize(problem, DE(pop_size=20, max_generations=4), seed=0)
-    history = res.algorithm.history
+    history = res.algorithm.history_rows
     assert history[0]["FNE_generation"] > 0  # U[-3, 3]: a quarter of the initial population fails
     assert all(row["FE_generation"] + row["FNE_generation"] == 20 for row in history)
     assert history[-1]["FNE"] == sum(row["FNE_generation"] for row in history) == problem.tally["failed"]
@@ -151,7 +151,7 @@ def test_same_seed_same_run_other_seed_other_run():
     runs = [minimize(Toy(), HybridDESQP(pop_size=10, switch_generation=8, sqp_max_iter=10), seed=s)
             for s in (3, 3, 5)]
     np.testing.assert_array_equal(runs[0].X, runs[1].X)
-    assert runs[0].algorithm.history == runs[1].algorithm.history
+    assert runs[0].algorithm.history_rows == runs[1].algorithm.history_rows
     np.testing.assert_array_equal(runs[0].algorithm.state.X, runs[1].algorithm.state.X)
     assert not np.array_equal(runs[0].algorithm.state.X, runs[2].algorithm.state.X)
 
@@ -164,7 +164,7 @@ def test_sqp_max_iter_zero_is_de_alone():
         np.testing.assert_array_equal(hybrid.algorithm.state.X, other.algorithm.state.X)
         np.testing.assert_array_equal(hybrid.X, other.X)
     assert hybrid.algorithm.evaluator.n_eval == 80 and not hybrid.algorithm.state.sqp_done
-    assert {row["phase"] for row in hybrid.algorithm.history} == {"de"}
+    assert {row["phase"] for row in hybrid.algorithm.history_rows} == {"de"}
     # the hybrid's DE phase is DE alone: same population at the switch
     full = minimize(Toy(), HybridDESQP(pop_size=10, switch_generation=7, sqp_max_iter=5), seed=2)
     np.testing.assert_array_equal(full.algorithm.state.X, de.algorithm.state.X)
@@ -172,7 +172,7 @@ def test_sqp_max_iter_zero_is_de_alone():
     # DE alone under a termination runs past switch_generation, up to the budget
     capped = minimize(Toy(), DE(pop_size=10, max_generations=7), termination=("n_eval", 500), seed=2)
     assert capped.algorithm.evaluator.n_eval == 500 and capped.algorithm.state.generation == 49
-    np.testing.assert_array_equal(capped.algorithm.history[7]["best_J"], de.algorithm.history[7]["best_J"])
+    np.testing.assert_array_equal(capped.algorithm.history_rows[7]["best_J"], de.algorithm.history_rows[7]["best_J"])
 
 
 def test_sqp_improves_the_de_start_to_the_constrained_optimum():
@@ -181,7 +181,7 @@ def test_sqp_improves_the_de_start_to_the_constrained_optimum():
     assert res.F[0] < sqp["start_J"] - 0.1
     np.testing.assert_allclose(res.X, [0.5, 1.5], atol=1e-7)
     np.testing.assert_allclose(res.F, [0.5], atol=1e-9)
-    assert res.algorithm.history[-1]["best_feasible"] and res.algorithm.history[-1]["best_J"] == res.F[0]
+    assert res.algorithm.history_rows[-1]["best_feasible"] and res.algorithm.history_rows[-1]["best_J"] == res.F[0]
 
 
 def test_trust_constr_reaches_the_optimum_too():
@@ -227,8 +227,8 @@ def test_failures_inside_the_sqp_do_not_crash_and_never_worsen_the_start():
 def test_an_all_failed_population_ends_without_error():
     problem = Toy(failed_above=-10.0)  # everything fails
     res = minimize(problem, HybridDESQP(pop_size=6, switch_generation=2, sqp_max_iter=10), seed=0)
-    assert res.algorithm.state.sqp_done and res.algorithm.history[-1]["best_tier"] == FAILED
-    assert res.algorithm.history[-1]["mean_J"] is None and res.CV[0] == np.inf
+    assert res.algorithm.state.sqp_done and res.algorithm.history_rows[-1]["best_tier"] == FAILED
+    assert res.algorithm.history_rows[-1]["mean_J"] is None and res.CV[0] == np.inf
 
 
 def test_failed_values_handed_to_the_sqp_are_finite():
@@ -249,12 +249,17 @@ def test_failed_values_handed_to_the_sqp_are_finite():
 
 # -- options -------------------------------------------------------------------------------------
 def test_unknown_and_bad_options_are_refused():
-    with pytest.raises(TypeError, match=r"unknown option\(s\) 'popsize'; valid options: output"):
+    with pytest.raises(TypeError, match=r"HybridDESQP: unknown option\(s\) 'popsize'; valid options: pop_size, "
+                                        r"switch_generation"):
         HybridDESQP(popsize=30)
     with pytest.raises(TypeError, match="'sqp_max_iter'"):
         DE(sqp_max_iter=3)
     with pytest.raises(TypeError, match="'eef'"):
         get_algorithm("hybrid", eef=0.5)
+    with pytest.raises(TypeError, match=r"MOEED: unknown option\(s\) 'popsize'; valid options: pop_size"):
+        get_algorithm("moeed", popsize=30)
+    saved = minimize(Toy(), HybridDESQP(pop_size=4, switch_generation=2, sqp_max_iter=3, save_history=True), seed=1)
+    assert len(saved.history) == len(saved.algorithm.history_rows) == 4  # pymoo's copies and our rows apart
     for options, message in (({"pop_size": 3}, "pop_size must be an integer >= 4"),
                              ({"switch_generation": -1}, "switch_generation must be an integer >= 0"),
                              ({"sqp_max_iter": 1.5}, "sqp_max_iter must be an integer >= 0"),

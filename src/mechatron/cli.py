@@ -251,7 +251,8 @@ def _run_progress(total: int | None, description: str):
         if "archive_size" in row:
             archive = f"archive {row['archive_size']}"
         else:  # single objective (hybrid, de): the best design
-            archive = f"{row.get('phase', '')} best J {row['best_J']:.6g}" + ("" if row["best_feasible"] else " (infeasible)")
+            archive = f"{row.get('phase', '')} best J {row['best_J']:.6g}"
+            archive += "" if row["best_feasible"] else " (infeasible)"
         progress.update(task, completed=row["evaluations"], generation=row["generation"],
                         evals=f"{row['evaluations']:,}{of}", archive=archive,
                         feasible="—" if share is None else f"{share:.0%}")

@@ -19,5 +19,5 @@ def get_algorithm(name: str, **options):
 
 
 __all__ = ["DE", "MODE", "MOEED", "EngineState", "Evaluation", "HybridConfig", "HybridDESQP", "HybridEngine",
-           "HybridState", "MOEEDConfig", "MOEEDEngine", "SINGLE_OBJECTIVE", "best_index", "constrained_dominates", "evaluate",
-           "get_algorithm"]
+           "HybridState", "MOEEDConfig", "MOEEDEngine", "SINGLE_OBJECTIVE", "best_index", "constrained_dominates",
+           "evaluate", "get_algorithm"]

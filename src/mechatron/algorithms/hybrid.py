@@ -14,8 +14,8 @@ Fine search (one step after the last DE generation): the population's Mezura-Coe
 (and ``H == 0``), the box as bounds, ``maxiter = sqp_max_iter``, ``ftol = sqp_tol``
 (SLSQP; trust-constr: ``gtol = xtol = sqp_tol``), each ``G`` tightened by ``sqp_margin``
 (1e-9) so that a converged point, which SQP meets to ~1e-12, is feasible by the problem's
-strict ``G <= 0`` (else the best *feasible* point seen, an earlier iterate, would win). Derivatives come from the problem in
-pymoo's convention (``dF`` (N, n_obj, n_var), ``dG`` (N, n_ieq, n_var)); a problem that does not
+strict ``G <= 0`` (else the best *feasible* point seen, an earlier iterate, would win).
+Derivatives come from the problem in pymoo's convention (``dF`` (N, n_obj, n_var), ``dG`` (N, n_ieq, n_var)); a problem that does not
 provide them (pymoo returns inf) gets forward differences (one batch of ``n_var``
 evaluations per gradient, relative step ``fd_step``), counted like any evaluation. F, G and
 their derivatives at an ``x`` are evaluated once and shared by the objective, constraint and
@@ -47,23 +47,11 @@ from pymoo.core.termination import NoTermination
 from mechatron.algorithms.de import BOUND_HANDLING, handle_bounds, rand1_bin
 from mechatron.algorithms.dominance import (FAILED, FEASIBLE, Evaluation, best_index, constrained_dominates,
                                             population_evaluation)
-from mechatron.algorithms.moeed import _interval
+from mechatron.algorithms.moeed import PYMOO_OPTIONS, _interval, refuse_unknown_options
 
 SQP_METHODS = ("SLSQP", "trust-constr")
 FAILURE_VALUE = 1e10
 """J and every constraint value handed to the SQP for a failed design; the clip for all others."""
-
-PYMOO_OPTIONS = ("output", "display", "callback", "archive", "save_history", "verbose", "seed", "evaluator")
-"""Keyword options passed on to ``pymoo.core.algorithm.Algorithm``."""
-
-
-def refuse_unknown_options(owner: str, options: dict, valid) -> None:
-    """TypeError naming the unknown keys of ``options`` and the ``valid`` ones."""
-    unknown = [k for k in options if k not in valid]
-    if unknown:
-        raise TypeError(f"{owner}: unknown option(s) {', '.join(map(repr, unknown))}; "
-                        f"valid options: {', '.join(valid)}")
-
 
 def _integer(name: str, value, minimum: int) -> None:
     if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= minimum):
@@ -458,6 +446,10 @@ class HybridEngine:
         return row
 
 
+HYBRID_OPTIONS = ("pop_size", "switch_generation", "sqp_max_iter", "sqp_tol", "F", "CR", "bound_handling",
+                  "sqp_method", "fd_step", "sqp_margin")
+
+
 class HybridDESQP(Algorithm):
     """Hybrid DE + SQP (seed 001 Fig. 5) as a pymoo algorithm, for single-objective problems.
 
@@ -465,7 +457,7 @@ class HybridDESQP(Algorithm):
     ``switch_generation`` generations, then the SQP from the best member; ``res.X``/``res.F``
     are the best design and its J (returned even when infeasible; ``res.G``/``res.CV`` are then one
     value: 0 feasible, else the constraint distance, inf failed), ``res.algorithm.state`` the
-    :class:`HybridState` (``.sqp``: the fine search) and ``res.algorithm.history`` the
+    :class:`HybridState` (``.sqp``: the fine search) and ``res.algorithm.history_rows`` the
     per-step rows of :meth:`HybridEngine.history_row`. With ``sqp_max_iter=0`` it is DE
     alone: stopped by the termination given to ``minimize`` (e.g. ``("n_eval", 10_000)``),
     else after ``switch_generation`` generations. A termination given also stops the hybrid
@@ -477,7 +469,7 @@ class HybridDESQP(Algorithm):
     def __init__(self, pop_size=100, switch_generation=1600, sqp_max_iter=50, sqp_tol=1e-10, F=(0.3, 0.9),
                  CR=(0.8, 1.0), bound_handling="midpoint", sqp_method="SLSQP", fd_step=1.4901161193847656e-08,
                  sqp_margin=1e-9, termination=None, **kwargs):
-        refuse_unknown_options(type(self).__name__, kwargs, PYMOO_OPTIONS)
+        refuse_unknown_options(type(self).__name__, kwargs, [*HYBRID_OPTIONS, "termination", *PYMOO_OPTIONS])
         self.config = HybridConfig(pop_size=pop_size, switch_generation=switch_generation, sqp_max_iter=sqp_max_iter,
                                    sqp_tol=sqp_tol, F=F, CR=CR, bound_handling=bound_handling, sqp_method=sqp_method,
                                    fd_step=fd_step, sqp_margin=sqp_margin)
@@ -485,7 +477,7 @@ class HybridDESQP(Algorithm):
         super().__init__(termination=NoTermination() if termination is None else termination, **kwargs)
         self.engine = HybridEngine(self.config)
         self.state: HybridState | None = None
-        self.history: list = []
+        self.history_rows: list = []  # (pymoo's own ``history`` holds copies with save_history=True)
         self._ranked = False
 
     def _setup(self, problem, **kwargs):
@@ -497,7 +489,7 @@ class HybridDESQP(Algorithm):
         if not isinstance(self.termination, NoTermination):
             self.engine_decides = False  # minimize() was given a termination
         self.return_least_infeasible = True  # res.X is the best design, feasible or not
-        self.history = []
+        self.history_rows = []
         self._ranked = isinstance(problem, CoDesignProblem)
         if self._ranked:
             self.evaluator = Evaluator(evaluate_values_of=["F", "G", "violation_count", "constraint_distance", "tier"])
@@ -508,7 +500,7 @@ class HybridDESQP(Algorithm):
         return self.engine.finished(self.state)
 
     def _record(self) -> None:
-        self.history.append(self.engine.history_row(self.state))
+        self.history_rows.append(self.engine.history_row(self.state))
         if self._finished():
             self.termination.terminate()
 
@@ -549,6 +541,7 @@ class DE(HybridDESQP):
 
     def __init__(self, pop_size=100, max_generations=1600, F=(0.3, 0.9), CR=(0.8, 1.0), bound_handling="midpoint",
                  termination=None, **kwargs):
-        refuse_unknown_options("DE", kwargs, PYMOO_OPTIONS)
+        refuse_unknown_options("DE", kwargs, ["pop_size", "max_generations", "F", "CR", "bound_handling", "termination",
+                                              *PYMOO_OPTIONS])
         super().__init__(pop_size=pop_size, switch_generation=max_generations, sqp_max_iter=0, F=F, CR=CR,
                          bound_handling=bound_handling, termination=termination, **kwargs)

@@ -33,7 +33,7 @@ bit-identical to an uninterrupted one.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 from pymoo.core.algorithm import Algorithm
@@ -47,6 +47,16 @@ from mechatron.algorithms.dominance import (FEASIBLE, Evaluation, constrained_do
                                            population_evaluation)
 
 PHASE2_SELECTION = ("non-dominated", "dominates-base")
+PYMOO_OPTIONS = ("output", "display", "callback", "archive", "save_history", "verbose", "seed", "evaluator")
+"""Keyword options passed on to ``pymoo.core.algorithm.Algorithm`` (it would swallow any other)."""
+
+
+def refuse_unknown_options(owner: str, options: dict, valid) -> None:
+    """TypeError naming the unknown keys of ``options`` and the ``valid`` ones."""
+    unknown = [k for k in options if k not in valid]
+    if unknown:
+        raise TypeError(f"{owner}: unknown option(s) {', '.join(map(repr, unknown))}; "
+                        f"valid options: {', '.join(valid)}")
 
 
 def check_moeed_eef(eef, alternative: str = "MODE") -> None:
@@ -270,6 +280,8 @@ class MOEED(Algorithm):
     def __init__(self, pop_size=100, second_pop_size=200, archive_size=1000, grid_divisions=10, cell_capacity=40,
                  eef=0.54, max_generations=6000, F=(0.3, 0.9), CR=0.85, bound_handling="clip",
                  phase2_selection="non-dominated", archive_initial=True, termination=None, **kwargs):
+        refuse_unknown_options(type(self).__name__, kwargs,
+                               [*(f.name for f in fields(MOEEDConfig)), "termination", *PYMOO_OPTIONS])
         if type(self) is MOEED:
             check_moeed_eef(eef)
         self.config = MOEEDConfig(pop_size=pop_size, second_pop_size=second_pop_size, archive_size=archive_size,
