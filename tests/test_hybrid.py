@@ -385,3 +385,25 @@ def test_cli_optimize_hybrid(tmp_path):
                                   *extra])
         assert bad.exit_code == 2 and message in bad.output, bad.output
     assert not (tmp_path / "bad").exists()
+
+
+def test_hybrid_on_a_single_objective_codesign_problem():
+    """The ranking keys of a CoDesignProblem (its tiers, counts, distances) drive both phases."""
+    from mechatron.examples.one_link_arm import OneLinkArm
+
+    class WeightedArm(OneLinkArm):
+        def __init__(self, **options):
+            super().__init__(**options)
+            self.objective_names, self.n_obj = ["ISE + effort"], 1
+
+        def objectives_from_costs(self, costs):
+            return costs.sum(axis=1, keepdims=True)
+
+    problem = WeightedArm(dt=0.01, final_time=1.0)
+    res = minimize(problem, HybridDESQP(pop_size=8, switch_generation=3, sqp_max_iter=5), seed=1)
+    state = res.algorithm.state
+    assert res.algorithm._ranked and state.sqp["gradients"] == "finite differences"
+    assert res.F[0] <= state.sqp["start_J"]
+    check = problem.simulate(res.X[None])
+    assert check.objectives[0, 0] == res.F[0] and check.tier[0] == res.algorithm.history_rows[-1]["best_tier"]
+    assert res.algorithm.evaluator.n_eval == state.n_evaluations == 32 + state.sqp["evaluations"]
