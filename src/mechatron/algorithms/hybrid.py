@@ -50,6 +50,7 @@ from mechatron.algorithms.dominance import (FAILED, FEASIBLE, Evaluation, best_i
 from mechatron.algorithms.moeed import PYMOO_OPTIONS, _interval, refuse_unknown_options
 
 SQP_METHODS = ("SLSQP", "trust-constr")
+SQP_SCALING = ("box", "none")
 FAILURE_VALUE = 1e10
 """J and every constraint value handed to the SQP for a failed design; the clip for all others."""
 
@@ -72,6 +73,7 @@ class HybridConfig:
     sqp_method: str = "SLSQP"
     fd_step: float = 1.4901161193847656e-08  # sqrt(machine epsilon)
     sqp_margin: float = 1e-9
+    sqp_scaling: str = "box"
 
     def __post_init__(self) -> None:
         _integer("pop_size", self.pop_size, 4)  # rand/1: r1, r2, r3 distinct and distinct from the target
@@ -85,6 +87,8 @@ class HybridConfig:
         object.__setattr__(self, "CR", _interval("CR", self.CR, 0.0, 1.0))
         if self.bound_handling not in BOUND_HANDLING:
             raise ValueError(f"bound_handling must be one of {BOUND_HANDLING}, got {self.bound_handling!r}")
+        if self.sqp_scaling not in SQP_SCALING:
+            raise ValueError(f"sqp_scaling must be one of {SQP_SCALING}, got {self.sqp_scaling!r}")
         if self.sqp_method not in SQP_METHODS:
             raise ValueError(f"sqp_method must be one of {SQP_METHODS}, got {self.sqp_method!r}")
 
@@ -273,39 +277,46 @@ class _FineSearch:
         from scipy.optimize import BFGS, Bounds, NonlinearConstraint, minimize
 
         c = self.config
-        x0 = np.clip(self.best_x, self.xl, self.xu)
-        fun = self._guard(lambda x: self.point(x, False)["f"])
-        jac = self._guard(lambda x: self.point(x, True)["grad"]["f"])
-        bounds = Bounds(self.xl, self.xu)
+        # "box": the SQP works on z = (x - xl) / (xu - xl) in [0, 1] (gradients times the span)
+        span = np.where(self.xu > self.xl, self.xu - self.xl, 1.0) if c.sqp_scaling == "box" else np.ones_like(self.xl)
+        origin = self.xl if c.sqp_scaling == "box" else np.zeros_like(self.xl)
+
+        def at(z):
+            return np.clip(origin + span * np.asarray(z, dtype=float), self.xl, self.xu)
+
+        def value(key):
+            return self._guard(lambda z: self.point(at(z), False)[key])
+
+        def derivative(key, sign=1.0):
+            return self._guard(lambda z: sign * self.point(at(z), True)["grad"][key] * span)
+
+        z0 = (np.clip(self.best_x, self.xl, self.xu) - origin) / span
+        fun, jac = value("f"), derivative("f")
+        bounds = Bounds((self.xl - origin) / span, (self.xu - origin) / span)
         n_ieq, n_eq = int(getattr(self.problem, "n_ieq_constr", 0)), int(getattr(self.problem, "n_eq_constr", 0))
         if c.sqp_method == "SLSQP":  # scipy's convention: c(x) >= 0
             constraints = []
             if n_ieq:
-                constraints.append({"type": "ineq", "fun": self._guard(lambda x: -self.point(x, False)["G"]),
-                                    "jac": self._guard(lambda x: -self.point(x, True)["grad"]["G"])})
+                negative = value("G")
+                constraints.append({"type": "ineq", "fun": lambda z: -negative(z), "jac": derivative("G", -1.0)})
             if n_eq:
-                constraints.append({"type": "eq", "fun": self._guard(lambda x: self.point(x, False)["H"]),
-                                    "jac": self._guard(lambda x: self.point(x, True)["grad"]["H"])})
+                constraints.append({"type": "eq", "fun": value("H"), "jac": derivative("H")})
             options = {"maxiter": c.sqp_max_iter, "ftol": c.sqp_tol}
             kwargs = {}
         else:
             constraints = []
             if n_ieq:
-                constraints.append(NonlinearConstraint(self._guard(lambda x: self.point(x, False)["G"]), -np.inf, 0.0,
-                                                       jac=self._guard(lambda x: self.point(x, True)["grad"]["G"]),
-                                                       hess=BFGS()))
+                constraints.append(NonlinearConstraint(value("G"), -np.inf, 0.0, jac=derivative("G"), hess=BFGS()))
             if n_eq:
-                constraints.append(NonlinearConstraint(self._guard(lambda x: self.point(x, False)["H"]), 0.0, 0.0,
-                                                       jac=self._guard(lambda x: self.point(x, True)["grad"]["H"]),
-                                                       hess=BFGS()))
+                constraints.append(NonlinearConstraint(value("H"), 0.0, 0.0, jac=derivative("H"), hess=BFGS()))
             options = {"maxiter": c.sqp_max_iter, "gtol": c.sqp_tol, "xtol": c.sqp_tol}
             kwargs = {"hess": BFGS()}
-            bounds = Bounds(self.xl, self.xu, keep_feasible=True)
+            bounds = Bounds(bounds.lb, bounds.ub, keep_feasible=True)
         iterations, message, success = 0, "", False
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # scipy's remarks are kept in the message instead
-                res = minimize(fun, x0, jac=jac, method=c.sqp_method, bounds=bounds, constraints=constraints,
+                res = minimize(fun, z0, jac=jac, method=c.sqp_method, bounds=bounds, constraints=constraints,
                                options=options, **kwargs)
             iterations, message, success = int(res.nit), str(res.message), bool(res.success)
         except Exception as error:
@@ -447,7 +458,7 @@ class HybridEngine:
 
 
 HYBRID_OPTIONS = ("pop_size", "switch_generation", "sqp_max_iter", "sqp_tol", "F", "CR", "bound_handling",
-                  "sqp_method", "fd_step", "sqp_margin")
+                  "sqp_method", "fd_step", "sqp_margin", "sqp_scaling")
 
 
 class HybridDESQP(Algorithm):
@@ -468,11 +479,11 @@ class HybridDESQP(Algorithm):
 
     def __init__(self, pop_size=100, switch_generation=1600, sqp_max_iter=50, sqp_tol=1e-10, F=(0.3, 0.9),
                  CR=(0.8, 1.0), bound_handling="midpoint", sqp_method="SLSQP", fd_step=1.4901161193847656e-08,
-                 sqp_margin=1e-9, termination=None, **kwargs):
+                 sqp_margin=1e-9, sqp_scaling="box", termination=None, **kwargs):
         refuse_unknown_options(type(self).__name__, kwargs, [*HYBRID_OPTIONS, "termination", *PYMOO_OPTIONS])
         self.config = HybridConfig(pop_size=pop_size, switch_generation=switch_generation, sqp_max_iter=sqp_max_iter,
                                    sqp_tol=sqp_tol, F=F, CR=CR, bound_handling=bound_handling, sqp_method=sqp_method,
-                                   fd_step=fd_step, sqp_margin=sqp_margin)
+                                   fd_step=fd_step, sqp_margin=sqp_margin, sqp_scaling=sqp_scaling)
         self.engine_decides = termination is None
         super().__init__(termination=NoTermination() if termination is None else termination, **kwargs)
         self.engine = HybridEngine(self.config)
