@@ -437,9 +437,13 @@ class HybridEngine:
 
     def history_row(self, state: HybridState) -> dict:
         """Per-step record: counts (cumulative and of the step), best J and feasibility, means."""
+        from mechatron.problems.base import CLIP
+
         ev = state.evaluation
         _, best = self.best(state)
-        completed = ev.tier != FAILED
+        # members with a J: not failed, and simulated (a CoDesignProblem gives its non-physical,
+        # unsimulated designs FAILED_OBJECTIVE, above any clipped J)
+        completed = (ev.tier != FAILED) & (np.abs(ev.F[:, 0]) <= CLIP)
         row = {"generation": state.generation + (1 if state.last.get("phase") == "sqp" else 0),
                "phase": state.last.get("phase", "de"), "evaluations": state.n_evaluations,
                "evaluated": state.last.get("evaluated", 0), "FE": state.n_completed, "FNE": state.n_failed,
