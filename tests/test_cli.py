@@ -243,7 +243,7 @@ def test_help_is_not_cut_or_broken_mid_sentence():
     assert "--checkpoint-generations" in text
     top = runner.invoke(app, ["--help"], terminal_width=80, env={"COLUMNS": "80"}).output
     # the commands list shows one sentence per command, not a docstring broken at its line ends
-    assert "Run MOEED or MODE to a budget in a resumable run directory." in _flat(top)
+    assert "Run MOEED, MODE, hybrid or DE in a resumable run directory." in _flat(top)
     assert "checkpoint.pkl" not in top
 
 

@@ -34,7 +34,7 @@ bit-identical to an uninterrupted one.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 from pymoo.core.algorithm import Algorithm
@@ -43,10 +43,21 @@ from pymoo.core.population import Population
 from pymoo.termination.max_gen import MaximumGenerationTermination
 
 from mechatron.algorithms.archive import Archive, accept, grid_cells
-from mechatron.algorithms.de import BOUND_HANDLING, binomial_crossover, distinct_indices, handle_bounds
-from mechatron.algorithms.dominance import FEASIBLE, Evaluation, constrained_dominates, pareto_dominates
+from mechatron.algorithms.de import BOUND_HANDLING, binomial_crossover, distinct_indices, handle_bounds, rand1_bin
+from mechatron.algorithms.dominance import (FEASIBLE, Evaluation, constrained_dominates, pareto_dominates,
+                                           population_evaluation)
 
 PHASE2_SELECTION = ("non-dominated", "dominates-base")
+PYMOO_OPTIONS = ("output", "display", "callback", "archive", "save_history", "verbose", "seed", "evaluator")
+"""Keyword options passed on to ``pymoo.core.algorithm.Algorithm`` (it would swallow any other)."""
+
+
+def refuse_unknown_options(owner: str, options: dict, valid) -> None:
+    """TypeError naming the unknown keys of ``options`` and the ``valid`` ones."""
+    unknown = [k for k in options if k not in valid]
+    if unknown:
+        raise TypeError(f"{owner}: unknown option(s) {', '.join(map(repr, unknown))}; "
+                        f"valid options: {', '.join(valid)}")
 
 
 class EmptyArchiveWarning(UserWarning):
@@ -198,11 +209,7 @@ class MOEEDEngine:
         F = rng.uniform(*c.F)
         CR = rng.uniform(*c.CR)
         if self.phase(state) == 1 or len(state.archive) == 0:
-            r = distinct_indices(rng, c.pop_size, 3, exclude=np.arange(c.pop_size))
-            P = state.X
-            mutant = P[r[:, 0]] + F * (P[r[:, 1]] - P[r[:, 2]])
-            trial = binomial_crossover(P, mutant, CR, rng)
-            parent = P[r[:, 0]]
+            trial, parent = rand1_bin(state.X, F, CR, rng)
             state.pending = {"kind": "phase1"}
         else:
             base, r2, r3 = self._phase2_parents(state)
@@ -253,11 +260,7 @@ class MOEEDEngine:
         elif kind == "phase1":
             wins = constrained_dominates(evaluation, state.evaluation, rng)
             state.X = np.where(wins[:, None], X, state.X)
-            state.evaluation = Evaluation(*(np.where(wins[:, None] if v.ndim == 2 else wins, v, w) for v, w in
-                                            ((evaluation.F, state.evaluation.F),
-                                             (evaluation.violation_count, state.evaluation.violation_count),
-                                             (evaluation.constraint_distance, state.evaluation.constraint_distance),
-                                             (evaluation.tier, state.evaluation.tier))))
+            state.evaluation = evaluation.where(wins, state.evaluation)
             offered = wins & feasible
             state.generation += 1
         elif kind == "phase2":
@@ -301,6 +304,8 @@ class MOEED(Algorithm):
     def __init__(self, pop_size=100, second_pop_size=200, archive_size=1000, grid_divisions=10, cell_capacity=40,
                  eef=0.54, max_generations=6000, F=(0.3, 0.9), CR=0.85, bound_handling="clip",
                  phase2_selection="non-dominated", archive_initial=True, termination=None, **kwargs):
+        refuse_unknown_options(type(self).__name__, kwargs,
+                               [*(f.name for f in fields(MOEEDConfig)), "termination", *PYMOO_OPTIONS])
         if type(self) is MOEED:
             check_moeed_eef(eef)
         self.config = MOEEDConfig(pop_size=pop_size, second_pop_size=second_pop_size, archive_size=archive_size,
@@ -332,10 +337,7 @@ class MOEED(Algorithm):
             self.evaluator = Evaluator(evaluate_values_of=["F", "G", "violation_count", "constraint_distance", "tier"])
 
     def _evaluation(self, pop: Population) -> Evaluation:
-        if "tier" in self.evaluator.evaluate_values_of:
-            return Evaluation(pop.get("F"), pop.get("violation_count").astype(int), pop.get("constraint_distance"),
-                              pop.get("tier").astype(int))
-        return Evaluation.from_constraints(pop.get("F"), pop.get("G"), pop.get("H"))
+        return population_evaluation(pop, "tier" in self.evaluator.evaluate_values_of)
 
     def _initialize_infill(self):
         self.state = self.engine.start(self.problem.xl, self.problem.xu, self.random_state)
