@@ -162,6 +162,9 @@ def test_bad_input_is_an_outcome(problem, designs):
     assert cv[r.status == "failed"].min() >= FAILED_CONSTRAINT > cv[r.status == "infeasible"].max()
     g = problem.gradients(bad)
     assert np.all(np.isfinite(g["dF"])) and np.all(np.isfinite(g["dG"]))
+    # the non-physical design is not simulated, but its box and static derivatives lead back
+    assert np.all(g["dF"][5] == 0) and np.all(g["dG"][5, :2] == 0)
+    assert g["dG"][5, 2, 5] < 0  # raising b1 back towards its lower bound lowers the box violation
 
 
 def test_singular_pose_fails(problem, designs):

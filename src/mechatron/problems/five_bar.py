@@ -259,8 +259,9 @@ class FiveBar(CoDesignProblem):
         The kernel is run once per design along each kernel parameter that the design map
         moves (the lengths, inertial parameters and gains: about 30 directions, not 51), and
         the chain rule through the complex-stepped design map gives all 51 columns. Failed
-        designs get zero derivatives; the peak-torque constraint is differentiated at its
-        peak sample (a subgradient where two samples tie).
+        or unsimulated designs get zero objective and torque derivatives (their box and static
+        derivatives are kept); the peak-torque constraint is differentiated at its peak sample
+        (a subgradient where two samples tie).
         """
         X = self.check_designs(X)
         n, h = len(X), COMPLEX_STEP
@@ -292,9 +293,12 @@ class FiveBar(CoDesignProblem):
         dbox = (np.where(X > self.xu, 1.0, 0.0) - np.where(X < self.xl, 1.0, 0.0)) / span
         dG = np.concatenate([dinput, dbox[:, None, :], np.transpose(dstatic, (0, 2, 1)),
                              np.zeros((n, 1, self.n_var))], axis=1)
-        bad = ~ok | ~np.all(same, axis=1) | ~np.all(np.isfinite(dF), axis=(1, 2)) | ~np.all(np.isfinite(dG), axis=(1, 2))
+        # no simulation to differentiate: zero objective and torque derivatives; the box and
+        # static columns keep theirs (analytic), so a gradient method is led back into the box
+        bad = ~ok | ~np.all(same, axis=1) | ~np.all(np.isfinite(dF), axis=(1, 2)) | ~np.all(np.isfinite(dinput), axis=(1, 2))
         dF[bad] = 0.0
-        dG[bad] = 0.0
+        dG[bad, : self.closed_loop.n_inputs] = 0.0
+        dG = np.nan_to_num(dG, nan=0.0, posinf=0.0, neginf=0.0)
         return dict(F=result.objectives, G=result.G, dF=dF, dG=dG,
                     simulations=np.where(ok, 1 + k, 1), result=result)
 
