@@ -4,6 +4,7 @@
 
     mechatron evaluate serial-parallel-3dof --design tm [--variant corrected] [--integrator rk4]
                                             [--plot out.png] [--json out.json]
+    mechatron evaluate five-bar --design synergetic|sequential|FILE.json [--plot out.png] [--json out.json]
     mechatron bench [--population 2000] [--repeats 3] [--integrator euler]
     mechatron optimize --problem serial-parallel-3dof --algorithm moeed --eef 0.54 --evaluations 960000
                        --seed 1 --out runs/NAME [--pop-size 100] [--second-pop-size 200] [--variant corrected]
@@ -38,6 +39,7 @@ from mechatron.io import (
     evaluate_design,
     example_design_path,
     load_design,
+    reference_design,
     replicate_design,
     resolve_design_path,
     result_summary,
@@ -103,10 +105,13 @@ def evaluate(
     problem_name: str = typer.Argument(..., metavar="PROBLEM", callback=_check_problem,
                                        help=f"Registered problem name ({', '.join(problem_names())})."),
     design: str = typer.Option(..., "--design", "-d", metavar="FILE.json",
-                               help=f"Design file (JSON), or a bundled example: {', '.join(EXAMPLE_DESIGNS)}."),
+                               help=f"Design file (JSON), a bundled example ({', '.join(EXAMPLE_DESIGNS)}), or a "
+                                    "problem's reference design (five-bar: synergetic, sequential)."),
     variant: Optional[Variant] = typer.Option(None, "--variant",
                                               help="Bounds variant (default: the design file's, else corrected)."),
-    integrator: Integrator = typer.Option(Integrator.euler, "--integrator", help="Time integrator."),
+    integrator: Optional[Integrator] = typer.Option(None, "--integrator",
+                                                    help="Time integrator (default: the problem's; "
+                                                         "serial-parallel-3dof euler, five-bar rk4)."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Write the tracking figure (PNG, PDF, SVG)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write the result summary as JSON."),
 ) -> None:
@@ -115,8 +120,11 @@ def evaluate(
         if target is not None and not target.parent.is_dir():
             raise _fail(f"cannot write {target}: no directory {target.parent}")
     path = resolve_design_path(design)
+    named_design = None
+    if not path.exists():  # a reference design of the problem, e.g. five-bar's "synergetic"
+        named_design = reference_design(get_problem(problem_name), design)
     try:
-        design_dict = load_design(path)
+        design_dict = named_design if named_design is not None else load_design(path)
     except FileNotFoundError:
         raise _fail(f"design file not found: {path}") from None
     except (OSError, ValueError) as error:
@@ -128,16 +136,23 @@ def evaluate(
     if variant is not None and design_dict.get("variant") not in (None, chosen):
         err_console.print(f"[yellow]note:[/yellow] evaluating under variant {chosen!r} "
                           f"(the design file says {design_dict['variant']!r})")
+    options = {"integrator": integrator.value} if integrator is not None else {}
+    along_task = getattr(get_problem(problem_name), "trajectory_summary", None) is not None
     try:
-        problem = get_problem(problem_name, variant=chosen, integrator=integrator.value)
-        design_dict = load_design(path, problem=problem)  # recheck the widths against this problem
-        result = evaluate_design(problem, design_dict, record=plot is not None)
+        problem = get_problem(problem_name, variant=chosen, **options)
+        if named_design is not None:
+            design_dict = reference_design(problem, design)
+        else:
+            design_dict = load_design(path, problem=problem)  # recheck the widths against this problem
+        result = evaluate_design(problem, design_dict, record=plot is not None or along_task)
     except ValueError as error:
         raise _fail(str(error)) from None
     summary = result_summary(problem, result)
+    if along_task and "x" in design_dict:
+        summary["along_task"] = problem.trajectory_summary(np.asarray(design_dict["x"]), result)
 
     console.print(f"[bold]{problem_name}[/bold] · design {escape(str(path.name))} · "
-                  f"variant {chosen} · {integrator.value}")
+                  f"variant {chosen} · {problem.settings.integrator}")
     table = Table()
     table.add_column("quantity")
     table.add_column("value", justify="right")
@@ -155,13 +170,19 @@ def evaluate(
         value = _fmt(peak, "N m")
         table.add_row(f"peak |u{j + 1}|", f"[red]{value}[/red]" if over else value, _fmt(limit, "N m"))
     table.add_row("samples", f"{summary['samples']} / {summary['n_samples']}", "")
+    for name, value in summary.get("along_task", {}).items():
+        if name in problem.objective_names:
+            continue
+        if isinstance(value, list):
+            value = f"[{value[0]:.4g}, {value[1]:.4g}]"
+        table.add_row(name, "—" if value is None else (value if isinstance(value, str) else _fmt(value)), "")
     console.print(table)
 
     if plot is not None:
-        from mechatron.plotting import plot_tracking
+        from mechatron.plotting import plot_evaluation
 
         try:
-            plot_tracking(result, problem, path=plot)
+            plot_evaluation(result, problem, x=design_dict.get("x"), path=plot)
         except (OSError, ValueError) as error:
             raise _fail(f"cannot write the figure {plot}: {error}", code=1) from None
         console.print(f"figure written to {escape(str(plot))}")

@@ -27,6 +27,7 @@ import importlib.resources
 import json
 import math
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -42,6 +43,7 @@ __all__ = [
     "PHYSICAL_FIELDS",
     "evaluate_design",
     "example_design_path",
+    "reference_design",
     "load_design",
     "replicate_design",
     "resolve_design_path",
@@ -78,6 +80,21 @@ def example_design_path(name: str) -> Path:
     ref = importlib.resources.files("mechatron") / "data" / EXAMPLE_DESIGNS[name]
     # A regular install gives a real path; a zipped one is extracted until exit.
     return Path(_RESOURCES.enter_context(importlib.resources.as_file(ref)))
+
+
+def reference_design(problem: CoDesignProblem, name: str) -> dict | None:
+    """``problem.reference_designs()[name]`` as a design dict (``problem``, ``variant``, ``x``,
+    ``note``), or None when ``problem`` has no reference design of that name (e.g. five-bar's
+    ``"synergetic"`` and ``"sequential"``, seed 001 Table 3)."""
+    designs = getattr(problem, "reference_designs", None)
+    if not callable(designs) or name not in designs():
+        return None
+    described = problem.describe() if callable(getattr(problem, "describe", None)) else {}
+    design = {"x": np.asarray(designs()[name], dtype=float).tolist(), "note": f"reference design {name!r}"}
+    for key in ("problem", "variant"):
+        if key in described:
+            design[key] = described[key]
+    return validate_design(design, name, problem)
 
 
 def resolve_design_path(spec: str | os.PathLike) -> Path:
@@ -280,14 +297,16 @@ def physical_arguments(design: dict) -> dict[str, np.ndarray]:
     return out
 
 
-def replicate_design(design: dict, n: int, gain_jitter: float = 1e-3, seed: int = 0) -> dict:
+def replicate_design(design: dict, n: int, gain_jitter: float = 1e-3, seed: int = 0,
+                     problem: CoDesignProblem | None = None) -> dict:
     """A batch of ``n`` copies of ``design`` whose gains are scaled by independent factors
     uniform in ``[1 - gain_jitter, 1 + gain_jitter]`` (e.g. for benchmarks: nearly the
     same closed loop, so every copy runs as long as the original).
 
     Returns a design dict with batched arrays (``x`` (n, n_var), or ``parameters``
     (n, 5) and ``gains`` (n, 9)), accepted by :func:`evaluate_design`. For the design
-    vector form the gains are taken to be the last nine variables.
+    vector form the gains are the variables of ``problem`` named ``kp<j>``, ``ki<j>``,
+    ``kd<j>`` (e.g. five-bar's last six), or without ``problem`` the last nine variables.
     """
     if n < 1:
         raise ValueError(f"n must be >= 1, got {n}")
@@ -297,7 +316,11 @@ def replicate_design(design: dict, n: int, gain_jitter: float = 1e-3, seed: int 
     batch = {k: v for k, v in design.items() if k in ("problem", "variant", "note")}
     if "x" in design:
         x = np.tile(np.asarray(design["x"], dtype=float), (n, 1))
-        x[:, -N_GAINS:] *= rng.uniform(1 - gain_jitter, 1 + gain_jitter, (n, N_GAINS))
+        columns = np.arange(x.shape[1] - N_GAINS, x.shape[1])
+        if problem is not None:
+            names = getattr(problem, "variable_names", None) or []
+            columns = np.array([k for k, name in enumerate(names) if re.fullmatch(r"k[pid]\d+", str(name))], dtype=int)
+        x[:, columns] *= rng.uniform(1 - gain_jitter, 1 + gain_jitter, (n, len(columns)))
         batch["x"] = x
         return batch
     gains = np.asarray(design["gains"], dtype=float)
@@ -318,7 +341,8 @@ def result_summary(problem: CoDesignProblem, result: SimulationResult, i: int = 
     Keys: one per objective name (e.g. ``J1``, ``J2``), ``status``, ``failure``,
     ``violation_count``, ``constraint_distance``, ``max_abs_torque`` (per joint, N m),
     ``torque_limit`` (per joint, N m), ``samples`` (completed) and ``n_samples`` (of the
-    time grid), and ``problem`` (``problem.describe()`` where available). Non-finite
+    time grid), the result's ``indices`` where it has them (five-bar: ``J1``, ``J2``, ``J3``),
+    and ``problem`` (``problem.describe()`` where available). Non-finite
     numbers become ``None``.
     """
     n = len(result)
@@ -337,6 +361,8 @@ def result_summary(problem: CoDesignProblem, result: SimulationResult, i: int = 
         samples=int(result.samples[i]),
         n_samples=int(problem.settings.n_steps + 1),
     )
+    for name, values in (getattr(result, "indices", None) or {}).items():  # e.g. five-bar's J1, J2, J3
+        summary[str(name)] = _float(values[i])
     describe = getattr(problem, "describe", None)
     if callable(describe):
         summary["problem"] = json.loads(json.dumps(describe(), default=float))

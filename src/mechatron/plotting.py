@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 
 from mechatron.geometry import LinkShape, outline
 
-__all__ = ["plot_tracking", "plot_link_shapes", "plot_front", "plot_fronts"]
+__all__ = ["plot_tracking", "plot_evaluation", "plot_five_bar", "plot_link_shapes", "plot_front", "plot_fronts"]
 
 _DEFAULT_OUTPUTS = (("X", "m"), ("Z", "m"), (r"$\phi$", "rad"))
 _JOINT_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
@@ -46,11 +46,7 @@ def plot_tracking(result, problem, i: int = 0, path=None) -> Figure:
     the limits ``+-u_max`` dashed. Samples after a failure are NaN and not drawn; the
     failure time is marked. Returns the figure; writes it to ``path`` if given.
     """
-    if result.time is None or result.path is None or result.torque is None:
-        raise ValueError("plot_tracking needs a result simulated with record=True")
-    n = len(result)
-    if not -n <= i < n:
-        raise IndexError(f"design index {i} out of range for {n} designs")
+    _check_recorded(result, i, "plot_tracking")
     t = np.asarray(result.time, dtype=float)
     y = np.asarray(result.path[i], dtype=float)
     r = np.asarray(result.reference[i], dtype=float)
@@ -95,6 +91,17 @@ def plot_tracking(result, problem, i: int = 0, path=None) -> Figure:
     ax_phi.grid(True, alpha=0.3)
 
     # (c) torques and limits
+    _torque_panel(ax_u, t, u, u_max, result, i, failure_axes=(ax_phi,))
+    ax_u.set_title("(c) joint torques", fontsize=10)
+
+    fig.suptitle(_title(problem, result, i), fontsize=11)
+    fig.tight_layout()
+    _save(fig, path)
+    return fig
+
+
+def _torque_panel(ax_u, t, u, u_max, result, i, failure_axes=()) -> None:
+    """Torques ``u`` (T, n) against ``+-u_max``; the failure time marked on ``ax_u`` and ``failure_axes``."""
     same_limit = np.allclose(u_max, u_max[0])
     for j in range(u.shape[1]):
         colour = _JOINT_COLOURS[j % len(_JOINT_COLOURS)]
@@ -107,18 +114,86 @@ def plot_tracking(result, problem, i: int = 0, path=None) -> Figure:
         ax_u.axhline(-u_max[0], color="0.35", ls="--", lw=1.0)
     samples = int(result.samples[i])
     if str(result.status[i]) == "failed" and 0 < samples <= len(t):
-        for ax in (ax_phi, ax_u):
+        for ax in (*failure_axes, ax_u):
             ax.axvline(t[samples - 1], color="tab:red", ls=":", lw=1.0,
                        label=f"failure ({result.failure[i]})" if ax is ax_u else None)
     ax_u.set_xlabel("time (s)")
     ax_u.set_ylabel("torque (N m)")
-    ax_u.set_title("(c) joint torques", fontsize=10)
     ax_u.set_xlim(t[0], t[-1])
     finite_u = np.abs(u[np.isfinite(u)])
     top = max(float(u_max.max()), float(finite_u.max()) if finite_u.size else 0.0)
     ax_u.set_ylim(-1.15 * top, 1.35 * top)  # room for the legend above the +u_max line
     ax_u.legend(fontsize=8, loc="upper right", ncol=u.shape[1] + 2)
     ax_u.grid(True, alpha=0.3)
+
+
+def _check_recorded(result, i: int, what: str) -> None:
+    if result.time is None or result.path is None or result.torque is None:
+        raise ValueError(f"{what} needs a result simulated with record=True")
+    n = len(result)
+    if not -n <= i < n:
+        raise IndexError(f"design index {i} out of range for {n} designs")
+
+
+def plot_evaluation(result, problem, x=None, i: int = 0, path=None) -> Figure:
+    """The evaluation figure of design ``i``: :func:`plot_five_bar` for a problem with
+    ``task_kinematics`` (five-bar; needs the design vector ``x``), else :func:`plot_tracking`."""
+    if x is not None and callable(getattr(problem, "task_kinematics", None)):
+        return plot_five_bar(result, problem, np.asarray(x, dtype=float), i=i, path=path)
+    return plot_tracking(result, problem, i=i, path=path)
+
+
+def plot_five_bar(result, problem, x, i: int = 0, path=None) -> Figure:
+    """Five-bar evaluation figure of design ``x`` (51,), design ``i`` of a recorded ``result``.
+
+    Panels: (a) the end-effector path (forward kinematics of the recorded q) against the
+    desired path, (b) the torques against ``+-u_max``, (c) the manipulability along the task,
+    (d) the unactuated angles ``q3, q4``. Returns the figure; writes it to ``path`` if given.
+    """
+    _check_recorded(result, i, "plot_five_bar")
+    t = np.asarray(result.time, dtype=float)
+    kin = problem.task_kinematics(x, result.path[i])
+    desired = problem.task_points(t)
+    u = np.asarray(result.torque[i], dtype=float)
+    u_max = np.broadcast_to(np.asarray(problem.settings.input_limit, dtype=float), (u.shape[1],))
+    fig = Figure(figsize=(10.0, 7.5))
+    grid = fig.add_gridspec(2, 2)
+    ax_path, ax_u = fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[0, 1])
+    ax_m, ax_q = fig.add_subplot(grid[1, 0]), fig.add_subplot(grid[1, 1])
+
+    ax_path.plot(desired[:, 0], desired[:, 1], color="black", lw=1.2, ls="--", label="desired path")
+    p = kin["end_effector"]
+    ax_path.plot(p[:, 0], p[:, 1], color="tab:red", lw=1.0, label="end effector")
+    finite = np.flatnonzero(np.all(np.isfinite(p), axis=1))
+    if finite.size:
+        ax_path.plot(*p[finite[0]], "o", color="tab:red", ms=4, label="start")
+    ax_path.set_xlabel("x (m)")
+    ax_path.set_ylabel("y (m)")
+    ax_path.set_aspect("equal", adjustable="datalim")
+    ax_path.set_title("(a) end-effector path", fontsize=10)
+    ax_path.legend(fontsize=8, loc="best")
+    ax_path.grid(True, alpha=0.3)
+
+    _torque_panel(ax_u, t, u, u_max, result, i, failure_axes=(ax_m, ax_q))
+    ax_u.set_title("(b) joint torques", fontsize=10)
+
+    ax_m.plot(t, kin["manipulability"], color="tab:green", lw=1.0)
+    ax_m.axhline(0.5, color="0.35", ls="--", lw=0.9, label="isotropic (1/2)")
+    ax_m.set_xlabel("time (s)")
+    ax_m.set_ylabel(r"$\sqrt{\det A}\,/\,\mathrm{tr}\,A$")
+    ax_m.set_xlim(t[0], t[-1])
+    ax_m.set_title("(c) manipulability along the task", fontsize=10)
+    ax_m.legend(fontsize=8, loc="lower right")
+    ax_m.grid(True, alpha=0.3)
+
+    for k, name in enumerate(("$q_3$", "$q_4$")):
+        ax_q.plot(t, kin["passive"][:, k], color=_JOINT_COLOURS[k + 2], lw=1.0, label=name)
+    ax_q.set_xlabel("time (s)")
+    ax_q.set_ylabel("angle (rad)")
+    ax_q.set_xlim(t[0], t[-1])
+    ax_q.set_title("(d) unactuated angles", fontsize=10)
+    ax_q.legend(fontsize=8, loc="best")
+    ax_q.grid(True, alpha=0.3)
 
     fig.suptitle(_title(problem, result, i), fontsize=11)
     fig.tight_layout()

@@ -36,6 +36,7 @@ from mechatron.controllers import joint_pid_dead_zone, pid_gain_names
 from mechatron.geometry import ALUMINIUM_DENSITY, LinkShape, five_bar_lumped_masses, inertial_parameters
 from mechatron.plants import five_bar as plant
 from mechatron.problems.base import CoDesignProblem, SimulationResult
+from mechatron.references import planar_path
 from mechatron.simulation import COMPLETED, DYNAMICS_FAILED, FAILURE_NAMES, ClosedLoop, SimulationSettings
 
 SHAPE_FIELDS = ("b", "c", "d", "e", "f", "g", "h", "i", "j", "k")
@@ -317,6 +318,74 @@ class FiveBar(CoDesignProblem):
             out["tier"] = result.tier
             return
         super()._evaluate(X, out, *args, **kwargs)
+
+    # -- along the task (post-processing of recorded results) ------------------------------
+    def plant_parameters(self, x) -> plant.Parameters:
+        """:class:`mechatron.plants.five_bar.Parameters` of one design ``x`` (51,)."""
+        phys = self.physical_parameters(np.atleast_2d(x))
+        return plant.Parameters(phys["length"][0], phys["mass"][0], phys["com_distance"][0], phys["com_angle"][0],
+                                phys["inertia"][0])
+
+    def task_kinematics(self, x, q) -> dict[str, np.ndarray]:
+        """Kinematics of design ``x`` (51,) along actuated angles ``q`` (T, 2) rad (e.g. ``result.path[i]``).
+
+        Returns ``end_effector`` (T, 2) m (forward kinematics), ``passive`` (T, 2) rad
+        (``q3, q4`` of :func:`~mechatron.plants.five_bar.passive_angles`) and
+        ``manipulability`` (T,) (J3's integrand, in [0, 1/2]); NaN where ``q`` is NaN
+        (samples after a failure) or the loop cannot close.
+        """
+        params = self.plant_parameters(x)
+        assembly = self.options["assembly"]
+        q = np.asarray(q, dtype=float)
+        out = {"end_effector": np.full((len(q), 2), np.nan), "passive": np.full((len(q), 2), np.nan),
+               "manipulability": np.full(len(q), np.nan)}
+        for t, qt in enumerate(q):
+            if not np.all(np.isfinite(qt)):
+                continue
+            try:
+                out["passive"][t] = plant.passive_angles(params, qt, assembly)
+                out["end_effector"][t] = plant.forward_kinematics(params, qt, assembly)
+                out["manipulability"][t] = plant.manipulability(params, qt, assembly)
+            except plant.AssemblyError:
+                pass
+        return out
+
+    def task_points(self, time) -> np.ndarray:
+        """The desired end-effector path (T, 2) m at ``time`` (T,) s (this problem's path and time law)."""
+        kind, cx, cy, radius, omega, phase = self._task[:6]
+        return np.array([planar_path(float(kind), cx, cy, radius, omega, phase, float(t))[:2] for t in time])
+
+    def trajectory_summary(self, x, result, i: int = 0) -> dict:
+        """JSON-able facts of design ``x`` (51,), design ``i`` of a recorded ``result``, along the task.
+
+        Keys: ``J1``, ``J2``, ``J3``, ``J1+J2`` (None where failed); ``q3_range``, ``q4_range``
+        (rad, [min, max] of the unactuated angles), ``manipulability_range``; ``max_path_error``
+        (m, largest end-effector distance from the desired path) and ``max_path_error_after_0.5s``;
+        None where no sample was simulated.
+        """
+        if result.path is None:
+            raise ValueError("trajectory_summary needs a result simulated with record=True")
+        kin = self.task_kinematics(x, result.path[i])
+        desired = self.task_points(result.time)
+        error = np.linalg.norm(kin["end_effector"] - desired, axis=1)
+
+        def span(values):
+            values = values[np.isfinite(values)]
+            return [float(values.min()), float(values.max())] if values.size else None
+
+        def peak(values):
+            values = values[np.isfinite(values)]
+            return float(values.max()) if values.size else None
+
+        indices = getattr(result, "indices", None) or {}
+        out = {k: (float(v[i]) if np.isfinite(v[i]) else None) for k, v in indices.items()}
+        if indices:
+            total = indices["J1"][i] + indices["J2"][i]
+            out["J1+J2"] = float(total) if np.isfinite(total) else None
+        out.update(q3_range=span(kin["passive"][:, 0]), q4_range=span(kin["passive"][:, 1]),
+                   manipulability_range=span(kin["manipulability"]), max_path_error=peak(error),
+                   **{"max_path_error_after_0.5s": peak(error[np.asarray(result.time) > 0.5])})
+        return out
 
     # -- reference designs and description --------------------------------------------------
     def reference_designs(self) -> dict[str, np.ndarray]:
