@@ -443,12 +443,14 @@ def demo(
 
 @app.command()
 def reproduce(
-    paper: str = typer.Argument(..., help="Which paper: paper1 (seed 000, MOEED vs MODE)."),
+    paper: str = typer.Argument(..., help="Which paper: paper1 (seed 000, MOEED vs MODE) or paper2 (seed 001, 5R robot)."),
     out: Path = typer.Option(..., "--out", "-o", help="Output folder (runs, tables, figures, summary.md)."),
     scale: float = typer.Option(1.0, "--scale", help="Share of the paper's generations (1 = 960,000 evaluations)."),
     runs: int = typer.Option(5, "--runs", help="Runs (seeds 1..R) per experiment (paper: 5)."),
 ) -> None:
-    """Reproduce seed 000 section 4: experiments 1-5, Tables 2-6, Figs. 3-7 and a claim-by-claim summary.
+    """Reproduce seed 000 section 4 (paper1: experiments 1-5, Tables 2-6, Figs. 3-7) or seed 001
+    sections 3.3-5 (paper2: Tables 3-5, the sequential design, Figs. 7, 9-11, 14), with a
+    claim-by-claim summary.
 
     Every run is a resumable run directory under OUT/expK/runR: rerunning the command continues an
     interrupted reproduction and skips the finished runs."""
@@ -457,8 +459,10 @@ def reproduce(
     from mechatron.experiments import paper1
     from mechatron.plotting import plot_fronts, plot_link_shapes, plot_tracking
 
+    if paper == "paper2":
+        return _reproduce_paper2(out, scale, runs)
     if paper != "paper1":
-        raise _fail(f"unknown paper {paper!r}; valid: paper1")
+        raise _fail(f"unknown paper {paper!r}; valid: paper1, paper2")
     try:
         plan = list(paper1.planned_runs(out, scale, runs))
     except ValueError as error:
@@ -491,6 +495,45 @@ def reproduce(
     command = "mechatron reproduce " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else \
         f"mechatron reproduce paper1 --scale {scale} --runs {runs} --out {out}"
     summary_path = paper1.write_report(results, out, command, figures)
+    console.print(f"summary written to {escape(str(summary_path))}")
+
+
+def _reproduce_paper2(out: Path, scale: float, runs: int) -> None:
+    """``mechatron reproduce paper2``: see :mod:`mechatron.experiments.paper2`."""
+    import sys
+
+    from mechatron.experiments import paper2
+    from mechatron.plotting import plot_five_bar, plot_series
+
+    console.print(f"[bold]paper2[/bold] · scale {scale} · {runs} sequential seed(s) · {escape(str(out))}")
+    try:
+        with console.status("sequential design and evaluations ..."):
+            results = paper2.analyse(out, scale, runs)
+    except ValueError as error:
+        raise _fail(str(error)) from None
+    except OSError as error:
+        raise _fail(f"cannot use {out}: {error}") from None
+    series, t = results["series"], results["series"]["time"]
+    radius = get_problem("five-bar").options["radius"]
+    figures = {}
+    plot_series(t, [("modulus |p - centre| (m)", series["fig7"])], path=out / "fig7_modulus.png",
+                hlines={0: (radius, "desired radius")}, title="trajectory modulus (Fig. 7)")
+    figures["Fig. 7, trajectory modulus"] = "fig7_modulus.png"
+    errors = series["fig11"]
+    plot_series(t, [("x error (m)", {k: v[:, 0] for k, v in errors.items()}),
+                    ("y error (m)", {k: v[:, 1] for k, v in errors.items()})], path=out / "fig11_dead_zone_errors.png",
+                title="Cartesian position errors: dead zone none / without / with its inverse (Fig. 11)")
+    figures["Fig. 11, Cartesian errors with the dead zone"] = "fig11_dead_zone_errors.png"
+    for key, name, label in (("fig10", "fig10_compensated.png", "Fig. 10, synergetic design with the compensated "
+                              "dead zone"), ("fig14", "fig14_lemniscate.png", "Fig. 14, synergetic design on a lemniscate")):
+        problem, x, result = results["recorded"][key]
+        plot_five_bar(result, problem, x, path=out / name)
+        figures[label] = name
+    command = "mechatron reproduce " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else \
+        f"mechatron reproduce paper2 --scale {scale} --runs {runs} --out {out}"
+    summary_path = paper2.write_report(results, out, command, figures)
+    for claim, verdict, numbers in paper2.claims(results):
+        console.print(f"  {escape(verdict)}: {escape(claim)}")
     console.print(f"summary written to {escape(str(summary_path))}")
 
 

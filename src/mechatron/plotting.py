@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 
 from mechatron.geometry import LinkShape, outline
 
-__all__ = ["plot_tracking", "plot_evaluation", "plot_five_bar", "plot_link_shapes", "plot_front", "plot_fronts"]
+__all__ = ["plot_tracking", "plot_evaluation", "plot_five_bar", "plot_series", "plot_link_shapes", "plot_front", "plot_fronts"]
 
 _DEFAULT_OUTPUTS = (("X", "m"), ("Z", "m"), (r"$\phi$", "rad"))
 _JOINT_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
@@ -303,6 +303,37 @@ def plot_fronts(fronts: dict, path=None, labels: Sequence[str] = ("J1", "J2"), t
         ax.text(0.5, 0.5, "empty front", transform=ax.transAxes, ha="center", va="center", color="0.4")
     if title:
         ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    _save(fig, path)
+    return fig
+
+
+def plot_series(time, panels, path=None, title: str | None = None, hlines: dict | None = None) -> Figure:
+    """Time series on stacked panels: ``panels`` is a list of ``(ylabel, {label: y (T,)})``.
+
+    ``hlines`` ``{panel index: (value, label)}`` draws a dashed reference line (e.g. the
+    desired radius of seed 001 Fig. 7). NaN samples are not drawn. Returns the figure;
+    writes it to ``path`` if given.
+    """
+    t = np.asarray(time, dtype=float)
+    fig = Figure(figsize=(8.0, 2.2 + 2.3 * len(panels)))
+    styles = ("-", "--", ":", "-.")
+    for k, (ylabel, series) in enumerate(panels):
+        ax = fig.add_subplot(len(panels), 1, k + 1)
+        for m, (label, y) in enumerate(series.items()):
+            ax.plot(t, np.asarray(y, dtype=float), ls=styles[m % len(styles)], lw=1.0,
+                    color=_JOINT_COLOURS[m % len(_JOINT_COLOURS)], label=label)
+        if hlines and k in hlines:
+            value, label = hlines[k]
+            ax.axhline(value, color="black", lw=1.6, label=label)
+        ax.set_ylabel(ylabel)
+        ax.set_xlim(t[0], t[-1])
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="best")
+        if k == len(panels) - 1:
+            ax.set_xlabel("time (s)")
+    if title:
+        fig.suptitle(title, fontsize=11)
     fig.tight_layout()
     _save(fig, path)
     return fig
