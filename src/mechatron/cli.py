@@ -4,6 +4,7 @@
 
     mechatron evaluate serial-parallel-3dof --design tm [--variant corrected] [--integrator rk4]
                                             [--plot out.png] [--json out.json]
+    mechatron evaluate five-bar --design synergetic|sequential|FILE.json [--plot out.png] [--json out.json]
     mechatron bench [--population 2000] [--repeats 3] [--integrator euler]
     mechatron optimize --problem serial-parallel-3dof --algorithm moeed --eef 0.54 --evaluations 960000
                        --seed 1 --out runs/NAME [--pop-size 100] [--second-pop-size 200] [--variant corrected]
@@ -41,6 +42,7 @@ from mechatron.io import (
     evaluate_design,
     example_design_path,
     load_design,
+    reference_design,
     replicate_design,
     resolve_design_path,
     result_summary,
@@ -175,12 +177,15 @@ def evaluate(
     problem_name: str = typer.Argument(..., metavar="PROBLEM", callback=_check_problem,
                                        help=f"Registered problem name ({', '.join(problem_names())})."),
     design: str = typer.Option(..., "--design", "-d", metavar="FILE.json",
-                               help=f"Design file (JSON), or a bundled example: {', '.join(EXAMPLE_DESIGNS)} "
-                                    "(seed 000's Table 6; sm needs --integrator rk4)."),
+                               help=f"Design file (JSON) or bundled design; sm needs --integrator rk4. Bundled: "
+                                    f"{', '.join(EXAMPLE_DESIGNS)} (seed 000's Table 6), synergetic, sequential "
+                                    "(five-bar, seed 001's Table 3)."),
     variant: Optional[Variant] = typer.Option(None, "--variant", metavar="VARIANT",
                                               help="Bounds variant: corrected or as-printed (default: the design "
                                                    "file's, else corrected)."),
-    integrator: Integrator = typer.Option(Integrator.euler, "--integrator", help="Time integrator."),
+    integrator: Optional[Integrator] = typer.Option(None, "--integrator",
+                                                    help="Time integrator (default: the problem's; "
+                                                         "serial-parallel-3dof euler, five-bar rk4)."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Write the tracking figure (PNG, PDF, SVG)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write the result summary as JSON."),
 ) -> None:
@@ -189,8 +194,11 @@ def evaluate(
     if json_out is not None and not json_out.parent.is_dir():
         raise _fail(f"cannot write {json_out}: no directory {json_out.parent}")
     path = resolve_design_path(design)
+    named_design = None
+    if not path.exists():  # a reference design of the problem, e.g. five-bar's "synergetic"
+        named_design = reference_design(get_problem(problem_name), design)
     try:
-        design_dict = load_design(path)
+        design_dict = named_design if named_design is not None else load_design(path)
     except FileNotFoundError:
         raise _fail(f"design file not found: {path} (or give a bundled example: "
                     f"{', '.join(EXAMPLE_DESIGNS)})") from None
@@ -203,16 +211,23 @@ def evaluate(
     if variant is not None and design_dict.get("variant") not in (None, chosen):
         err_console.print(f"[yellow]note:[/yellow] evaluating under variant {chosen!r} "
                           f"(the design file says {design_dict['variant']!r})")
+    options = {"integrator": integrator.value} if integrator is not None else {}
+    along_task = getattr(get_problem(problem_name), "trajectory_summary", None) is not None
     try:
-        problem = get_problem(problem_name, variant=chosen, integrator=integrator.value)
-        design_dict = load_design(path, problem=problem)  # recheck the widths against this problem
-        result = evaluate_design(problem, design_dict, record=plot is not None)
+        problem = get_problem(problem_name, variant=chosen, **options)
+        if named_design is not None:
+            design_dict = reference_design(problem, design)
+        else:
+            design_dict = load_design(path, problem=problem)  # recheck the widths against this problem
+        result = evaluate_design(problem, design_dict, record=plot is not None or along_task)
     except ValueError as error:
         raise _fail(str(error)) from None
     summary = result_summary(problem, result)
+    if along_task and "x" in design_dict:
+        summary["along_task"] = problem.trajectory_summary(np.asarray(design_dict["x"]), result)
 
     console.print(f"[bold]{problem_name}[/bold] · design {escape(str(path.name))} · "
-                  f"variant {chosen} · {integrator.value}")
+                  f"variant {chosen} · {problem.settings.integrator}")
     table = Table()
     table.add_column("quantity")
     table.add_column("value", justify="right")
@@ -230,15 +245,21 @@ def evaluate(
         value = _fmt(peak, "N m")
         table.add_row(f"peak |u{j + 1}|", f"[red]{value}[/red]" if over else value, _fmt(limit, "N m"))
     table.add_row("samples", f"{summary['samples']} / {summary['n_samples']}", "")
+    for name, value in summary.get("along_task", {}).items():
+        if name in problem.objective_names:
+            continue
+        if isinstance(value, list):
+            value = f"[{value[0]:.4g}, {value[1]:.4g}]"
+        table.add_row(name, "—" if value is None else (value if isinstance(value, str) else _fmt(value)), "")
     console.print(table)
     if failed:
-        console.print(_failure_advice(summary, problem, integrator.value), soft_wrap=True)
+        console.print(_failure_advice(summary, problem, problem.settings.integrator), soft_wrap=True)
 
     if plot is not None:
-        from mechatron.plotting import plot_tracking
+        from mechatron.plotting import plot_evaluation
 
         try:
-            plot_tracking(result, problem, path=plot)
+            plot_evaluation(result, problem, x=design_dict.get("x"), path=plot)
         except (OSError, ValueError) as error:
             raise _fail(f"cannot write the figure {plot}: {error}", code=1) from None
         console.print(f"figure written to {escape(str(plot))}")
@@ -583,15 +604,16 @@ def demo(
 
 @app.command()
 def reproduce(
-    paper: str = typer.Argument(..., help="Which paper: paper1 (seed 000, MOEED vs MODE)."),
+    paper: str = typer.Argument(..., help="Which paper: paper1 (seed 000, MOEED vs MODE) or paper2 (seed 001, 5R robot)."),
     out: Path = typer.Option(..., "--out", "-o", help="Output folder (runs, tables, figures, summary.md)."),
     scale: float = typer.Option(1.0, "--scale", help="Share of the paper's generations (1 = 960,000 evaluations)."),
     runs: int = typer.Option(5, "--runs", help="Runs (seeds 1..R) per experiment (paper: 5)."),
 ) -> None:
-    """Reproduce seed 000 section 4 (MOEED vs MODE), claim by claim.
+    """Reproduce a paper's results (paper1: seed 000 section 4; paper2: seed 001), claim by claim.
 
-    Experiments 1-5, Tables 2-6, Figs. 3-7 and a summary whose claims are confirmed, not confirmed,
-    or inconclusive and why. Figs. 5-7 need a non-empty front in experiment 2.
+    paper1: experiments 1-5, Tables 2-6, Figs. 3-7 (Figs. 5-7 need a non-empty front in experiment 2).
+    paper2: Tables 3-5, the sequential design, Figs. 7, 9-11, 14. Each summary's claims are
+    confirmed, not confirmed, or inconclusive and why.
 
     Every run is a resumable run directory under OUT/expK/runR: rerunning the command continues an
     interrupted reproduction and skips the finished runs."""
@@ -600,8 +622,10 @@ def reproduce(
     from mechatron.experiments import paper1
     from mechatron.plotting import plot_fronts, plot_link_shapes, plot_tracking
 
+    if paper == "paper2":
+        return _reproduce_paper2(out, scale, runs)
     if paper != "paper1":
-        raise _fail(f"unknown paper {paper!r}; valid: paper1")
+        raise _fail(f"unknown paper {paper!r}; valid: paper1, paper2")
     try:
         plan = list(paper1.planned_runs(out, scale, runs))
     except ValueError as error:
@@ -644,6 +668,45 @@ def reproduce(
     command = "mechatron reproduce " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else \
         f"mechatron reproduce paper1 --scale {scale} --runs {runs} --out {out}"
     summary_path = paper1.write_report(results, out, command, figures, missing)
+    console.print(f"summary written to {escape(str(summary_path))}")
+
+
+def _reproduce_paper2(out: Path, scale: float, runs: int) -> None:
+    """``mechatron reproduce paper2``: see :mod:`mechatron.experiments.paper2`."""
+    import sys
+
+    from mechatron.experiments import paper2
+    from mechatron.plotting import plot_five_bar, plot_series
+
+    console.print(f"[bold]paper2[/bold] · scale {scale} · {runs} sequential seed(s) · {escape(str(out))}")
+    try:
+        with console.status("sequential design and evaluations ..."):
+            results = paper2.analyse(out, scale, runs)
+    except ValueError as error:
+        raise _fail(str(error)) from None
+    except OSError as error:
+        raise _fail(f"cannot use {out}: {error}") from None
+    series, t = results["series"], results["series"]["time"]
+    radius = get_problem("five-bar").options["radius"]
+    figures = {}
+    plot_series(t, [("modulus |p - centre| (m)", series["fig7"])], path=out / "fig7_modulus.png",
+                hlines={0: (radius, "desired radius")}, title="trajectory modulus (Fig. 7)")
+    figures["Fig. 7, trajectory modulus"] = "fig7_modulus.png"
+    errors = series["fig11"]
+    plot_series(t, [("x error (m)", {k: v[:, 0] for k, v in errors.items()}),
+                    ("y error (m)", {k: v[:, 1] for k, v in errors.items()})], path=out / "fig11_dead_zone_errors.png",
+                title="Cartesian position errors: dead zone none / without / with its inverse (Fig. 11)")
+    figures["Fig. 11, Cartesian errors with the dead zone"] = "fig11_dead_zone_errors.png"
+    for key, name, label in (("fig10", "fig10_compensated.png", "Fig. 10, synergetic design with the compensated "
+                              "dead zone"), ("fig14", "fig14_lemniscate.png", "Fig. 14, synergetic design on a lemniscate")):
+        problem, x, result = results["recorded"][key]
+        plot_five_bar(result, problem, x, path=out / name)
+        figures[label] = name
+    command = "mechatron reproduce " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else \
+        f"mechatron reproduce paper2 --scale {scale} --runs {runs} --out {out}"
+    summary_path = paper2.write_report(results, out, command, figures)
+    for claim, verdict, numbers in paper2.claims(results):
+        console.print(f"  {escape(verdict)}: {escape(claim)}")
     console.print(f"summary written to {escape(str(summary_path))}")
 
 
