@@ -1,5 +1,4 @@
 import math
-import time
 
 import numpy as np
 import pytest
@@ -179,15 +178,16 @@ def test_non_dominated_moocore_matches_numpy(m, monkeypatch):
     np.testing.assert_array_equal(fast, metrics._non_dominated_numpy(F))
 
 
-def test_non_dominated_large_is_fast():
+def test_non_dominated_large_front():
+    """5000 noisy points (the timing lives in benchmarks/bench_non_dominated.py): the mask is the
+    exact non-dominated set, checked against the plain numpy filter."""
     rng = np.random.default_rng(1)
     t = rng.random(5000)
     F = np.column_stack([t, 1 - t]) + 0.05 * rng.random((5000, 2))
-    t0 = time.perf_counter()
     mask = non_dominated(F)
-    assert time.perf_counter() - t0 < 2.0
-    assert mask.any()
+    assert mask.any() and not mask.all()
     assert dominated_count(F[mask], F[mask]) == 0
+    assert dominated_count(F[mask], F[~mask]) == np.sum(~mask)  # every dropped point is dominated by a kept one
 
 
 # -------------------------------------------------------- filtered front
