@@ -161,3 +161,84 @@ def test_theta_width_is_checked():
     settings = SimulationSettings(initial_state=(0,) * 9, input_limit=(1,) * 3)
     with pytest.raises(ValueError, match=r"theta must have shape \(N, 44\)"):
         simulate_batch(CLOSED_LOOP, np.zeros((2, 43)), settings)
+
+
+# -- independent numpy oracles for the parts the kernel and its twin share (issue 11, point 1) --
+
+def _paper_reference(t):
+    """Seed 000 eq. (16)-(18) written out again in numpy: (T, 3) desired x (m), z (m), phi (rad)."""
+    t = np.asarray(t, dtype=float)
+    return np.stack([0.32 + 0.0801 * np.cos(1.2566 * t) + 0.0178 * np.cos(5.6548 * t),
+                     0.2 + 0.0801 * np.sin(1.2566 * t) - 0.0178 * np.sin(5.6548 * t),
+                     0.4363 * np.cos(1.2566 * t)], axis=-1)
+
+
+def _pid_oracle(theta, e, de, ie, J):
+    """Seed 000 eq. (9): ``u = J^T (kp e + ki int e + kd de)``, gains (kp_i, ki_i, kd_i) last in theta."""
+    gains = np.asarray(theta)[len(theta) - 3 * len(e):].reshape(len(e), 3)
+    kp, ki, kd = gains.T
+    return J.T @ (kp * e + ki * ie + kd * de)
+
+
+@pytest.mark.parametrize("n_outputs, n_joints", [(3, 3), (2, 4)])
+def test_operational_space_pid_matches_numpy(n_outputs, n_joints):
+    """The numba control law against eq. (9) in numpy at random inputs (non-square Jy too)."""
+    from mechatron.controllers import joint_pid, operational_space_pid
+
+    rng = np.random.default_rng(21)
+    for _ in range(50):
+        theta = np.concatenate([rng.normal(size=7), rng.uniform(-100, 100, 3 * n_outputs)])
+        e, de, ie = rng.normal(size=(3, n_outputs))
+        J = rng.normal(size=(n_outputs, n_joints))
+        u = np.full(n_joints, np.nan)
+        operational_space_pid(theta, e, de, ie, J, u)
+        np.testing.assert_allclose(u, _pid_oracle(theta, e, de, ie, J), rtol=1e-12, atol=1e-12)
+        if n_outputs == n_joints:
+            v = np.full(n_joints, np.nan)
+            joint_pid(theta, e, de, ie, J, v)
+            np.testing.assert_allclose(v, _pid_oracle(theta, e, de, ie, np.eye(n_outputs)), rtol=1e-12, atol=1e-12)
+
+
+def test_hypocycloid_reference_and_its_rate():
+    """r(t) is eq. (16)-(18); dr(t) is its derivative (central difference of r, h = 1e-5 s)."""
+    from mechatron.references import hypocycloid_reference
+
+    theta, h = np.zeros(plant.N_THETA), 1e-5
+    for t in np.random.default_rng(22).uniform(0, 10, 200):
+        r, dr, rp, rm, scratch = (np.empty(3) for _ in range(5))
+        assert hypocycloid_reference(theta, t, r, dr)
+        hypocycloid_reference(theta, t + h, rp, scratch)
+        hypocycloid_reference(theta, t - h, rm, scratch)
+        np.testing.assert_allclose(r, _paper_reference(t), rtol=0, atol=1e-15)
+        # truncation ~ h^2 |r'''| / 6 < 1e-9, rounding ~ 1e-16 / h = 1e-11
+        np.testing.assert_allclose(dr, (rp - rm) / (2 * h), rtol=0, atol=2e-9)
+
+
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+def test_kernel_loop_against_numpy_oracles(tm_design, integrator):
+    """Every recorded sample of the compiled loop, recomputed in numpy: the reference from
+    eq. (16)-(18), the torques from eq. (9) with the clear Jacobian and the recorded state
+    ``[q, dq, int e]``, and J1, J2 (eq. 14-15 before the 1/tf) as left Riemann sums."""
+    settings = SimulationSettings(initial_state=(1.6, 2.76, 0.82, 0, 0, 0, 0, 0, 0), input_limit=(10.0,) * 3,
+                                  final_time=1.0, integrator=integrator)
+    theta = _theta(tm_design)
+    raw = simulate_batch(CLOSED_LOOP, theta, settings, record=True)
+    assert raw.status[0] == COMPLETED
+    t, x, y, u = settings.time, raw.state[0], raw.output[0], raw.input[0]
+    r = _paper_reference(t)
+    np.testing.assert_allclose(raw.reference[0], r, rtol=0, atol=1e-15)
+    params = plant.parameters_from_theta(theta[0])
+    rate = lambda s: np.stack([-0.0801 * 1.2566 * np.sin(1.2566 * s) - 0.0178 * 5.6548 * np.sin(5.6548 * s),
+                               0.0801 * 1.2566 * np.cos(1.2566 * s) - 0.0178 * 5.6548 * np.cos(5.6548 * s),
+                               -0.4363 * 1.2566 * np.sin(1.2566 * s)], axis=-1)  # d/dt of eq. (16)-(18)
+    for i in range(len(t)):
+        q, dq, ie = x[i, :3], x[i, 3:6], x[i, 6:]
+        J = plant.jacobian(params, q)
+        np.testing.assert_allclose(y[i], plant.forward_kinematics(params, q), rtol=0, atol=1e-12)
+        expected = _pid_oracle(theta[0], r[i] - y[i], rate(t[i]) - J @ dq, ie, J)
+        np.testing.assert_allclose(u[i], expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
+    if integrator == "euler":  # the integral state integrates the error: ie_{i+1} = ie_i + dt e_i
+        np.testing.assert_allclose(np.diff(x[:, 6:], axis=0), settings.dt * (r - y)[:-1], rtol=1e-9, atol=1e-15)
+    J1 = np.sum((r - y)[:-1] ** 2) * settings.dt
+    J2 = np.sum(u[:-1] ** 2) * settings.dt
+    np.testing.assert_allclose(raw.costs[0], [J1, J2], rtol=1e-12)
