@@ -83,6 +83,39 @@ def test_record(problem, moderate_design):
     assert r.objectives[0, 0] == pytest.approx(err.sum() * 0.005 / 10.0, rel=1e-12)
 
 
+def test_constraint_distance_exact_values(moderate_design):
+    """zeta and the violation count for designs with known box, static and torque violations
+    (SPEC 2): box excess / range, static excess / its normaliser (h, i rows: 1.1 m), and the
+    torque excess summed over the recorded samples, relative to the 10 N m limit."""
+    p = get_problem("serial-parallel-3dof", final_time=1.0)
+    x = moderate_design
+    span = p.xu - p.xl
+    box = x.copy()
+    box[55:64] = 0.0  # no gains: u = 0 exactly, no torque violation
+    box[20] = p.xu[20] + 0.1 * span[20]  # e1 (a thickness) 10 % of its range above the box
+    box[30] = p.xl[30] - 0.25 * span[30]  # g1 a quarter of its range below the box
+    static = x.copy()
+    static[35] = x[0] + x[5] + x[15] + 0.05  # h1 = a1 + b1 + d1 + 0.05; then i1 = 0 > a1 + b1 + d1 - h1 too
+    torque = x.copy()
+    torque[55:64] *= 1.3  # |u_1| peaks near 11.9 N m
+    all_three = torque.copy()
+    all_three[[20, 35]] = box[20], static[35]
+    r = p.simulate(np.stack([x, box, static, torque, all_three]), record=True)
+    np.testing.assert_array_equal(r.status, ["feasible"] + ["infeasible"] * 4)
+    excess = np.sum(np.maximum(0.0, np.abs(r.torque) - 10.0) / 10.0, axis=(1, 2))  # from the record
+    assert excess[0] == excess[1] == excess[2] == 0 and excess[3] > 1.0
+    expected = np.array([0.0, 0.1 + 0.25, 2 * 0.05 / 1.1, excess[3], 0.1 + 2 * 0.05 / 1.1 + excess[4]])
+    np.testing.assert_allclose(r.constraint_distance, expected, rtol=1e-12, atol=1e-14)
+    over_limit = (r.max_abs_torque > 10.0).sum(axis=1)
+    np.testing.assert_array_equal(over_limit, [0, 0, 0, 1, 1])
+    np.testing.assert_array_equal(r.violation_count, [0, 2, 2, 1, 1 + 1 + 2])
+    # pymoo's G: relative peak torque - 1, summed box violation, raw static values, no failure
+    np.testing.assert_allclose(r.G[:, :3], r.max_abs_torque / 10.0 - 1.0, rtol=1e-15)
+    np.testing.assert_allclose(r.G[:, 3], [0.0, 0.35, 0.0, 0.0, 0.1], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(r.G[2, 4:24][[0, 5]], [0.05, 0.05], rtol=1e-12)  # h1 and i1 rows
+    assert np.all(r.G[:, -1] == 0.0)
+
+
 def test_physical_design_table6(problem, tm_design):
     r = problem.simulate_physical(**tm_design, record=True)
     assert r.status[0] == "feasible"

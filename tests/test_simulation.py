@@ -26,14 +26,21 @@ def _theta(d):
 @pytest.mark.parametrize("integrator", ["euler", "rk4"])
 def test_kernel_matches_clear_reference(problem, moderate_design, tm_design, integrator):
     settings = dataclasses.replace(problem.settings, integrator=integrator, final_time=2.0)
-    thetas = np.concatenate([problem.design_map(moderate_design[None]), _theta(tm_design)])
+    over = moderate_design.copy()
+    over[55:64] *= 1.3  # |u_1| peaks near 11.9 N m: over the 10 N m limit on many samples
+    thetas = np.concatenate([problem.design_map(np.stack([moderate_design, over])), _theta(tm_design)])
     fast = simulate_batch(CLOSED_LOOP, thetas, settings, record=True)
+    assert fast.input_excess[1, 0] > 1.0
     for n, theta in enumerate(thetas):
         slow = simulate_reference(CLEAR_LOOP, theta, settings)
         assert fast.status[n] == slow["status"] == COMPLETED
         assert fast.samples[n] == slow["samples"] == settings.n_steps + 1
         np.testing.assert_allclose(fast.costs[n], slow["costs"], rtol=1e-8)
         np.testing.assert_allclose(fast.peak_input[n], slow["peak_input"], rtol=1e-8)
+        np.testing.assert_allclose(fast.input_excess[n], slow["input_excess"], rtol=1e-7, atol=1e-12)
+        # and both against the definition, from the recorded torques (sum over samples of the relative excess)
+        np.testing.assert_allclose(fast.input_excess[n], np.sum(np.maximum(0, np.abs(fast.input[n]) - 10) / 10, axis=0),
+                                   rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(fast.state[n], slow["state"], rtol=1e-8, atol=1e-10)
         np.testing.assert_allclose(fast.input[n], slow["input"], rtol=1e-7, atol=1e-7)  # N m, peaks of ~3-10
 
