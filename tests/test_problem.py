@@ -116,11 +116,43 @@ def test_constraint_distance_exact_values(moderate_design):
     assert np.all(r.G[:, -1] == 0.0)
 
 
-def test_physical_design_table6(problem, tm_design):
-    r = problem.simulate_physical(**tm_design, record=True)
+# Regression pins for seed 000 Table 6's designs (physical form, bundled lengths, 10 s, 5 ms),
+# measured with today's code (branch issue11 off main 96b9a42, src unchanged) by
+#   python -c "from mechatron.io import *; from mechatron.problems import get_problem;
+#     r = get_problem('serial-parallel-3dof', integrator=I).simulate_physical(
+#         **physical_arguments(load_design(example_design_path(L)))); print(r.objectives, r.max_abs_torque)"
+# and listed in docs/serial-parallel-3dof.md. The paper reports J1 = 5.22e-8, J2 = 0.231 (TM) and
+# 9.9e-6, 0.211 (SM); SPEC 4 explains the gap. These runs are well conditioned (a 1e-12 relative
+# change of the gains moves J1, J2 by < 1e-10), so rtol 1e-9 leaves room for rounding only.
+TABLE6_PINS = {
+    ("tm", "euler"): ([4.2322278315462024e-07, 0.31168112211761911], [2.8147688852632755, 4.4011110809251415,
+                                                                     1.9655466091242717]),
+    ("tm", "rk4"): ([3.520911013900004e-07, 0.2218018647868613], [2.7704840956658545, 1.8608649651419356,
+                                                                 0.3858544089086444]),
+    ("sm", "rk4"): ([4.748462861153486e-06, 0.22050515474900428], [0.7374093091690243, 0.8849157354197109,
+                                                                  0.793279839994474]),
+}
+
+
+@pytest.mark.parametrize("label, integrator", list(TABLE6_PINS))
+def test_physical_design_table6(label, integrator):
+    from mechatron.io import example_design_path, load_design, physical_arguments
+
+    p = get_problem("serial-parallel-3dof", integrator=integrator)
+    r = p.simulate_physical(**physical_arguments(load_design(example_design_path(label))))
+    objectives, peaks = TABLE6_PINS[label, integrator]
     assert r.status[0] == "feasible"
-    # SPEC 4: expect the paper's J1 = 5.22e-8, J2 = 0.231 in kind (our probe: J1 ~ 4.7e-7, J2 ~ 1)
-    assert 1e-8 < r.objectives[0, 0] < 1e-5 and 0.05 < r.objectives[0, 1] < 2.0
+    np.testing.assert_allclose(r.objectives[0], objectives, rtol=1e-9)
+    np.testing.assert_allclose(r.max_abs_torque[0], peaks, rtol=1e-9)
+
+
+def test_table6_sm_diverges_with_euler():
+    """The SM design with the paper's Euler step diverges (docs/serial-parallel-3dof.md) at sample 41."""
+    from mechatron.io import example_design_path, load_design, physical_arguments
+
+    p = get_problem("serial-parallel-3dof")
+    r = p.simulate_physical(**physical_arguments(load_design(example_design_path("sm"))))
+    assert (r.status[0], r.failure[0], r.samples[0]) == ("failed", "diverged", 41)
 
 
 def test_physical_design_matches_geometric_path(problem, moderate_design):
