@@ -272,3 +272,112 @@ def test_termination_given_to_minimize_sets_the_horizon():
     assert res.algorithm.config.max_generations == 20 and res.algorithm.state.last["phase"] == 2
     res = minimize(problem, MOEED(pop_size=20, second_pop_size=40, eef=0.5), ("n_evals", 1000), seed=1)
     assert res.algorithm.state.n_evaluations >= 1000 and res.algorithm.state.last["phase"] == 2
+
+
+# -- selection rules on hand-built populations (issue 11, point 4) ----------------------------
+
+def test_rand1_binomial_crossover_takes_the_target_where_not_crossed():
+    """CR = 0.5: trial_ij = x_r1 + F (x_r2 - x_r3) where rand_ij < CR or j = j_rand, else the
+    target's own x_ij; the draws come from the state's generator in the order F, CR, r, rand, j_rand."""
+    config = MOEEDConfig(pop_size=5, eef=1.0, max_generations=1, F=0.5, CR=0.5)
+    engine = MOEEDEngine(config)
+    d = 8
+    state = engine.start(np.full(d, -1e3), np.full(d, 1e3), np.random.default_rng(0))
+    state.X = np.arange(5 * d, dtype=float).reshape(5, d) ** 1.5  # distinct rows
+    state.evaluation = Evaluation(np.zeros((5, 2)), np.zeros(5, int), np.zeros(5), np.zeros(5, int))
+    probe = np.random.default_rng(0)
+    F, CR = probe.uniform(0.5, 0.5), probe.uniform(0.5, 0.5)
+    r = distinct_indices(probe, 5, 3, exclude=np.arange(5))
+    take = probe.random((5, d)) < CR
+    take[np.arange(5), probe.integers(0, d, 5)] = True
+    P = state.X
+    trial = engine.ask(state)
+    mutant = P[r[:, 0]] + F * (P[r[:, 1]] - P[r[:, 2]])
+    assert take.any() and not take.all()
+    np.testing.assert_array_equal(trial[take], mutant[take])
+    np.testing.assert_array_equal(trial[~take], P[~take])
+    assert np.all(take.sum(axis=1) >= 1)
+
+
+def test_bound_handling_exact_values():
+    """Box [0, 1]: hand-worked results of each method for components below, above and far outside."""
+    xl, xu = np.zeros(4), np.ones(4)
+    trial = np.array([[-0.2, 1.3, 0.4, 2.5], [1.0, 0.0, -0.7, 1.05]])
+    parent = np.array([[0.6, 0.2, 0.9, 0.4], [0.5, 0.5, 0.5, 0.8]])
+    rng = np.random.default_rng(0)
+    np.testing.assert_allclose(handle_bounds(trial, xl, xu, "reflect", rng),
+                               [[0.2, 0.7, 0.4, 0.0], [1.0, 0.0, 0.7, 0.95]], atol=1e-15)  # 2.5 -> -0.5 -> 0
+    np.testing.assert_array_equal(handle_bounds(trial, xl, xu, "clip", rng),
+                                  [[0.0, 1.0, 0.4, 1.0], [1.0, 0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(handle_bounds(trial, xl, xu, "midpoint", rng, parent=parent),
+                               [[0.3, 0.6, 0.4, 0.7], [1.0, 0.0, 0.25, 0.9]], atol=1e-15)
+    probe = np.random.default_rng(7)
+    redraw = probe.random(trial.shape)
+    out = handle_bounds(trial, xl, xu, "reinitialize", np.random.default_rng(7))
+    bad = (trial < 0) | (trial > 1)
+    np.testing.assert_array_equal(out[bad], redraw[bad])
+    np.testing.assert_array_equal(out[~bad], trial[~bad])
+
+
+def _phase1_state(archive_initial=True):
+    """A 6-member base population of known ranks: members 0-2 feasible, 3-4 infeasible, 5 failed."""
+    config = MOEEDConfig(pop_size=6, second_pop_size=6, eef=0.5, max_generations=4, archive_initial=archive_initial)
+    engine = MOEEDEngine(config)
+    state = engine.start(np.zeros(1), np.full(1, 100.0), np.random.default_rng(0))
+    X = np.arange(6, dtype=float)[:, None]
+    ev = _ev([[1, 5], [3, 3], [5, 1], [0, 0], [0, 0], [0, 0]], [0, 0, 0, 2, 1, 0], [0, 0, 0, 0.5, 0.3, 0],
+             [FEASIBLE] * 3 + [INFEASIBLE] * 2 + [FAILED])
+    engine.ask(state)  # the initial population's ask sets what tell expects
+    engine.tell(state, X, ev)
+    return engine, state
+
+
+def test_archive_initial_offers_the_feasible_initial_members():
+    _, on = _phase1_state(archive_initial=True)
+    np.testing.assert_array_equal(on.archive.X[:, 0], [0, 1, 2])
+    _, off = _phase1_state(archive_initial=False)
+    assert len(off.archive) == 0 and len(off.X) == 6  # Algorithm 1: the archive starts empty
+
+
+def test_phase1_replacement_rule():
+    """A trial replaces its target exactly when it constrained-dominates it; only replacing
+    feasible trials are offered to the archive."""
+    engine, state = _phase1_state(archive_initial=False)
+    trials = 10.0 + np.arange(6, dtype=float)[:, None]
+    ev = _ev([[0.5, 4], [3, 4], [9, 9], [6, 0.5], [0, 0], [0, 0]], [0, 0, 1, 0, 2, 5], [0, 0, 0.1, 0, 0.1, 9],
+             [FEASIBLE, FEASIBLE, INFEASIBLE, FEASIBLE, INFEASIBLE, INFEASIBLE])
+    # 0: dominates (1, 5) -> replaces; 1: (3, 4) dominated by (3, 3) -> stays; 2: infeasible vs
+    # feasible -> stays; 3: feasible vs infeasible -> replaces; 4: 2 violations vs 1 -> stays;
+    # 5: infeasible vs failed -> replaces
+    state.pending = {"kind": "phase1"}
+    engine.tell(state, trials, ev)
+    np.testing.assert_array_equal(state.X[:, 0], [10, 1, 2, 13, 4, 15])
+    np.testing.assert_array_equal(state.evaluation.tier, [FEASIBLE, FEASIBLE, FEASIBLE, FEASIBLE, INFEASIBLE,
+                                                          INFEASIBLE])
+    np.testing.assert_array_equal(state.evaluation.F[[0, 3, 5]], [[0.5, 4], [6, 0.5], [0, 0]])
+    np.testing.assert_array_equal(state.evaluation.violation_count, [0, 0, 0, 0, 1, 5])
+    assert state.last["offered"] == 2  # trials 0 and 3 (trial 5 replaced but is infeasible)
+    np.testing.assert_array_equal(np.sort(state.archive.X[:, 0]), [10, 13])
+
+
+@pytest.mark.parametrize("rule, offered, archived", [
+    ("non-dominated", [True, True, False, True, False], [20, 21]),  # the archive then drops 23
+    ("dominates-base", [True, False, False, False, False], [20]),
+])
+def test_phase2_offer_rule(rule, offered, archived):
+    """Trials against their base z^r1 (objectives (2, 2)): 0 dominates it, 1 is mutually
+    non-dominated, 2 is dominated, 3 equals it (not dominated by it), 4 dominates it but is infeasible."""
+    config = MOEEDConfig(pop_size=4, second_pop_size=5, eef=0.5, max_generations=4, phase2_selection=rule)
+    engine = MOEEDEngine(config)
+    state = engine.start(np.zeros(1), np.full(1, 100.0), np.random.default_rng(0))
+    state.X, state.generation = np.zeros((4, 1)), 3
+    state.archive = Archive(np.array([[0.0], [1.0]]), np.array([[2.0, 2.0], [10.0, 0.0]]))
+    state.pending = {"kind": "phase2", "base": np.zeros(5, int), "base_F": np.tile([2.0, 2.0], (5, 1))}
+    trials = 20.0 + np.arange(5, dtype=float)[:, None]
+    ev = _ev([[1, 1], [0.5, 3], [3, 3], [2, 2], [0, 0]], [0, 0, 0, 0, 1], [0, 0, 0, 0, 0.5],
+             [FEASIBLE] * 4 + [INFEASIBLE])
+    engine.tell(state, trials, ev)
+    assert state.last["offered"] == sum(offered)
+    # the archive keeps (10, 0) and what was offered and not dominated; (2, 2) falls to (1, 1)
+    np.testing.assert_array_equal(np.sort(state.archive.X[:, 0]), np.sort([1.0] + archived))
+    assert state.generation == 4
