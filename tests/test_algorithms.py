@@ -320,13 +320,13 @@ def test_bound_handling_exact_values():
 
 
 def _phase1_state(archive_initial=True):
-    """A 6-member base population of known ranks: members 0-2 feasible, 3-4 infeasible, 5 failed."""
-    config = MOEEDConfig(pop_size=6, second_pop_size=6, eef=0.5, max_generations=4, archive_initial=archive_initial)
+    """A 7-member base population of known ranks: members 0-2 and 6 feasible, 3-4 infeasible, 5 failed."""
+    config = MOEEDConfig(pop_size=7, second_pop_size=7, eef=0.5, max_generations=4, archive_initial=archive_initial)
     engine = MOEEDEngine(config)
     state = engine.start(np.zeros(1), np.full(1, 100.0), np.random.default_rng(0))
-    X = np.arange(6, dtype=float)[:, None]
-    ev = _ev([[1, 5], [3, 3], [5, 1], [0, 0], [0, 0], [0, 0]], [0, 0, 0, 2, 1, 0], [0, 0, 0, 0.5, 0.3, 0],
-             [FEASIBLE] * 3 + [INFEASIBLE] * 2 + [FAILED])
+    X = np.arange(7, dtype=float)[:, None]
+    ev = _ev([[1, 5], [3, 3], [5, 1], [0, 0], [0, 0], [0, 0], [4, 4]], [0, 0, 0, 2, 1, 0, 0],
+             [0, 0, 0, 0.5, 0.3, 0, 0], [FEASIBLE] * 3 + [INFEASIBLE] * 2 + [FAILED, FEASIBLE])
     engine.ask(state)  # the initial population's ask sets what tell expects
     engine.tell(state, X, ev)
     return engine, state
@@ -336,26 +336,26 @@ def test_archive_initial_offers_the_feasible_initial_members():
     _, on = _phase1_state(archive_initial=True)
     np.testing.assert_array_equal(on.archive.X[:, 0], [0, 1, 2])
     _, off = _phase1_state(archive_initial=False)
-    assert len(off.archive) == 0 and len(off.X) == 6  # Algorithm 1: the archive starts empty
+    assert len(off.archive) == 0 and len(off.X) == 7  # Algorithm 1: the archive starts empty
 
 
 def test_phase1_replacement_rule():
     """A trial replaces its target exactly when it constrained-dominates it; only replacing
     feasible trials are offered to the archive."""
     engine, state = _phase1_state(archive_initial=False)
-    trials = 10.0 + np.arange(6, dtype=float)[:, None]
-    ev = _ev([[0.5, 4], [3, 4], [9, 9], [6, 0.5], [0, 0], [0, 0]], [0, 0, 1, 0, 2, 5], [0, 0, 0.1, 0, 0.1, 9],
-             [FEASIBLE, FEASIBLE, INFEASIBLE, FEASIBLE, INFEASIBLE, INFEASIBLE])
+    trials = 10.0 + np.arange(7, dtype=float)[:, None]
+    ev = _ev([[0.5, 4], [3, 4], [9, 9], [6, 0.5], [0, 0], [0, 0], [3.5, 5]], [0, 0, 1, 0, 2, 5, 0],
+             [0, 0, 0.1, 0, 0.1, 9, 0], [FEASIBLE, FEASIBLE, INFEASIBLE, FEASIBLE, INFEASIBLE, INFEASIBLE, FEASIBLE])
     # 0: dominates (1, 5) -> replaces; 1: (3, 4) dominated by (3, 3) -> stays; 2: infeasible vs
     # feasible -> stays; 3: feasible vs infeasible -> replaces; 4: 2 violations vs 1 -> stays;
-    # 5: infeasible vs failed -> replaces
+    # 5: infeasible vs failed -> replaces; 6: (3.5, 5) and (4, 4) mutually non-dominated -> stays
     state.pending = {"kind": "phase1"}
     engine.tell(state, trials, ev)
-    np.testing.assert_array_equal(state.X[:, 0], [10, 1, 2, 13, 4, 15])
+    np.testing.assert_array_equal(state.X[:, 0], [10, 1, 2, 13, 4, 15, 6])
     np.testing.assert_array_equal(state.evaluation.tier, [FEASIBLE, FEASIBLE, FEASIBLE, FEASIBLE, INFEASIBLE,
-                                                          INFEASIBLE])
+                                                          INFEASIBLE, FEASIBLE])
     np.testing.assert_array_equal(state.evaluation.F[[0, 3, 5]], [[0.5, 4], [6, 0.5], [0, 0]])
-    np.testing.assert_array_equal(state.evaluation.violation_count, [0, 0, 0, 0, 1, 5])
+    np.testing.assert_array_equal(state.evaluation.violation_count, [0, 0, 0, 0, 1, 5, 0])
     assert state.last["offered"] == 2  # trials 0 and 3 (trial 5 replaced but is infeasible)
     np.testing.assert_array_equal(np.sort(state.archive.X[:, 0]), [10, 13])
 
