@@ -148,11 +148,49 @@ def test_version():
     assert result.exit_code == 0 and __version__ in result.output
 
 
+def _table_value(output: str, quantity: str) -> str:
+    """The value cell of ``quantity``'s row in the printed result table."""
+    import re
+
+    rows = [line for line in output.splitlines() if re.match(rf"^\W*{re.escape(quantity)}\s*[│|]", line)]
+    assert len(rows) == 1, (quantity, output)
+    return [cell.strip() for cell in re.split(r"[│|]", rows[0]) if cell.strip()][1]
+
+
 def test_evaluate_tm_prints_objectives_and_status():
     result = runner.invoke(app, ["evaluate", PROBLEM, "--design", "tm"])
     assert result.exit_code == 0, result.output
-    for word in ("J1", "J2", "status", "feasible", "violations", "constraint distance", "peak |u1|", "10 N m"):
+    for word in ("J1", "J2", "violations", "constraint distance", "peak |u1|", "10 N m"):
         assert word in result.output
+    assert _table_value(result.output, "status") == "feasible"  # the cell itself, not "feasible" in "infeasible"
+    assert _table_value(result.output, "violations") == "0"
+
+
+@pytest.mark.parametrize("design, status", [("sm", "failed"), ("moderate", "infeasible")])
+def test_evaluate_status_cell_is_exact(tmp_path, moderate_design, design, status):
+    """SM diverges with Euler (failed); the moderate design peaks at 11.1 N m over 10 s (infeasible)."""
+    if design == "moderate":
+        design = str(tmp_path / "moderate.json")
+        save_design(design, x=moderate_design)
+    result = runner.invoke(app, ["evaluate", PROBLEM, "--design", design])
+    assert result.exit_code == 0, result.output
+    assert _table_value(result.output, "status") == status
+
+
+def test_evaluate_design_for_another_problem(tmp_path, tm):
+    path = _write(tmp_path / "other.json", {**tm, "problem": "one-link-arm"})
+    result = runner.invoke(app, ["evaluate", PROBLEM, "--design", str(path)])
+    assert result.exit_code == 2
+    assert "other.json" in result.output and "'one-link-arm'" in result.output and PROBLEM in result.output
+
+
+@pytest.mark.parametrize("option", ["--plot", "--json"])
+def test_evaluate_output_into_a_missing_folder(tmp_path, option):
+    target = tmp_path / "absent" / "out.png"
+    result = runner.invoke(app, ["evaluate", PROBLEM, "--design", "tm", option, str(target)])
+    assert result.exit_code == 2 and f"no directory {target.parent}" in result.output
+    assert "J1" not in result.output  # refused before simulating
+    assert not (tmp_path / "absent").exists()
 
 
 def test_evaluate_plot_writes_png(tmp_path):
