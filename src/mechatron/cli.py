@@ -98,6 +98,13 @@ def _fmt(value: float | None, unit: str = "") -> str:
     return f"{text} {unit}" if unit else text
 
 
+def _refuse_missing_folders(*targets: Optional[Path]) -> None:
+    """Usage error (exit 2) for an output file whose folder does not exist (None: no output)."""
+    for target in targets:
+        if target is not None and not target.parent.is_dir():
+            raise _fail(f"cannot write {target}: no directory {target.parent}")
+
+
 @app.command()
 def evaluate(
     problem_name: str = typer.Argument(..., metavar="PROBLEM", callback=_check_problem,
@@ -111,9 +118,7 @@ def evaluate(
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write the result summary as JSON."),
 ) -> None:
     """Simulate one design and report objectives, constraints and peak torques."""
-    for target in (plot, json_out):  # before simulating, so a typo costs nothing
-        if target is not None and not target.parent.is_dir():
-            raise _fail(f"cannot write {target}: no directory {target.parent}")
+    _refuse_missing_folders(plot, json_out)  # before simulating, so a typo costs nothing
     path = resolve_design_path(design)
     try:
         design_dict = load_design(path)
@@ -382,6 +387,7 @@ def resume(
     """Continue an interrupted run from its last checkpoint (a completed run is left as it is)."""
     from mechatron.experiments import RunConfig, RunError, read_run_info, resume_run
 
+    _refuse_missing_folders(plot)  # before resuming, so a typo costs nothing
     total = None
     try:
         info = read_run_info(out)
