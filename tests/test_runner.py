@@ -351,6 +351,28 @@ def test_cli_optimize_resume_and_errors(tmp_path):
     assert missing.exit_code == 2 and "absent" in missing.output
 
 
+def test_cli_resume_plot(reference, tmp_path):
+    """`resume --plot` finishes an interrupted run and writes its front; into a missing folder it is
+    refused before anything is resumed; on a complete run it only draws the figure."""
+    out, _ = reference
+    run = tmp_path / "run"
+    with pytest.raises(_Stop):
+        start_run(ZDT1, run, progress=_stop_after(10))
+    before = _snapshot(run)
+    missing = runner.invoke(app, ["resume", str(run), "--plot", str(tmp_path / "absent" / "front.png")])
+    assert missing.exit_code == 2 and f"no directory {tmp_path / 'absent'}" in missing.output
+    assert _snapshot(run) == before and not (tmp_path / "absent").exists()
+
+    result = runner.invoke(app, ["resume", str(run), "--plot", str(run / "front.png")])
+    assert result.exit_code == 0, result.output
+    assert (run / "front.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (run / "pareto.csv").read_bytes() == (out / "pareto.csv").read_bytes()
+
+    done = runner.invoke(app, ["resume", str(run), "--plot", str(tmp_path / "again.png")])
+    assert done.exit_code == 0 and "already complete" in done.output
+    assert (tmp_path / "again.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 def test_cli_demo_writes_front(tmp_path):
     out = tmp_path / "demo"
     result = runner.invoke(app, ["demo", "--evaluations", "2000", "--out", str(out)])
