@@ -369,7 +369,7 @@ def test_cli_resume_plot(reference, tmp_path):
     assert (run / "pareto.csv").read_bytes() == (out / "pareto.csv").read_bytes()
 
     done = runner.invoke(app, ["resume", str(run), "--plot", str(tmp_path / "again.png")])
-    assert done.exit_code == 0 and "already complete" in done.output
+    assert done.exit_code == 0 and "already complete" in " ".join(done.output.split())  # rich wraps lines
     assert (tmp_path / "again.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
