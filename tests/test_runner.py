@@ -283,6 +283,76 @@ def test_corrupt_checkpoint_is_reported_and_left_alone(tmp_path):
     assert resume_run(run).status == "complete"
 
 
+def test_run_json_and_checkpoint_of_different_runs_are_refused(tmp_path):
+    """A checkpoint copied in from another run (seed 2) does not match run.json (seed 1)."""
+    run, other = tmp_path / "run", tmp_path / "other"
+    with pytest.raises(_Stop):
+        start_run(ZDT1, run, progress=_stop_after(10))
+    with pytest.raises(_Stop):
+        start_run(replace(ZDT1, seed=2), other, progress=_stop_after(10))
+    (run / "checkpoint.pkl").write_bytes((other / "checkpoint.pkl").read_bytes())
+    before = _snapshot(run)
+    with pytest.raises(CheckpointError, match="describe different runs; nothing was changed") as error:
+        resume_run(run)
+    assert str(run / "run.json") in str(error.value) and str(run / "checkpoint.pkl") in str(error.value)
+    assert _snapshot(run) == before
+
+
+def test_checkpoint_of_another_format_version_is_refused(tmp_path):
+    """A well-formed checkpoint (digest intact) of format version 2 names both versions; nothing changes."""
+    import hashlib
+    import pickle
+
+    from mechatron.experiments.runner import CHECKPOINT_VERSION
+
+    run = tmp_path / "run"
+    with pytest.raises(_Stop):
+        start_run(ZDT1, run, progress=_stop_after(10))
+    checkpoint = run / "checkpoint.pkl"
+    envelope = pickle.loads(checkpoint.read_bytes())
+    assert envelope["version"] == CHECKPOINT_VERSION == 1
+    assert envelope["sha256"] == hashlib.sha256(envelope["payload"]).hexdigest()
+    checkpoint.write_bytes(pickle.dumps({**envelope, "version": 2}))
+    before = _snapshot(run)
+    with pytest.raises(CheckpointError, match=r"checkpoint.pkl has format version 2; .* reads version 1"):
+        resume_run(run)
+    assert _snapshot(run) == before
+
+
+def test_kill_mid_write_leaves_a_temporary_that_resume_removes(reference, tmp_path):
+    """SIGKILL while the third checkpoint is being written (half its bytes in the temporary file,
+    not yet renamed): the previous checkpoint is intact, resume removes the stale temporary and
+    finishes with the uninterrupted run's front."""
+    out, _ = reference
+    run = tmp_path / "killed"
+    config = replace(ZDT1, checkpoint_generations=5)
+    code = textwrap.dedent(f"""
+        import os, signal
+        from pathlib import Path
+        from mechatron.experiments import RunConfig, start_run
+        real_replace, calls = os.replace, []
+        def replace_then_die(src, dst):
+            if Path(dst).name == "checkpoint.pkl":
+                calls.append(dst)
+                if len(calls) == 3:  # a kill mid-write: the temporary holds half the new checkpoint
+                    data = Path(src).read_bytes()
+                    Path(src).write_bytes(data[: len(data) // 2])
+                    os.kill(os.getpid(), signal.SIGKILL)
+            real_replace(src, dst)
+        os.replace = replace_then_die
+        start_run(RunConfig.from_dict({config.to_dict()!r}), {str(run)!r})
+    """)
+    process = subprocess.run([sys.executable, "-c", code], timeout=300)
+    assert process.returncode == -signal.SIGKILL
+    stale = list(run.glob(".checkpoint.pkl.*.tmp"))
+    assert len(stale) == 1 and stale[0].stat().st_size > 0
+    assert 0 < load_checkpoint(run / "checkpoint.pkl")["state"].generation < 15  # the second one, intact
+    summary = resume_run(run)
+    assert summary.status == "complete"
+    assert not list(run.glob(".*.tmp"))
+    assert (run / "pareto.csv").read_bytes() == (out / "pareto.csv").read_bytes()
+
+
 # -- validation --------------------------------------------------------------------------------
 @pytest.mark.parametrize("changes, message", [
     ({"algorithm_options": {"eef": 1.5}}, r"eef must be in \(0, 1\)"),
