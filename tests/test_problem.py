@@ -219,19 +219,49 @@ def test_same_input_same_result_whatever_the_thread_count(problem, moderate_desi
     np.testing.assert_array_equal(a.constraint_distance, b.constraint_distance)
 
 
-@pytest.mark.slow
-def test_dask_executor_matches_in_process(problem, moderate_design):
+@pytest.fixture(scope="module")
+def dask_client():
     import distributed
+
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        yield client
+
+
+@pytest.mark.slow
+def test_dask_executor_matches_in_process(problem, moderate_design, dask_client):
     rng = np.random.default_rng(7)
     X = np.vstack([moderate_design, rng.uniform(problem.xl, problem.xu, (19, 64))])
     expected = problem.simulate(X, record=True)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
-        remote = get_problem("serial-parallel-3dof", executor=client)
-        got = remote.simulate(X, record=True)
-        F = remote.evaluate(X, return_values_of=["F"])
+    remote = get_problem("serial-parallel-3dof", executor=dask_client)
+    got = remote.simulate(X, record=True)
+    F = remote.evaluate(X, return_values_of=["F"])
     np.testing.assert_array_equal(got.objectives, expected.objectives)
     np.testing.assert_array_equal(got.G, expected.G)
     np.testing.assert_array_equal(got.status, expected.status)
     np.testing.assert_array_equal(got.path, expected.path)
     np.testing.assert_array_equal(F, expected.objectives)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n, chunks", [(0, None), (0, 5), (3, 10), (5, 2)])
+def test_dask_batch_empty_or_with_more_chunks_than_designs(problem, moderate_design, dask_client, n, chunks):
+    """Empty batches and batches split into more chunks than designs give the in-process result."""
+    from dataclasses import fields
+
+    from mechatron.executors import simulate_distributed
+    from mechatron.problems.serial_parallel_3dof import CLOSED_LOOP
+    from mechatron.simulation import simulate_batch
+
+    rng = np.random.default_rng(8)
+    X = np.vstack([moderate_design, rng.uniform(problem.xl, problem.xu, (4, 64))])[:n]
+    theta = problem.design_map(X) if n else np.empty((0, CLOSED_LOOP.n_parameters))
+    expected = simulate_batch(CLOSED_LOOP, theta, problem.settings, record=True)
+    got = simulate_distributed(dask_client, CLOSED_LOOP, theta, problem.settings, record=True, chunks=chunks)
+    for field in fields(expected):
+        a, b = getattr(expected, field.name), getattr(got, field.name)
+        assert a.shape == b.shape and a.shape[0] == n, field.name
+        np.testing.assert_array_equal(a, b, err_msg=field.name)
+    if n == 0:
+        remote = get_problem("serial-parallel-3dof", executor=dask_client).simulate(np.empty((0, 64)))
+        assert remote.objectives.shape == (0, 2) and remote.status.shape == (0,)
