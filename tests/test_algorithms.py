@@ -186,29 +186,62 @@ def test_same_seed_same_front_other_seed_other_front():
     assert a.F.shape != c.F.shape or not np.array_equal(a.F, c.F)
 
 
-# Budgets and the IGD each reaches (measured with seed 1; asserted with a margin).
-# ZDT2 is a known failure of both: without diversity preservation in the DE selection the
-# base population collapses to the x1 = 0 end of the concave front, IGD ~ 0.61.
-IGD_CASES = [
-    ("zdt1", "moeed", 0.06), ("zdt1", "mode", 0.2),
-    ("zdt2", "moeed", 0.7), ("zdt2", "mode", 0.7),
-    ("zdt3", "moeed", 0.05), ("zdt3", "mode", 0.2),
-    ("bnh", "moeed", 0.15), ("bnh", "mode", 6.0),
-    ("srn", "moeed", 0.25), ("srn", "mode", 3.0),
+# 30,100 evaluations, seed 1. Three checks per case, each against the problem's true front R
+# (pymoo's pareto_front()), so none is met by a collapsed archive:
+# - convergence: GD = mean distance of the archive's points to R (igd(R, F)) below gd;
+# - spread: the archive spans at least `extent` of R's range in every objective;
+# - IGD below igd, and every igd bound is at most 0.4 x the IGD of R's two end points alone
+#   (a two-point "front" at the true extremes), so the bound is tied to the front, not to our output.
+# Measured (this branch, seed 1): GD / extent / IGD
+#   zdt1 moeed 0.034 / 1.00 / 0.031   mode 0.066 / 0.89 / 0.099
+#   zdt3 moeed 0.014 / 0.99 / 0.021   mode 0.044 / 0.93 / 0.096
+#   bnh  moeed 0.38  / 1.00 / 0.067   mode 0.46  / 0.74 / 4.2
+#   srn  moeed 1.8   / 1.11 / 0.110   mode 1.6   / 1.10 / 1.5  (pymoo's SRN front is a sample: GD ~ 1.7)
+#   zdt2 moeed 0.026 / 0.00 / 0.62    mode 0.001 / 0.00 / 0.61  (one point)
+# ZDT2 is a known failure of both: without diversity preservation in the DE selection the base
+# population collapses to the x1 = 0 end of the concave front; the archive is the single point
+# near (0, 1), whose IGD (0.61) is that end point's alone. Its convergence is asserted; its spread
+# is a strict xfail, which turns red the day the collapse is fixed.
+IGD_CASES = [  # name, algorithm, gd, extent, igd
+    ("zdt1", "moeed", 0.07, 0.95, 0.06), ("zdt1", "mode", 0.13, 0.7, 0.15),
+    ("zdt3", "moeed", 0.03, 0.95, 0.05), ("zdt3", "mode", 0.09, 0.7, 0.15),
+    ("bnh", "moeed", 0.8, 0.95, 0.15), ("bnh", "mode", 0.9, 0.6, 6.0),
+    ("srn", "moeed", 2.5, 0.95, 0.25), ("srn", "mode", 2.5, 0.9, 3.0),
+    *[pytest.param("zdt2", a, gd, 0.5, 0.12, marks=pytest.mark.xfail(
+        strict=True, raises=AssertionError, reason="known collapse onto the x1 = 0 end of ZDT2 (see above)"))
+      for a, gd in (("moeed", 0.05), ("mode", 0.05))],
 ]
 
 
-@pytest.mark.parametrize("name, algorithm, bound", IGD_CASES)
-def test_igd_on_pymoo_problems(name, algorithm, bound):
-    """30,100 evaluations: MOEED eef 0.5, 200 generations (BP 100, BP2 200); MODE 300 x 100."""
+def _igd_run(name, algorithm):
     problem = pymoo_problem(name)
     alg = MOEED(eef=0.5, max_generations=200) if algorithm == "moeed" else MODE(max_generations=300)
     res = minimize(problem, alg, seed=1)
     assert res.algorithm.state.n_evaluations == 30_100
-    assert igd(res.F, problem.pareto_front()) < bound
+    return problem, res
+
+
+@pytest.mark.parametrize("name, algorithm, gd, extent, bound", IGD_CASES)
+def test_igd_on_pymoo_problems(name, algorithm, gd, extent, bound):
+    """30,100 evaluations: MOEED eef 0.5, 200 generations (BP 100, BP2 200); MODE 300 x 100."""
+    problem, res = _igd_run(name, algorithm)
+    R = problem.pareto_front()
+    ends = R[[np.argmin(R[:, 0]), np.argmax(R[:, 0])]]
+    assert bound <= 0.4 * igd(ends, R)  # the bound is far below what the extremes alone reach
+    assert igd(R, res.F) < gd  # convergence: the archive lies on the true front
+    span = (res.F.max(axis=0) - res.F.min(axis=0)) / (R.max(axis=0) - R.min(axis=0))
+    assert np.all(span >= extent), span  # spread: it covers the front's range
+    assert igd(res.F, R) < bound
     if name in ("bnh", "srn"):  # constrained: the archive holds only feasible designs
         G = problem.evaluate(res.X, return_values_of=["G"])
         assert np.all(G <= 0)
+
+
+@pytest.mark.parametrize("algorithm", ["moeed", "mode"])
+def test_zdt2_converges(algorithm):
+    """ZDT2's archive (the collapse above) still lies on the true front: GD < 0.05."""
+    problem, res = _igd_run("zdt2", algorithm)
+    assert igd(problem.pareto_front(), res.F) < 0.05
 
 
 def test_moeed_on_the_co_design_problem(problem):
