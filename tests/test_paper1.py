@@ -1,5 +1,6 @@
 """The seed 000 reproduction pipeline at a tiny budget: plan, runs, analysis, report."""
 
+import csv
 import json
 
 import numpy as np
@@ -41,8 +42,21 @@ def test_nearest_marked_uses_log_distance():
     assert paper1.nearest_marked(F, (9.9e-6, 0.211)) == 2
 
 
+def _run_files(out):
+    """Bytes and mtimes of every file in the run directories under ``out`` (out/expK/runR/*)."""
+    return {str(p.relative_to(out)): (p.read_bytes(), p.stat().st_mtime_ns)
+            for p in sorted(out.glob("exp*/run*/*")) if p.is_file() and p.name != ".lock"}
+
+
+def _rows(front):
+    return {tuple(float(v) for v in row) for row in np.asarray(front, dtype=float).reshape(-1, 2)}
+
+
 @pytest.mark.slow
-def test_reproduce_end_to_end(tmp_path):
+def test_reproduce_end_to_end(tmp_path, monkeypatch):
+    from mechatron.algorithms import MOEEDEngine
+    from mechatron.metrics import non_dominated
+
     out = tmp_path / "paper1"
     result = CliRunner().invoke(app, ["reproduce", "paper1", "--scale", "0.025", "--runs", "1", "--out", str(out)])
     assert result.exit_code == 0, result.output
@@ -52,15 +66,33 @@ def test_reproduce_end_to_end(tmp_path):
         assert (out / name).stat().st_size > 0
     results = json.loads((out / "results.json").read_text())
     assert set(results["table4"]) == {"exp1", "exp2", "exp3", "exp4", "exp5"}
+    assert set(results["marked"]) == set(paper1.MARKERS)  # the marked-design loop ran for both markers
     for label, marked in results["marked"].items():
         assert marked["status"] == "feasible" and len(marked["perturbed"]) == 20
         assert (out / f"fig5_6_{label}.png").exists() and (out / f"fig7_{label}_links.png").exists()
-    # every filtered front is non-dominated and made of its runs' archive members
-    front = np.asarray(results["filtered"]["exp2"])
-    run = np.loadtxt(out / "exp2" / "run1" / "pareto.csv", delimiter=",", skiprows=1, ndmin=2)
-    assert len(front) <= len(run)
-    # a rerun resumes: nothing is recomputed, and another scale into the same folder is refused
-    again = CliRunner().invoke(app, ["reproduce", "paper1", "--scale", "0.025", "--runs", "1", "--out", str(out)])
+        assert tuple(marked["F"]) in _rows(results["filtered"]["exp2"])  # a member of experiment 2's front
+    # every filtered front is the non-dominated set of its own runs' archive members
+    for name, front in results["filtered"].items():
+        members = np.array([[float(row["J1"]), float(row["J2"])] for run in sorted((out / name).glob("run*"))
+                            for row in csv.DictReader(open(run / "pareto.csv", newline=""))]).reshape(-1, 2)
+        assert len(front) > 0 and np.all(non_dominated(front))
+        assert _rows(front) <= _rows(members)
+        assert _rows(front) == _rows(members[non_dominated(members)])
+        assert results["table4"][name]["n"] == len(front)
+    # a rerun resumes: nothing is recomputed (no generation asked or told, run files unchanged) ...
+    before = _run_files(out)
+    assert len(before) >= 5 * 4
+
+    def no_recomputation(*args, **kwargs):
+        raise AssertionError("a finished run was recomputed")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(MOEEDEngine, "ask", no_recomputation)
+        patch.setattr(MOEEDEngine, "tell", no_recomputation)
+        again = CliRunner().invoke(app, ["reproduce", "paper1", "--scale", "0.025", "--runs", "1", "--out", str(out)])
     assert again.exit_code == 0, again.output
+    assert _run_files(out) == before
+    assert json.loads((out / "results.json").read_text())["filtered"] == results["filtered"]
+    # ... and another scale into the same folder is refused
     other = CliRunner().invoke(app, ["reproduce", "paper1", "--scale", "0.05", "--runs", "1", "--out", str(out)])
     assert other.exit_code != 0 and "another configuration" in other.output
