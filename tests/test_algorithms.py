@@ -186,29 +186,62 @@ def test_same_seed_same_front_other_seed_other_front():
     assert a.F.shape != c.F.shape or not np.array_equal(a.F, c.F)
 
 
-# Budgets and the IGD each reaches (measured with seed 1; asserted with a margin).
-# ZDT2 is a known failure of both: without diversity preservation in the DE selection the
-# base population collapses to the x1 = 0 end of the concave front, IGD ~ 0.61.
-IGD_CASES = [
-    ("zdt1", "moeed", 0.06), ("zdt1", "mode", 0.2),
-    ("zdt2", "moeed", 0.7), ("zdt2", "mode", 0.7),
-    ("zdt3", "moeed", 0.05), ("zdt3", "mode", 0.2),
-    ("bnh", "moeed", 0.15), ("bnh", "mode", 6.0),
-    ("srn", "moeed", 0.25), ("srn", "mode", 3.0),
+# 30,100 evaluations, seed 1. Three checks per case, each against the problem's true front R
+# (pymoo's pareto_front()), so none is met by a collapsed archive:
+# - convergence: GD = mean distance of the archive's points to R (igd(R, F)) below gd;
+# - spread: the archive spans at least `extent` of R's range in every objective;
+# - IGD below igd, and every igd bound is at most 0.4 x the IGD of R's two end points alone
+#   (a two-point "front" at the true extremes), so the bound is tied to the front, not to our output.
+# Measured (this branch, seed 1): GD / extent / IGD
+#   zdt1 moeed 0.034 / 1.00 / 0.031   mode 0.066 / 0.89 / 0.099
+#   zdt3 moeed 0.014 / 0.99 / 0.021   mode 0.044 / 0.93 / 0.096
+#   bnh  moeed 0.38  / 1.00 / 0.067   mode 0.46  / 0.74 / 4.2
+#   srn  moeed 1.8   / 1.11 / 0.110   mode 1.6   / 1.10 / 1.5  (pymoo's SRN front is a sample: GD ~ 1.7)
+#   zdt2 moeed 0.026 / 0.00 / 0.62    mode 0.001 / 0.00 / 0.61  (one point)
+# ZDT2 is a known failure of both: without diversity preservation in the DE selection the base
+# population collapses to the x1 = 0 end of the concave front; the archive is the single point
+# near (0, 1), whose IGD (0.61) is that end point's alone. Its convergence is asserted; its spread
+# is a strict xfail, which turns red the day the collapse is fixed.
+IGD_CASES = [  # name, algorithm, gd, extent, igd
+    ("zdt1", "moeed", 0.07, 0.95, 0.06), ("zdt1", "mode", 0.13, 0.7, 0.15),
+    ("zdt3", "moeed", 0.03, 0.95, 0.05), ("zdt3", "mode", 0.09, 0.7, 0.15),
+    ("bnh", "moeed", 0.8, 0.95, 0.15), ("bnh", "mode", 0.9, 0.6, 6.0),
+    ("srn", "moeed", 2.5, 0.95, 0.25), ("srn", "mode", 2.5, 0.9, 3.0),
+    *[pytest.param("zdt2", a, gd, 0.5, 0.12, marks=pytest.mark.xfail(
+        strict=True, raises=AssertionError, reason="known collapse onto the x1 = 0 end of ZDT2 (see above)"))
+      for a, gd in (("moeed", 0.05), ("mode", 0.05))],
 ]
 
 
-@pytest.mark.parametrize("name, algorithm, bound", IGD_CASES)
-def test_igd_on_pymoo_problems(name, algorithm, bound):
-    """30,100 evaluations: MOEED eef 0.5, 200 generations (BP 100, BP2 200); MODE 300 x 100."""
+def _igd_run(name, algorithm):
     problem = pymoo_problem(name)
     alg = MOEED(eef=0.5, max_generations=200) if algorithm == "moeed" else MODE(max_generations=300)
     res = minimize(problem, alg, seed=1)
     assert res.algorithm.state.n_evaluations == 30_100
-    assert igd(res.F, problem.pareto_front()) < bound
+    return problem, res
+
+
+@pytest.mark.parametrize("name, algorithm, gd, extent, bound", IGD_CASES)
+def test_igd_on_pymoo_problems(name, algorithm, gd, extent, bound):
+    """30,100 evaluations: MOEED eef 0.5, 200 generations (BP 100, BP2 200); MODE 300 x 100."""
+    problem, res = _igd_run(name, algorithm)
+    R = problem.pareto_front()
+    ends = R[[np.argmin(R[:, 0]), np.argmax(R[:, 0])]]
+    assert bound <= 0.4 * igd(ends, R)  # the bound is far below what the extremes alone reach
+    assert igd(R, res.F) < gd  # convergence: the archive lies on the true front
+    span = (res.F.max(axis=0) - res.F.min(axis=0)) / (R.max(axis=0) - R.min(axis=0))
+    assert np.all(span >= extent), span  # spread: it covers the front's range
+    assert igd(res.F, R) < bound
     if name in ("bnh", "srn"):  # constrained: the archive holds only feasible designs
         G = problem.evaluate(res.X, return_values_of=["G"])
         assert np.all(G <= 0)
+
+
+@pytest.mark.parametrize("algorithm", ["moeed", "mode"])
+def test_zdt2_converges(algorithm):
+    """ZDT2's archive (the collapse above) still lies on the true front: GD < 0.05."""
+    problem, res = _igd_run("zdt2", algorithm)
+    assert igd(problem.pareto_front(), res.F) < 0.05
 
 
 def test_moeed_on_the_co_design_problem(problem):
@@ -317,3 +350,112 @@ def test_budget_is_spent_as_asked_when_the_archive_stays_empty():
     # a budget below the initial population and one generation is refused, naming the minimum
     with pytest.raises(ValueError, match=r"evaluations must be >= 200 \(the initial population of pop_size 100"):
         MOEEDConfig.for_budget(50)
+
+
+# -- selection rules on hand-built populations (issue 11, point 4) ----------------------------
+
+def test_rand1_binomial_crossover_takes_the_target_where_not_crossed():
+    """CR = 0.5: trial_ij = x_r1 + F (x_r2 - x_r3) where rand_ij < CR or j = j_rand, else the
+    target's own x_ij; the draws come from the state's generator in the order F, CR, r, rand, j_rand."""
+    config = MOEEDConfig(pop_size=5, eef=1.0, max_generations=1, F=0.5, CR=0.5)
+    engine = MOEEDEngine(config)
+    d = 8
+    state = engine.start(np.full(d, -1e3), np.full(d, 1e3), np.random.default_rng(0))
+    state.X = np.arange(5 * d, dtype=float).reshape(5, d) ** 1.5  # distinct rows
+    state.evaluation = Evaluation(np.zeros((5, 2)), np.zeros(5, int), np.zeros(5), np.zeros(5, int))
+    probe = np.random.default_rng(0)
+    F, CR = probe.uniform(0.5, 0.5), probe.uniform(0.5, 0.5)
+    r = distinct_indices(probe, 5, 3, exclude=np.arange(5))
+    take = probe.random((5, d)) < CR
+    take[np.arange(5), probe.integers(0, d, 5)] = True
+    P = state.X
+    trial = engine.ask(state)
+    mutant = P[r[:, 0]] + F * (P[r[:, 1]] - P[r[:, 2]])
+    assert take.any() and not take.all()
+    np.testing.assert_array_equal(trial[take], mutant[take])
+    np.testing.assert_array_equal(trial[~take], P[~take])
+    assert np.all(take.sum(axis=1) >= 1)
+
+
+def test_bound_handling_exact_values():
+    """Box [0, 1]: hand-worked results of each method for components below, above and far outside."""
+    xl, xu = np.zeros(4), np.ones(4)
+    trial = np.array([[-0.2, 1.3, 0.4, 2.5], [1.0, 0.0, -0.7, 1.05]])
+    parent = np.array([[0.6, 0.2, 0.9, 0.4], [0.5, 0.5, 0.5, 0.8]])
+    rng = np.random.default_rng(0)
+    np.testing.assert_allclose(handle_bounds(trial, xl, xu, "reflect", rng),
+                               [[0.2, 0.7, 0.4, 0.0], [1.0, 0.0, 0.7, 0.95]], atol=1e-15)  # 2.5 -> -0.5 -> 0
+    np.testing.assert_array_equal(handle_bounds(trial, xl, xu, "clip", rng),
+                                  [[0.0, 1.0, 0.4, 1.0], [1.0, 0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(handle_bounds(trial, xl, xu, "midpoint", rng, parent=parent),
+                               [[0.3, 0.6, 0.4, 0.7], [1.0, 0.0, 0.25, 0.9]], atol=1e-15)
+    probe = np.random.default_rng(7)
+    redraw = probe.random(trial.shape)
+    out = handle_bounds(trial, xl, xu, "reinitialize", np.random.default_rng(7))
+    bad = (trial < 0) | (trial > 1)
+    np.testing.assert_array_equal(out[bad], redraw[bad])
+    np.testing.assert_array_equal(out[~bad], trial[~bad])
+
+
+def _phase1_state(archive_initial=True):
+    """A 7-member base population of known ranks: members 0-2 and 6 feasible, 3-4 infeasible, 5 failed."""
+    config = MOEEDConfig(pop_size=7, second_pop_size=7, eef=0.5, max_generations=4, archive_initial=archive_initial)
+    engine = MOEEDEngine(config)
+    state = engine.start(np.zeros(1), np.full(1, 100.0), np.random.default_rng(0))
+    X = np.arange(7, dtype=float)[:, None]
+    ev = _ev([[1, 5], [3, 3], [5, 1], [0, 0], [0, 0], [0, 0], [4, 4]], [0, 0, 0, 2, 1, 0, 0],
+             [0, 0, 0, 0.5, 0.3, 0, 0], [FEASIBLE] * 3 + [INFEASIBLE] * 2 + [FAILED, FEASIBLE])
+    engine.ask(state)  # the initial population's ask sets what tell expects
+    engine.tell(state, X, ev)
+    return engine, state
+
+
+def test_archive_initial_offers_the_feasible_initial_members():
+    _, on = _phase1_state(archive_initial=True)
+    np.testing.assert_array_equal(on.archive.X[:, 0], [0, 1, 2])
+    _, off = _phase1_state(archive_initial=False)
+    assert len(off.archive) == 0 and len(off.X) == 7  # Algorithm 1: the archive starts empty
+
+
+def test_phase1_replacement_rule():
+    """A trial replaces its target exactly when it constrained-dominates it; only replacing
+    feasible trials are offered to the archive."""
+    engine, state = _phase1_state(archive_initial=False)
+    trials = 10.0 + np.arange(7, dtype=float)[:, None]
+    ev = _ev([[0.5, 4], [3, 4], [9, 9], [6, 0.5], [0, 0], [0, 0], [3.5, 5]], [0, 0, 1, 0, 2, 5, 0],
+             [0, 0, 0.1, 0, 0.1, 9, 0], [FEASIBLE, FEASIBLE, INFEASIBLE, FEASIBLE, INFEASIBLE, INFEASIBLE, FEASIBLE])
+    # 0: dominates (1, 5) -> replaces; 1: (3, 4) dominated by (3, 3) -> stays; 2: infeasible vs
+    # feasible -> stays; 3: feasible vs infeasible -> replaces; 4: 2 violations vs 1 -> stays;
+    # 5: infeasible vs failed -> replaces; 6: (3.5, 5) and (4, 4) mutually non-dominated -> stays
+    state.pending = {"kind": "phase1"}
+    engine.tell(state, trials, ev)
+    np.testing.assert_array_equal(state.X[:, 0], [10, 1, 2, 13, 4, 15, 6])
+    np.testing.assert_array_equal(state.evaluation.tier, [FEASIBLE, FEASIBLE, FEASIBLE, FEASIBLE, INFEASIBLE,
+                                                          INFEASIBLE, FEASIBLE])
+    np.testing.assert_array_equal(state.evaluation.F[[0, 3, 5]], [[0.5, 4], [6, 0.5], [0, 0]])
+    np.testing.assert_array_equal(state.evaluation.violation_count, [0, 0, 0, 0, 1, 5, 0])
+    assert state.last["offered"] == 2  # trials 0 and 3 (trial 5 replaced but is infeasible)
+    np.testing.assert_array_equal(np.sort(state.archive.X[:, 0]), [10, 13])
+
+
+@pytest.mark.parametrize("rule, offered, archived", [
+    ("non-dominated", [True, True, False, True, False], [20, 21]),  # the archive then drops 23
+    ("dominates-base", [True, False, False, False, False], [20]),
+])
+def test_phase2_offer_rule(rule, offered, archived):
+    """Trials against their base z^r1 (objectives (2, 2)): 0 dominates it, 1 is mutually
+    non-dominated, 2 is dominated, 3 equals it (not dominated by it), 4 dominates it but is infeasible."""
+    config = MOEEDConfig(pop_size=4, second_pop_size=5, eef=0.5, max_generations=4, phase2_selection=rule)
+    engine = MOEEDEngine(config)
+    state = engine.start(np.zeros(1), np.full(1, 100.0), np.random.default_rng(0))
+    state.X, state.generation = np.zeros((4, 1)), 3
+    state.archive = Archive(np.array([[0.0], [1.0]]), np.array([[2.0, 2.0], [10.0, 0.0]]))
+    state.pending = {"kind": "phase2", "base": np.zeros(5, int), "base_F": np.tile([2.0, 2.0], (5, 1))}
+    trials = 20.0 + np.arange(5, dtype=float)[:, None]
+    ev = _ev([[1, 1], [0.5, 3], [3, 3], [2, 2], [0, 0]], [0, 0, 0, 0, 1], [0, 0, 0, 0, 0.5],
+             [FEASIBLE] * 4 + [INFEASIBLE])
+    engine.tell(state, trials, ev)
+    assert state.last["offered"] == sum(offered)
+    # the archive keeps (10, 0) and what was offered and not dominated; (2, 2) falls to (1, 1)
+    np.testing.assert_array_equal(np.sort(state.archive.X[:, 0]), np.sort([1.0] + archived))
+    assert state.generation == 4

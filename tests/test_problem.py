@@ -83,11 +83,76 @@ def test_record(problem, moderate_design):
     assert r.objectives[0, 0] == pytest.approx(err.sum() * 0.005 / 10.0, rel=1e-12)
 
 
-def test_physical_design_table6(problem, tm_design):
-    r = problem.simulate_physical(**tm_design, record=True)
+def test_constraint_distance_exact_values(moderate_design):
+    """zeta and the violation count for designs with known box, static and torque violations
+    (SPEC 2): box excess / range, static excess / its normaliser (h, i rows: 1.1 m), and the
+    torque excess summed over the recorded samples, relative to the 10 N m limit."""
+    p = get_problem("serial-parallel-3dof", final_time=1.0)
+    x = moderate_design
+    span = p.xu - p.xl
+    box = x.copy()
+    box[55:64] = 0.0  # no gains: u = 0 exactly, no torque violation
+    box[20] = p.xu[20] + 0.1 * span[20]  # e1 (a thickness) 10 % of its range above the box
+    box[30] = p.xl[30] - 0.25 * span[30]  # g1 a quarter of its range below the box
+    static = x.copy()
+    static[35] = x[0] + x[5] + x[15] + 0.05  # h1 = a1 + b1 + d1 + 0.05; then i1 = 0 > a1 + b1 + d1 - h1 too
+    torque = x.copy()
+    torque[55:64] *= 1.3  # |u_1| peaks near 11.9 N m
+    all_three = torque.copy()
+    all_three[[20, 35]] = box[20], static[35]
+    r = p.simulate(np.stack([x, box, static, torque, all_three]), record=True)
+    np.testing.assert_array_equal(r.status, ["feasible"] + ["infeasible"] * 4)
+    excess = np.sum(np.maximum(0.0, np.abs(r.torque) - 10.0) / 10.0, axis=(1, 2))  # from the record
+    assert excess[0] == excess[1] == excess[2] == 0 and excess[3] > 1.0
+    expected = np.array([0.0, 0.1 + 0.25, 2 * 0.05 / 1.1, excess[3], 0.1 + 2 * 0.05 / 1.1 + excess[4]])
+    np.testing.assert_allclose(r.constraint_distance, expected, rtol=1e-12, atol=1e-14)
+    over_limit = (r.max_abs_torque > 10.0).sum(axis=1)
+    np.testing.assert_array_equal(over_limit, [0, 0, 0, 1, 1])
+    np.testing.assert_array_equal(r.violation_count, [0, 2, 2, 1, 1 + 1 + 2])
+    # pymoo's G: relative peak torque - 1, summed box violation, raw static values, no failure
+    np.testing.assert_allclose(r.G[:, :3], r.max_abs_torque / 10.0 - 1.0, rtol=1e-15)
+    np.testing.assert_allclose(r.G[:, 3], [0.0, 0.35, 0.0, 0.0, 0.1], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(r.G[2, 4:24][[0, 5]], [0.05, 0.05], rtol=1e-12)  # h1 and i1 rows
+    assert np.all(r.G[:, -1] == 0.0)
+
+
+# Regression pins for seed 000 Table 6's designs (physical form, bundled lengths, 10 s, 5 ms),
+# measured with today's code (branch issue11 off main 96b9a42, src unchanged) by
+#   python -c "from mechatron.io import *; from mechatron.problems import get_problem;
+#     r = get_problem('serial-parallel-3dof', integrator=I).simulate_physical(
+#         **physical_arguments(load_design(example_design_path(L)))); print(r.objectives, r.max_abs_torque)"
+# and listed in docs/serial-parallel-3dof.md. The paper reports J1 = 5.22e-8, J2 = 0.231 (TM) and
+# 9.9e-6, 0.211 (SM); SPEC 4 explains the gap. These runs are well conditioned (a 1e-12 relative
+# change of the gains moves J1, J2 by < 1e-10), so rtol 1e-9 leaves room for rounding only.
+TABLE6_PINS = {
+    ("tm", "euler"): ([4.2322278315462024e-07, 0.31168112211761911], [2.8147688852632755, 4.4011110809251415,
+                                                                     1.9655466091242717]),
+    ("tm", "rk4"): ([3.520911013900004e-07, 0.2218018647868613], [2.7704840956658545, 1.8608649651419356,
+                                                                 0.3858544089086444]),
+    ("sm", "rk4"): ([4.748462861153486e-06, 0.22050515474900428], [0.7374093091690243, 0.8849157354197109,
+                                                                  0.793279839994474]),
+}
+
+
+@pytest.mark.parametrize("label, integrator", list(TABLE6_PINS))
+def test_physical_design_table6(label, integrator):
+    from mechatron.io import example_design_path, load_design, physical_arguments
+
+    p = get_problem("serial-parallel-3dof", integrator=integrator)
+    r = p.simulate_physical(**physical_arguments(load_design(example_design_path(label))))
+    objectives, peaks = TABLE6_PINS[label, integrator]
     assert r.status[0] == "feasible"
-    # SPEC 4: expect the paper's J1 = 5.22e-8, J2 = 0.231 in kind (our probe: J1 ~ 4.7e-7, J2 ~ 1)
-    assert 1e-8 < r.objectives[0, 0] < 1e-5 and 0.05 < r.objectives[0, 1] < 2.0
+    np.testing.assert_allclose(r.objectives[0], objectives, rtol=1e-9)
+    np.testing.assert_allclose(r.max_abs_torque[0], peaks, rtol=1e-9)
+
+
+def test_table6_sm_diverges_with_euler():
+    """The SM design with the paper's Euler step diverges (docs/serial-parallel-3dof.md) at sample 41."""
+    from mechatron.io import example_design_path, load_design, physical_arguments
+
+    p = get_problem("serial-parallel-3dof")
+    r = p.simulate_physical(**physical_arguments(load_design(example_design_path("sm"))))
+    assert (r.status[0], r.failure[0], r.samples[0]) == ("failed", "diverged", 41)
 
 
 def test_physical_design_matches_geometric_path(problem, moderate_design):
@@ -154,19 +219,49 @@ def test_same_input_same_result_whatever_the_thread_count(problem, moderate_desi
     np.testing.assert_array_equal(a.constraint_distance, b.constraint_distance)
 
 
-@pytest.mark.slow
-def test_dask_executor_matches_in_process(problem, moderate_design):
+@pytest.fixture(scope="module")
+def dask_client():
     import distributed
+
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        yield client
+
+
+@pytest.mark.slow
+def test_dask_executor_matches_in_process(problem, moderate_design, dask_client):
     rng = np.random.default_rng(7)
     X = np.vstack([moderate_design, rng.uniform(problem.xl, problem.xu, (19, 64))])
     expected = problem.simulate(X, record=True)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
-        remote = get_problem("serial-parallel-3dof", executor=client)
-        got = remote.simulate(X, record=True)
-        F = remote.evaluate(X, return_values_of=["F"])
+    remote = get_problem("serial-parallel-3dof", executor=dask_client)
+    got = remote.simulate(X, record=True)
+    F = remote.evaluate(X, return_values_of=["F"])
     np.testing.assert_array_equal(got.objectives, expected.objectives)
     np.testing.assert_array_equal(got.G, expected.G)
     np.testing.assert_array_equal(got.status, expected.status)
     np.testing.assert_array_equal(got.path, expected.path)
     np.testing.assert_array_equal(F, expected.objectives)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n, chunks", [(0, None), (0, 5), (3, 10), (5, 2)])
+def test_dask_batch_empty_or_with_more_chunks_than_designs(problem, moderate_design, dask_client, n, chunks):
+    """Empty batches and batches split into more chunks than designs give the in-process result."""
+    from dataclasses import fields
+
+    from mechatron.executors import simulate_distributed
+    from mechatron.problems.serial_parallel_3dof import CLOSED_LOOP
+    from mechatron.simulation import simulate_batch
+
+    rng = np.random.default_rng(8)
+    X = np.vstack([moderate_design, rng.uniform(problem.xl, problem.xu, (4, 64))])[:n]
+    theta = problem.design_map(X) if n else np.empty((0, CLOSED_LOOP.n_parameters))
+    expected = simulate_batch(CLOSED_LOOP, theta, problem.settings, record=True)
+    got = simulate_distributed(dask_client, CLOSED_LOOP, theta, problem.settings, record=True, chunks=chunks)
+    for field in fields(expected):
+        a, b = getattr(expected, field.name), getattr(got, field.name)
+        assert a.shape == b.shape and a.shape[0] == n, field.name
+        np.testing.assert_array_equal(a, b, err_msg=field.name)
+    if n == 0:
+        remote = get_problem("serial-parallel-3dof", executor=dask_client).simulate(np.empty((0, 64)))
+        assert remote.objectives.shape == (0, 2) and remote.status.shape == (0,)

@@ -172,6 +172,13 @@ def _failure_advice(summary: dict, problem, integrator: str) -> str:
     return text
 
 
+def _refuse_missing_folders(*targets: Optional[Path]) -> None:
+    """Usage error (exit 2) for an output file whose folder does not exist (None: no output)."""
+    for target in targets:
+        if target is not None and not target.parent.is_dir():
+            raise _fail(f"cannot write {target}: no directory {target.parent}")
+
+
 @app.command()
 def evaluate(
     problem_name: str = typer.Argument(..., metavar="PROBLEM", callback=_check_problem,
@@ -191,8 +198,7 @@ def evaluate(
 ) -> None:
     """Simulate one design and report objectives, constraints and peak torques."""
     _check_plot(plot)  # before simulating, so a typo costs nothing
-    if json_out is not None and not json_out.parent.is_dir():
-        raise _fail(f"cannot write {json_out}: no directory {json_out.parent}")
+    _refuse_missing_folders(plot, json_out)
     path = resolve_design_path(design)
     named_design = None
     if not path.exists():  # a reference design of the problem, e.g. five-bar's "synergetic"
@@ -543,6 +549,7 @@ def resume(
     from mechatron.experiments import RunConfig, RunError, read_run_info, resume_run
 
     _check_plot(plot)
+    _refuse_missing_folders(plot)  # before resuming, so a typo costs nothing
     total = None
     try:
         info = read_run_info(out)
