@@ -178,10 +178,16 @@ def test_evaluate_status_cell_is_exact(tmp_path, moderate_design, design, status
 
 
 def test_evaluate_design_for_another_problem(tmp_path, tm):
+    """A design naming another registered problem (the one-link arm example), or an unknown one."""
+    import mechatron.examples.one_link_arm  # noqa: F401 (registers "one-link-arm")
+
     path = _write(tmp_path / "other.json", {**tm, "problem": "one-link-arm"})
     result = runner.invoke(app, ["evaluate", PROBLEM, "--design", str(path)])
     assert result.exit_code == 2
-    assert "other.json" in result.output and "'one-link-arm'" in result.output and PROBLEM in result.output
+    assert f"other.json: the design is for problem 'one-link-arm', not '{PROBLEM}'" in " ".join(result.output.split())
+    path = _write(tmp_path / "unknown.json", {**tm, "problem": "two-link-arm"})
+    result = runner.invoke(app, ["evaluate", PROBLEM, "--design", str(path)])
+    assert result.exit_code == 2 and "unknown problem 'two-link-arm'" in result.output
 
 
 @pytest.mark.parametrize("option", ["--plot", "--json"])
