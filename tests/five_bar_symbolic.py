@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import sympy as sp
+from symbolic import christoffel_coriolis
 
 # --------------------------------------------------------------------------
 # Symbols
@@ -209,15 +210,7 @@ def derive() -> Derived:
     K = kinetic_energy()
     P = potential_energy()
     D = sp.hessian(K, DQ)
-    C = sp.zeros(4, 4)
-    for i in range(4):
-        for j in range(4):
-            C[i, j] = sum(
-                sp.Rational(1, 2)
-                * (sp.diff(D[i, j], Q[k]) + sp.diff(D[i, k], Q[j]) - sp.diff(D[j, k], Q[i]))
-                * DQ[k]
-                for k in range(4)
-            )
+    C = christoffel_coriolis(D, Q, DQ)
     G = sp.Matrix([sp.diff(P, qi) for qi in Q])
     tip1, tip2 = chain_tips()
     phi = tip1 - tip2

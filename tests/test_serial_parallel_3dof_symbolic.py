@@ -22,6 +22,7 @@ import math
 import numpy as np
 import pytest
 import sympy as sp
+from symbolic import christoffel_coriolis
 
 from mechatron.plants import serial_parallel_3dof as _plant_module
 
@@ -202,16 +203,7 @@ def derived():
     dqv = sp.Matrix(DQ)
 
     M = sp.hessian(K, DQ)
-    # Christoffel symbols of the first kind: c_ijk = 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i)
-    C = sp.zeros(3, 3)
-    for i in range(3):
-        for j in range(3):
-            C[i, j] = sum(
-                sp.Rational(1, 2)
-                * (sp.diff(M[i, j], Q[k]) + sp.diff(M[i, k], Q[j]) - sp.diff(M[j, k], Q[i]))
-                * DQ[k]
-                for k in range(3)
-            )
+    C = christoffel_coriolis(M, Q, DQ)  # Christoffel symbols of the first kind
     G = sp.Matrix([sp.diff(P, qi) for qi in Q])
     Mdot = sum((sp.diff(M, Q[k]) * DQ[k] for k in range(3)), sp.zeros(3, 3))
 
