@@ -167,6 +167,17 @@ def test_bad_input_is_an_outcome(problem, designs):
     assert g["dG"][5, 2, 5] < 0  # raising b1 back towards its lower bound lowers the box violation
 
 
+def test_divergence_is_detected_under_the_relaxed_float_flags(problem, designs):
+    """The plant kernels use LLVM's relaxed flags without nnan/ninf (plant.FASTMATH): a closed loop
+    that blows up (kd1 = 5.5 with RK4 at 5 ms) must still end as 'diverged', not run on with NaN."""
+    assert "nnan" not in plant.FASTMATH and "ninf" not in plant.FASTMATH
+    x = designs["synergetic"].copy()
+    x[47] = 5.5
+    r = problem.simulate(x[None])
+    assert r.status[0] == "failed" and r.failure[0] == "diverged" and r.samples[0] < 1001
+    assert np.all(np.isfinite(r.objectives)) and np.all(np.isfinite(r.G))
+
+
 def test_singular_pose_fails(problem, designs):
     """A pose at the parallel singularity (links 3 and 4 aligned) is a failed design."""
     x = designs["synergetic"].copy()
