@@ -615,11 +615,18 @@ def reproduce(
     out: Path = typer.Option(..., "--out", "-o", help="Output folder (runs, tables, figures, summary.md)."),
     scale: float = typer.Option(1.0, "--scale", help="Share of the paper's generations (1 = 960,000 evaluations)."),
     runs: int = typer.Option(5, "--runs", help="Runs (seeds 1..R) per experiment (paper: 5)."),
+    table2_scale: Optional[float] = typer.Option(None, "--table2-scale",
+                                                 help="paper2: share of Table 2's G_max (default: --scale)."),
+    table2_runs: Optional[int] = typer.Option(None, "--table2-runs", help="paper2: Table 2 seeds (default: --runs)."),
+    table2_gmax: str = typer.Option("all", "--table2-gmax",
+                                    help="paper2: the paper's G_max values to run, e.g. 100,500,1600; all; none."),
+    table2_pop_size: int = typer.Option(100, "--table2-pop-size", help="paper2: NP of the hybrid and DE (paper: 100)."),
 ) -> None:
     """Reproduce a paper's results (paper1: seed 000 section 4; paper2: seed 001), claim by claim.
 
     paper1: experiments 1-5, Tables 2-6, Figs. 3-7 (Figs. 5-7 need a non-empty front in experiment 2).
-    paper2: Tables 3-5, the sequential design, Figs. 7, 9-11, 14. Each summary's claims are
+    paper2: Table 2 and Fig. 6 (the hybrid's G_max sweep, and DE alone at equal simulations and wall
+    time, runs under OUT/table2), Tables 3-5, the sequential design, Figs. 7, 9-11, 14. Each summary's claims are
     confirmed, not confirmed, or inconclusive and why.
 
     Every run is a resumable run directory under OUT/expK/runR: rerunning the command continues an
@@ -630,7 +637,7 @@ def reproduce(
     from mechatron.plotting import plot_fronts, plot_link_shapes, plot_tracking
 
     if paper == "paper2":
-        return _reproduce_paper2(out, scale, runs)
+        return _reproduce_paper2(out, scale, runs, table2_scale, table2_runs, table2_gmax, table2_pop_size)
     if paper != "paper1":
         raise _fail(f"unknown paper {paper!r}; valid: paper1, paper2")
     try:
@@ -678,17 +685,32 @@ def reproduce(
     console.print(f"summary written to {escape(str(summary_path))}")
 
 
-def _reproduce_paper2(out: Path, scale: float, runs: int) -> None:
+def _reproduce_paper2(out: Path, scale: float, runs: int, table2_scale: float | None = None,
+                      table2_runs: int | None = None, table2_gmax: str = "all", table2_pop_size: int = 100) -> None:
     """``mechatron reproduce paper2``: see :mod:`mechatron.experiments.paper2`."""
     import sys
 
-    from mechatron.experiments import paper2
+    from mechatron.experiments import paper1, paper2
     from mechatron.plotting import plot_five_bar, plot_series
 
+    table2_scale = scale if table2_scale is None else table2_scale
+    table2_runs = runs if table2_runs is None else table2_runs
+    hint = "mechatron reproduce " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else None
     console.print(f"[bold]paper2[/bold] · scale {scale} · {runs} sequential seed(s) · {escape(str(out))}")
     try:
+        gmax = paper2.parse_gmax(table2_gmax)
+        plan = paper2.planned_table2(out, table2_scale, table2_runs, gmax, table2_pop_size)
+        for label, config, run_dir in plan:  # a generator: DE budgets come from the runs before them
+            console.print(f"[bold]table2/{label}[/bold] · {config.algorithm} {config.algorithm_options} · "
+                          f"{config.evaluations:,} evaluations")
+            summary = _drive(lambda update: paper1.run_one(config, run_dir, progress=update), config.evaluations,
+                             label, run_dir, resume_hint=hint)
+            console.print(f"  {summary.status}: best {summary.best}, {summary.elapsed_seconds:,.0f} s")
+    except ValueError as error:
+        raise _fail(str(error)) from None
+    try:
         with console.status("sequential design and evaluations ..."):
-            results = paper2.analyse(out, scale, runs)
+            results = paper2.analyse(out, scale, runs, table2_scale, table2_runs, gmax, table2_pop_size)
     except ValueError as error:
         raise _fail(str(error)) from None
     except OSError as error:
@@ -709,8 +731,15 @@ def _reproduce_paper2(out: Path, scale: float, runs: int) -> None:
         problem, x, result = results["recorded"][key]
         plot_five_bar(result, problem, x, path=out / name)
         figures[label] = name
-    command = "mechatron reproduce " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else \
-        f"mechatron reproduce paper2 --scale {scale} --runs {runs} --out {out}"
+    fig6 = series.get("fig6")
+    if fig6 is not None:
+        mark = {} if fig6["all_feasible"] is None else {k: (fig6["all_feasible"], "all members feasible") for k in (0, 1)}
+        plot_series(fig6["generation"], [("mean J (simulated members)", {"mean J": fig6["mean_J"]}),
+                                         ("mean violated constraints", {"VC mean": fig6["mean_violations"]})],
+                    path=out / "fig6_de_phase.png", vlines=mark, xlabel="generation",
+                    title=f"DE phase of the hybrid, G_max {fig6['G']}, seed {fig6['seed']} (Fig. 6)")
+        figures["Fig. 6, mean J and mean violated constraints per generation"] = "fig6_de_phase.png"
+    command = hint or f"mechatron reproduce paper2 --scale {scale} --runs {runs} --out {out}"
     summary_path = paper2.write_report(results, out, command, figures)
     for claim, verdict, numbers in paper2.claims(results):
         console.print(f"  {escape(verdict)}: {escape(claim)}")

@@ -334,12 +334,14 @@ def plot_fronts(fronts: dict, path=None, labels: Sequence[str] = ("J1", "J2"), t
     return fig
 
 
-def plot_series(time, panels, path=None, title: str | None = None, hlines: dict | None = None) -> Figure:
+def plot_series(time, panels, path=None, title: str | None = None, hlines: dict | None = None,
+                vlines: dict | None = None, xlabel: str = "time (s)") -> Figure:
     """Time series on stacked panels: ``panels`` is a list of ``(ylabel, {label: y (T,)})``.
 
-    ``hlines`` ``{panel index: (value, label)}`` draws a dashed reference line (e.g. the
-    desired radius of seed 001 Fig. 7). NaN samples are not drawn. Returns the figure;
-    writes it to ``path`` if given.
+    ``hlines`` ``{panel index: (value, label)}`` draws a reference line (e.g. the desired
+    radius of seed 001 Fig. 7), ``vlines`` a dashed vertical one at that abscissa (e.g. Fig.
+    6's all-feasible generation). NaN samples are not drawn. Returns the figure; writes it to
+    ``path`` if given.
     """
     t = np.asarray(time, dtype=float)
     fig = Figure(figsize=(8.0, 2.2 + 2.3 * len(panels)))
@@ -352,12 +354,15 @@ def plot_series(time, panels, path=None, title: str | None = None, hlines: dict 
         if hlines and k in hlines:
             value, label = hlines[k]
             ax.axhline(value, color="black", lw=1.6, label=label)
+        if vlines and k in vlines:
+            value, label = vlines[k]
+            ax.axvline(value, color="black", ls="--", lw=1.0, label=f"{label} ({value:g})")
         ax.set_ylabel(ylabel)
         ax.set_xlim(t[0], t[-1])
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8, loc="best")
         if k == len(panels) - 1:
-            ax.set_xlabel("time (s)")
+            ax.set_xlabel(xlabel)
     if title:
         fig.suptitle(title, fontsize=11)
     fig.tight_layout()
