@@ -19,9 +19,12 @@ def test_budget_checks():
     assert paper2.verdict(None, "no run") == "*inconclusive* (no run)"
 
 
+TABLE2_ARGS = ["--table2-scale", "0.003", "--table2-gmax", "100,1000", "--table2-pop-size", "8", "--table2-runs", "2"]
+
+
 def test_reproduce_paper2_tiny(tmp_path):
     out = tmp_path / "paper2"
-    args = ["reproduce", "paper2", "--scale", "0.01", "--runs", "1", "--out", str(out)]
+    args = ["reproduce", "paper2", "--scale", "0.01", "--runs", "1", "--out", str(out), *TABLE2_ARGS]
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 0, result.output
     summary = (out / "summary.md").read_text()
@@ -42,11 +45,110 @@ def test_reproduce_paper2_tiny(tmp_path):
     verdicts = {claim: verdict for claim, verdict, _ in paper2.claims(results)}
     assert all(v in ("confirmed", "**not confirmed**") or v.startswith("*inconclusive* (") for v in verdicts.values())
     assert len(verdicts) >= 12
+    assert (out / "fig6_de_phase.png").stat().st_size > 0 and "## Table 2" in summary
+    table2 = (out / "table2.csv").read_text().splitlines()
+    assert table2[0].startswith("G_paper,G,seed") and len(table2) == 1 + 2 * 2
+    assert sum("Table 2" in claim or "Section 3.3" in claim for claim in verdicts) == 5
     seq = json.loads((out / "sequential" / "seed1.json").read_text())
     assert len(seq["x"]) == 51 and seq["stage1_generations"] >= 1 and seq["evaluations"]["stage2"] > 0
     # a rerun reuses the cached sequential design; another scale into the same folder is refused
     again = CliRunner().invoke(app, args)
     assert again.exit_code == 0, again.output
     assert json.loads((out / "sequential" / "seed1.json").read_text()) == seq
-    other = CliRunner().invoke(app, ["reproduce", "paper2", "--scale", "0.02", "--runs", "1", "--out", str(out)])
+    other = CliRunner().invoke(app, ["reproduce", "paper2", "--scale", "0.02", "--runs", "1", "--out", str(out),
+                                     "--table2-gmax", "none"])
     assert other.exit_code == 2 and "another --out" in other.output
+
+
+# -- Table 2 / Fig. 6 ------------------------------------------------------------------------------
+def test_table2_sweep_and_configs():
+    assert paper2.parse_gmax("1600, 100,100") == (100, 1600) and paper2.parse_gmax("all") == paper2.TABLE2_GMAX
+    assert paper2.parse_gmax("none") == ()
+    for bad in ("10,x", "0,5"):
+        with pytest.raises(ValueError, match="G_max"):
+            paper2.parse_gmax(bad)
+    # scale 0.01: 100 and 200 -> 2 (merged), 1600 -> 16; never below 2 generations
+    assert paper2.table2_sweep(0.01, (100, 200, 1600)) == {2: [100, 200], 16: [1600]}
+    config = paper2.hybrid_run_config(16, seed=3, pop_size=10)
+    engine = config.engine_config()
+    assert (engine.switch_generation, engine.pop_size, engine.sqp_max_iter, engine.sqp_tol) == (16, 10, 50, 1e-10)
+    assert config.evaluations == 10 * 17 and config.seed == 3 and config.algorithm == "hybrid"
+    de = paper2.de_run_config(171, seed=3, pop_size=10).engine_config()
+    assert de.sqp_max_iter == 0 and de.evaluations() >= 171 > de.evaluations() - 10  # whole generations, rounded up
+    with pytest.raises(ValueError, match="pop_size must be an integer >= 4"):
+        list(paper2.planned_table2("unused", 0.1, 1, (100,), pop_size=3))
+
+
+def _record(seed, J, status="feasible", generations=10, all_feasible=None, fe=(), fne=(), sqp_start=True):
+    gens = list(range(len(fe)))
+    return dict(seed=seed, J=J, status=status, evaluations=100, seconds=1.0, generations=generations,
+                all_feasible_generation=all_feasible, feasible_gmax=sqp_start,
+                sqp=dict(start_feasible=sqp_start, diverged=status != "feasible"),
+                history=dict(generation=gens, FE_generation=list(fe), FNE_generation=list(fne)))
+
+
+def _claims(t):
+    return {claim.split(": ", 1)[1]: v for claim, v, _ in paper2.table2_claims(t)}
+
+
+def test_table2_claims_follow_the_shared_rule():
+    feasible = lambda js: {str(s): _record(s, j) for s, j in enumerate(js, start=1)}
+    t = {"largest": "20", "sweep": {"10": [100], "20": [200]}, "hybrid": {"10": feasible([-0.90, -0.91]),
+         "20": feasible([-0.95, -0.96])}, "de_evals": feasible([-0.80, -0.81]),
+         "de_time": {"1": _record(1, None, "infeasible"), "2": _record(2, None, "infeasible")}}
+    v = _claims(t)
+    assert v["the hybrid ends better than DE alone at equal simulations"].status == "confirmed"
+    assert v["the hybrid ends better than DE alone at equal wall time"].status == "confirmed"  # feasible beats infeasible
+    assert v["a larger G_max does not always give a better J*"].status == "not confirmed"  # here it always did
+    assert v["the SQP from an infeasible start diverges (small G_max)"].status == "inconclusive"  # no infeasible start
+    assert v["FE > FNE once all members are feasible"].status == "inconclusive"  # never all feasible
+    # DE better, a worse J* at the larger G_max, FE > FNE after the all-feasible generation, divergence
+    t["de_evals"] = feasible([-0.99, -0.98])
+    t["hybrid"]["20"] = {str(s): _record(s, j, all_feasible=2, fe=(5, 6, 9, 9, 8), fne=(5, 4, 1, 1, 2))
+                         for s, j in ((1, -0.70), (2, -0.71))}
+    t["hybrid"]["10"]["1"] = _record(1, None, "infeasible", sqp_start=False)
+    t["hybrid"]["10"]["2"] = _record(2, None, "infeasible", sqp_start=False)
+    v = _claims(t)
+    assert v["the hybrid ends better than DE alone at equal simulations"].status == "not confirmed"
+    assert v["FE > FNE once all members are feasible"].status == "confirmed"
+    assert v["the SQP from an infeasible start diverges (small G_max)"].status == "confirmed"
+    assert v["a larger G_max does not always give a better J*"].status == "inconclusive"  # one feasible G only
+    t["hybrid"]["10"]["2"] = _record(2, -0.5, "feasible", sqp_start=False)  # an infeasible start that converged
+    assert _claims(t)["the SQP from an infeasible start diverges (small G_max)"].status == "not confirmed"
+    # one seed, or nothing feasible: inconclusive
+    one = {k: ({"1": t[k]["1"]} if k.startswith("de") else t[k]) for k in t}
+    one["hybrid"] = {G: {"1": r["1"]} for G, r in t["hybrid"].items()}
+    assert "at least 2" in _claims(one)["the hybrid ends better than DE alone at equal simulations"].reason
+    none = {**t, "hybrid": {"20": {s: _record(int(s), None, "infeasible") for s in "12"}},
+            "de_evals": {s: _record(int(s), None, "infeasible") for s in "12"}}
+    assert _claims(none)["the hybrid ends better than DE alone at equal simulations"].reason == \
+        "no run found a feasible design"
+
+
+def test_table2_runs_on_disk(tmp_path):
+    """The tiny sweep of test_reproduce_paper2_tiny's budget, read back: counts, budgets, determinism."""
+    out = tmp_path / "t2"
+    gmax, scale = (100, 1000), 0.003  # G = 2 and 3, NP 8, seeds 1, 2
+    paper2.run_table2(out, scale, 2, gmax, pop_size=8)
+    t = paper2.analyse_table2(out, scale, 2, gmax, pop_size=8)
+    assert t["missing"] == [] and t["largest"] == "3" and set(t["hybrid"]) == {"2", "3"}
+    for seed in ("1", "2"):
+        small, large = t["hybrid"]["2"][seed], t["hybrid"]["3"][seed]
+        # the DE phase does not depend on G_max: the G = 2 run is the G = 3 run's first two generations
+        k = large["history"]["generation"].index(2)
+        assert small["FE"] == sum(large["history"]["FE_generation"][:k + 1])
+        assert small["FE"] + small["FNE"] == 8 * 3 and large["FE"] + large["FNE"] == 8 * 4
+        assert small["sqp"] is not None and small["evaluations"] == 8 * 3 + small["sqp"]["FE"] + small["sqp"]["FNE"]
+        # DE (a): at least the simulations the hybrid spent, less than one generation more
+        de = t["de_evals"][seed]
+        assert de["algorithm"] == "de" and large["evaluations"] <= de["evaluations"] < large["evaluations"] + 8
+        assert t["de_time"][seed]["budget"] >= 16
+    rows = paper2.table2_rows(t)
+    assert len(rows) == 4 and all((r["J_star"] == "Div.") == (r["feasibility"] == "U" and r["final_status"] != "feasible")
+                                  for r in rows)
+    fig6 = paper2.fig6_series(t)
+    assert fig6["G"] == 3 and len(fig6["generation"]) == 4 and fig6["mean_violations"].shape == (4,)
+    # a second pass skips every finished run (the wall-time budget stays the stored one)
+    stamp = (out / "table2" / "de_time_seed1" / "run.json").read_text()
+    paper2.run_table2(out, scale, 2, gmax, pop_size=8)
+    assert (out / "table2" / "de_time_seed1" / "run.json").read_text() == stamp
