@@ -16,8 +16,18 @@ What runs (``mechatron reproduce paper2``):
 - Fig. 14: the synergetic design on a second path (a lemniscate of Gerono of the circle's
   half-width about the same centre, same time law).
 
-Table 2 and Fig. 6 (the hybrid DE + SQP ``G_max`` sweep) need ``mechatron.algorithms.HybridDESQP``;
-without it they are reported as not run.
+- Table 2: the hybrid DE + SQP for each of the paper's ``G_max`` (100 ... 7200), scaled to
+  ``G = max(2, round(G_max scale))`` generations of ``NP`` members (paper: 100), SLSQP at most
+  50 iterations, ``ftol`` 1e-10, seeds ``1..R``, each a resumable run in
+  ``OUT/table2/gmax_G_seedR``; DE alone for the same seeds against the largest ``G``: with the
+  simulations the hybrid spent (``de_evals_seedR``) and for the hybrid's wall time at DE's
+  measured evaluations/s (``de_time_seedR``);
+- Fig. 6: mean J and mean violated constraints per generation of the largest ``G`` run
+  (seed 1), the first all-feasible generation marked.
+
+Table 2's claims (hybrid better than DE alone, FE > FNE once all members are feasible, a
+larger ``G_max`` not always better, SQP from an infeasible start diverging) go through
+:mod:`mechatron.experiments.claims` and need at least 2 seeds.
 
 Choices where the paper is silent (also in the summary): stage 1 simulates the closed loop
 with the synergetic design's shape and gains (``J3`` of the actual motion; the torque limit
