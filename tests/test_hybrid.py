@@ -407,3 +407,24 @@ def test_hybrid_on_a_single_objective_codesign_problem():
     check = problem.simulate(res.X[None])
     assert check.objectives[0, 0] == res.F[0] and check.tier[0] == res.algorithm.history_rows[-1]["best_tier"]
     assert res.algorithm.evaluator.n_eval == state.n_evaluations == 32 + state.sqp["evaluations"]
+
+
+def test_designs_ranked_without_a_simulation_are_counted():
+    """Seed 001's FE are simulated designs; ours also count non-physical ones ranked unsimulated."""
+    from mechatron.algorithms.dominance import evaluate
+    from mechatron.problems import get_problem
+
+    problem = get_problem("five-bar")
+    engine = HybridEngine(HybridConfig(pop_size=30, switch_generation=2, sqp_max_iter=0))
+    state = engine.start(problem.xl, problem.xu, np.random.default_rng(3))
+    total = 0
+    for _ in range(3):
+        X = engine.ask(state)
+        engine.tell(state, X, evaluate(problem, X))
+        result = problem.simulate(X)  # independently: not failed, yet not simulated to the end
+        unsimulated = int(np.sum((result.status != "failed") & (result.failure != "")))
+        row = engine.history_row(state)
+        assert row["unsimulated_generation"] == unsimulated
+        total += unsimulated
+        assert row["unsimulated"] == total <= row["FE"]
+    assert total > 0  # random designs in the box often break the dependent h..k bounds

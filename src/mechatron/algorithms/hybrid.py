@@ -27,7 +27,10 @@ start. With ``sqp_max_iter = 0`` there is no fine search (DE alone).
 
 Counting: ``n_evaluations`` counts every closed-loop simulation: one per design, plus, where
 the problem reports ``out["simulations"]`` (N,) for a gradient evaluation, those. FE are
-the completed ones and FNE the failed ones (tier 2), so ``FE + FNE = n_evaluations``.
+the completed ones and FNE the failed ones (tier 2), so ``FE + FNE = n_evaluations``. Of FE,
+``unsimulated`` (history) counts the designs a :class:`~mechatron.problems.base.CoDesignProblem`
+ranked without simulating them (non-physical: outside the box or static bounds; J is
+``FAILED_OBJECTIVE``); seed 001 simulates every design, so its FE are our FE minus those.
 
 The state (:class:`HybridState`) is plain and picklable with its own generator; the SQP is
 one step, so a run resumed during it repeats it from its (deterministic) start.
@@ -118,6 +121,7 @@ class HybridState:
     n_evaluations: int = 0  # every simulation, gradients included
     n_completed: int = 0  # FE
     n_failed: int = 0  # FNE
+    n_unsimulated: int = 0  # of FE: designs ranked without a simulation (non-physical: out of the box/static bounds)
     X: np.ndarray | None = None  # population (NP, n_var)
     evaluation: Evaluation | None = None
     sqp_done: bool = False
@@ -361,19 +365,25 @@ class HybridEngine:
         state.pending = {"kind": "de", "F": F, "CR": CR}
         return handle_bounds(trial, state.xl, state.xu, c.bound_handling, rng, parent=parent)
 
-    def _count(self, state: HybridState, evaluation: Evaluation, simulations=None) -> tuple[int, int]:
+    def _count(self, state: HybridState, evaluation: Evaluation, simulations=None) -> tuple[int, int, int]:
+        """Adds the evaluations to the state's counts; returns (completed, failed, not simulated)."""
+        from mechatron.problems.base import CLIP
+
         spent = np.ones(len(evaluation), dtype=int) if simulations is None else np.asarray(simulations, dtype=int)
         failed = int(spent[evaluation.tier == FAILED].sum())
         completed = int(spent.sum()) - failed
+        # not failed, yet without a J: a CoDesignProblem ranks such designs without simulating them
+        unsimulated = int(spent[(evaluation.tier != FAILED) & (np.abs(evaluation.F[:, 0]) > CLIP)].sum())
         state.n_evaluations += completed + failed
         state.n_completed += completed
         state.n_failed += failed
-        return completed, failed
+        state.n_unsimulated = getattr(state, "n_unsimulated", 0) + unsimulated  # (older checkpoints lack it)
+        return completed, failed, unsimulated
 
     def tell(self, state: HybridState, X: np.ndarray, evaluation: Evaluation) -> None:
         """Selection (section 3.1) for the designs of the last :meth:`ask`."""
         kind = state.pending.get("kind")
-        completed, failed = self._count(state, evaluation)
+        completed, failed, unsimulated = self._count(state, evaluation)
         if kind == "initial":
             state.X, state.evaluation = np.array(X, dtype=float), evaluation
             replaced = len(X)
@@ -386,7 +396,7 @@ class HybridEngine:
         else:
             raise RuntimeError("tell() without a matching ask()")
         state.last = {"phase": "de", "evaluated": completed + failed, "FE_generation": completed,
-                      "FNE_generation": failed, "replaced": replaced}
+                      "FNE_generation": failed, "unsimulated_generation": unsimulated, "replaced": replaced}
         state.pending = {}
 
     def sqp(self, state: HybridState, problem, count=None) -> None:
@@ -394,12 +404,13 @@ class HybridEngine:
         if self.phase(state) != "sqp":
             raise RuntimeError("sqp() outside the fine-search phase")
         k = best_index(state.evaluation)
-        totals = {"completed": 0, "failed": 0}
+        totals = {"completed": 0, "failed": 0, "unsimulated": 0}
 
         def spend(d: Derivatives) -> None:
-            completed, failed = self._count(state, d.evaluation, d.simulations)
+            completed, failed, unsimulated = self._count(state, d.evaluation, d.simulations)
             totals["completed"] += completed
             totals["failed"] += failed
+            totals["unsimulated"] += unsimulated
             if count is not None:
                 count(d)
 
@@ -411,7 +422,7 @@ class HybridEngine:
         state.sqp_done = True
         state.last = {"phase": "sqp", "evaluated": totals["completed"] + totals["failed"],
                       "FE_generation": totals["completed"], "FNE_generation": totals["failed"],
-                      "sqp_iterations": outcome["iterations"], "sqp_evaluations": outcome["evaluations"],
+                      "unsimulated_generation": totals["unsimulated"], "sqp_iterations": outcome["iterations"], "sqp_evaluations": outcome["evaluations"],
                       "sqp_fd_evaluations": outcome["fd_evaluations"], "sqp_message": outcome["message"]}
 
     def step(self, state: HybridState, problem) -> None:
@@ -449,6 +460,8 @@ class HybridEngine:
                "evaluated": state.last.get("evaluated", 0), "FE": state.n_completed, "FNE": state.n_failed,
                "FE_generation": state.last.get("FE_generation", 0),
                "FNE_generation": state.last.get("FNE_generation", 0),
+               "unsimulated": getattr(state, "n_unsimulated", 0),
+               "unsimulated_generation": state.last.get("unsimulated_generation", 0),
                "best_J": float(best.F[0, 0]), "best_feasible": bool(best.tier[0] == FEASIBLE),
                "best_tier": int(best.tier[0]), "best_violation_count": int(best.violation_count[0]),
                "mean_J": float(ev.F[completed, 0].mean()) if completed.any() else None,
