@@ -84,7 +84,8 @@ def _record(seed, J, status="feasible", generations=10, all_feasible=None, fe=()
     return dict(seed=seed, J=J, status=status, evaluations=100, seconds=1.0, generations=generations,
                 all_feasible_generation=all_feasible, feasible_gmax=sqp_start,
                 sqp=dict(start_feasible=sqp_start, diverged=status != "feasible"),
-                history=dict(generation=gens, FE_generation=list(fe), FNE_generation=list(fne)))
+                history=dict(generation=gens, FE_generation=list(fe), FNE_generation=list(fne),
+                             NS_generation=[0] * len(fe)))
 
 
 def _claims(t):
@@ -137,8 +138,9 @@ def test_table2_runs_on_disk(tmp_path):
         # the DE phase does not depend on G_max: the G = 2 run is the G = 3 run's first two generations
         k = large["history"]["generation"].index(2)
         assert small["FE"] == sum(large["history"]["FE_generation"][:k + 1])
-        assert small["FE"] + small["FNE"] == 8 * 3 and large["FE"] + large["FNE"] == 8 * 4
-        assert small["sqp"] is not None and small["evaluations"] == 8 * 3 + small["sqp"]["FE"] + small["sqp"]["FNE"]
+        assert small["FE"] + small["FNE"] + small["NS"] == 8 * 3 and large["FE"] + large["FNE"] + large["NS"] == 8 * 4
+        q = small["sqp"]
+        assert q is not None and small["evaluations"] == 8 * 3 + q["FE"] + q["FNE"] + q["NS"]
         # DE (a): at least the simulations the hybrid spent, less than one generation more
         de = t["de_evals"][seed]
         assert de["algorithm"] == "de" and large["evaluations"] <= de["evaluations"] < large["evaluations"] + 8

@@ -323,7 +323,8 @@ def read_hybrid_run(run_dir: Path) -> dict:
         dir=run_dir.name, seed=int(info["config"]["seed"]), algorithm=info["config"]["algorithm"],
         budget=int(info["config"]["evaluations"]), generations=int(last["generation"]),
         pop_size=int(info["engine_config"]["pop_size"]),
-        de_seconds=float(last["elapsed_seconds"]), FE=int(last["FE"]), FNE=int(last["FNE"]),
+        de_seconds=float(last["elapsed_seconds"]), FE=int(last["FE"]) - int(last["unsimulated"]),
+        FNE=int(last["FNE"]), NS=int(last["unsimulated"]),
         J_gmax=_simulated_J(last["best_J"]), feasible_gmax=last["best_feasible"] == "True",
         all_feasible_generation=feasible_from,
         evaluations=int(info["summary"]["evaluations"]), seconds=float(info["summary"]["elapsed_seconds"]),
@@ -331,13 +332,15 @@ def read_hybrid_run(run_dir: Path) -> dict:
         history=dict(generation=[int(r["generation"]) for r in de_rows],
                      mean_J=[_number(r["mean_J"]) for r in de_rows],
                      mean_violations=[float(r["mean_violations"]) for r in de_rows],
-                     FE_generation=[int(r["FE_generation"]) for r in de_rows],
+                     FE_generation=[int(r["FE_generation"]) - int(r["unsimulated_generation"]) for r in de_rows],
+                     NS_generation=[int(r["unsimulated_generation"]) for r in de_rows],
                      FNE_generation=[int(r["FNE_generation"]) for r in de_rows]))
     if sqp_rows:
         s = sqp_rows[-1]
         record["sqp"] = dict(seconds=float(s["elapsed_seconds"]) - record["de_seconds"],
-                             iterations=int(s["sqp_iterations"]), FE=int(s["FE_generation"]),
-                             FNE=int(s["FNE_generation"]), message=s["sqp_message"],
+                             iterations=int(s["sqp_iterations"]),
+                             FE=int(s["FE_generation"]) - int(s["unsimulated_generation"]),
+                             FNE=int(s["FNE_generation"]), NS=int(s["unsimulated_generation"]), message=s["sqp_message"],
                              start_feasible=record["feasible_gmax"], diverged=best["status"] != "feasible")
     return record
 
@@ -418,10 +421,10 @@ def table2_claims(t: dict) -> list[tuple[str, Verdict, str]]:
         for s, r in records.items():
             k = r["all_feasible_generation"]
             if k is not None and k < r["generations"]:
-                fe, fne = (np.asarray(r["history"][c])[np.asarray(r["history"]["generation"]) > k]
-                           for c in ("FE_generation", "FNE_generation"))
+                fe, fne, ns = (np.asarray(r["history"][c])[np.asarray(r["history"]["generation"]) > k]
+                               for c in ("FE_generation", "FNE_generation", "NS_generation"))
                 if s not in after or int(G) > after[s][0]:
-                    after[s] = (int(G), fe.mean(), fne.mean(), k)
+                    after[s] = (int(G), fe.mean(), fne.mean(), k, ns.mean())
     if len(after) >= 2:
         v = compare([a[1] for a in after.values()], [a[2] for a in after.values()], ">",
                     names=("FE per generation", "FNE per generation"))
@@ -429,7 +432,8 @@ def table2_claims(t: dict) -> list[tuple[str, Verdict, str]]:
         v = claim_verdict(None, f"{len(after)} seed(s) reach an all-feasible population before G_max; the rule needs 2")
     rows.append(("Section 3.3: FE > FNE once all members are feasible", v,
                  "; ".join(f"seed {s} (G_max {a[0]}, all feasible from generation {a[3]}): {a[1]:.1f} FE vs "
-                           f"{a[2]:.1f} FNE per generation after it" for s, a in sorted(after.items())) or "never"))
+                           f"{a[2]:.1f} FNE ({a[4]:.1f} NS) per generation after it"
+                           for s, a in sorted(after.items())) or "never"))
     # a larger G_max does not always give a better J*
     feasible = [G for G in sorted(t["hybrid"], key=int)
                 if len(t["hybrid"][G]) >= 2 and all(r["status"] == "feasible" for r in t["hybrid"][G].values())]
@@ -468,10 +472,10 @@ def table2_rows(t: dict) -> list[dict]:
             q = r["sqp"] or {}
             div = bool(q) and q["diverged"] and not q["start_feasible"]
             rows.append(dict(G_paper="/".join(map(str, t["sweep"][G])), G=int(G), seed=int(s), pop_size=r["pop_size"],
-                             de_seconds=r["de_seconds"], FE=r["FE"], FNE=r["FNE"], J_gmax=r["J_gmax"],
+                             de_seconds=r["de_seconds"], FE=r["FE"], FNE=r["FNE"], NS=r["NS"], J_gmax=r["J_gmax"],
                              feasibility="F" if r["feasible_gmax"] else "U", sqp_seconds=q.get("seconds"),
                              sqp_iterations=q.get("iterations"), J_star="Div." if div else r["J"],
-                             final_status=r["status"], sqp_FE=q.get("FE"), sqp_FNE=q.get("FNE"),
+                             final_status=r["status"], sqp_FE=q.get("FE"), sqp_FNE=q.get("FNE"), sqp_NS=q.get("NS"),
                              sqp_message=q.get("message")))
     return rows
 
@@ -485,8 +489,8 @@ def table2_markdown(t: dict) -> tuple[list[str], str]:
     columns = list(rows[0]) if rows else ["G_paper"]
     csv_text = "\n".join([",".join(columns)] + [",".join("" if row[c] is None else str(row[c]) for c in columns)
                                                  for row in rows]) + "\n"
-    lines = ["| G_max paper (ours) | seed | DE s | FE | FNE | J at G_max | SQP s | iter. | J* | SQP FE | SQP FNE | "
-             "paper: DE h, FE, FNE, J | paper: SQP h, iter., J*, FE, FNE |", "|" + "---|" * 13]
+    lines = ["| G_max paper (ours) | seed | DE s | FE | FNE | NS | J at G_max | SQP s | iter. | J* | SQP FE | SQP FNE "
+             "| SQP NS | paper: DE h, FE, FNE, J | paper: SQP h, iter., J*, FE, FNE |", "|" + "---|" * 15]
     for row in rows:
         p = PAPER_TABLE2.get(int(row["G_paper"].split("/")[0]))
         paper_de = f"{p[0]}, {p[1]:,}, {p[2]:,}, {p[3]} ({'F' if p[4] else 'U'})" if p else "—"
@@ -494,9 +498,10 @@ def table2_markdown(t: dict) -> tuple[list[str], str]:
             if p else "—"
         star = "Div." if row["J_star"] == "Div." else f"{_fmt(row['J_star'], 5)} ({_LETTER[row['final_status']]})"
         lines.append(f"| {row['G_paper']} ({row['G']}) | {row['seed']} | {row['de_seconds']:.1f} | {row['FE']:,} | "
-                     f"{row['FNE']:,} | {_fmt(row['J_gmax'], 5)} ({row['feasibility']}) | "
+                     f"{row['FNE']:,} | {row['NS']:,} | {_fmt(row['J_gmax'], 5)} ({row['feasibility']}) | "
                      f"{_fmt(row['sqp_seconds'], 3)} | {row['sqp_iterations']} | "
-                     f"{star} | {_fmt(row['sqp_FE'])} | {_fmt(row['sqp_FNE'])} | {paper_de} | {paper_sqp} |")
+                     f"{star} | {_fmt(row['sqp_FE'])} | {_fmt(row['sqp_FNE'])} | {_fmt(row['sqp_NS'])} | {paper_de} | "
+                     f"{paper_sqp} |")
     return lines, csv_text
 
 
@@ -632,8 +637,11 @@ def _table2_report(t: dict | None, fig6: dict | None, out: Path) -> list[str]:
             f"Scale {t['scale']} of the paper's generations (G = max(2, round(G_max scale))), NP = {t['pop_size']}, "
             f"seeds 1..{t['runs']}; SQP: SLSQP, at most {TABLE2_SQP['sqp_max_iter']} iterations, ftol "
             f"{TABLE2_SQP['sqp_tol']:g}, exact (complex-step) gradients, each costing 32 simulations. Times are wall "
-            "seconds on this machine (shared), the paper's hours. FE/FNE: completed/failed simulations of the DE "
-            "phase (cumulative, initial population included) and of the SQP (gradients included). J at G_max: the "
+            "seconds on this machine (shared), the paper's hours. FE/FNE: simulations completed/failed (a singular or "
+            "unassemblable pose, the paper's flag) in the DE phase (cumulative, initial population included) and in "
+            "the SQP (gradients included); NS: designs ranked without a simulation (non-physical: they break the box "
+            "or the dependent h..k bounds; the paper simulates every design, so its FE + FNE = NP (G + 1), ours "
+            "FE + FNE + NS). J at G_max: the "
             "best member's J (— when that design is not simulated: it breaks the dependent bounds), F/U its "
             "feasibility; J*: the final best (F/U/failed), Div. when the SQP started infeasible and stayed so.", ""]
     if t["missing"]:
