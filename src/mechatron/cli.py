@@ -734,9 +734,10 @@ def _reproduce_paper2(out: Path, scale: float, runs: int, table2_scale: float | 
     fig6 = series.get("fig6")
     if fig6 is not None:
         mark = {} if fig6["all_feasible"] is None else {k: (fig6["all_feasible"], "all members feasible") for k in (0, 1)}
-        plot_series(fig6["generation"], [("mean J (simulated members)", {"mean J": fig6["mean_J"]}),
+        plot_series(fig6["generation"], [("J (symlog)", {"mean J of the simulated members": fig6["mean_J"],
+                                                         "best member's J": fig6["best_J"]}),
                                          ("mean violated constraints", {"VC mean": fig6["mean_violations"]})],
-                    path=out / "fig6_de_phase.png", vlines=mark, xlabel="generation",
+                    path=out / "fig6_de_phase.png", vlines=mark, xlabel="generation", yscales={0: "symlog"},
                     title=f"DE phase of the hybrid, G_max {fig6['G']}, seed {fig6['seed']} (Fig. 6)")
         figures["Fig. 6, mean J and mean violated constraints per generation"] = "fig6_de_phase.png"
     command = hint or f"mechatron reproduce paper2 --scale {scale} --runs {runs} --out {out}"

@@ -335,12 +335,13 @@ def plot_fronts(fronts: dict, path=None, labels: Sequence[str] = ("J1", "J2"), t
 
 
 def plot_series(time, panels, path=None, title: str | None = None, hlines: dict | None = None,
-                vlines: dict | None = None, xlabel: str = "time (s)") -> Figure:
+                vlines: dict | None = None, xlabel: str = "time (s)", yscales: dict | None = None) -> Figure:
     """Time series on stacked panels: ``panels`` is a list of ``(ylabel, {label: y (T,)})``.
 
     ``hlines`` ``{panel index: (value, label)}`` draws a reference line (e.g. the desired
     radius of seed 001 Fig. 7), ``vlines`` a dashed vertical one at that abscissa (e.g. Fig.
-    6's all-feasible generation). NaN samples are not drawn. Returns the figure; writes it to
+    6's all-feasible generation); ``yscales`` ``{panel index: "symlog"}`` (or any matplotlib
+    scale) sets a panel's y scale. NaN samples are not drawn. Returns the figure; writes it to
     ``path`` if given.
     """
     t = np.asarray(time, dtype=float)
@@ -357,6 +358,8 @@ def plot_series(time, panels, path=None, title: str | None = None, hlines: dict 
         if vlines and k in vlines:
             value, label = vlines[k]
             ax.axvline(value, color="black", ls="--", lw=1.0, label=f"{label} ({value:g})")
+        if yscales and k in yscales:
+            ax.set_yscale(yscales[k])
         ax.set_ylabel(ylabel)
         ax.set_xlim(t[0], t[-1])
         ax.grid(True, alpha=0.3)

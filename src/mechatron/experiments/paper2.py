@@ -331,6 +331,7 @@ def read_hybrid_run(run_dir: Path) -> dict:
         J=_simulated_J(best["F"][0]), status=best["status"], found_by=best["found_by"], sqp=None,
         history=dict(generation=[int(r["generation"]) for r in de_rows],
                      mean_J=[_number(r["mean_J"]) for r in de_rows],
+                     best_J=[_simulated_J(r["best_J"]) for r in de_rows],
                      mean_violations=[float(r["mean_violations"]) for r in de_rows],
                      FE_generation=[int(r["FE_generation"]) - int(r["unsimulated_generation"]) for r in de_rows],
                      NS_generation=[int(r["unsimulated_generation"]) for r in de_rows],
@@ -369,8 +370,9 @@ def analyse_table2(out: Path, scale: float, runs: int, gmax=TABLE2_GMAX, pop_siz
 
 
 def fig6_series(table2: dict) -> dict | None:
-    """Fig. 6 for the largest ``G_max``, seed 1: generation, mean J of the simulated members, mean
-    violated constraints, and the first all-feasible generation (None if never)."""
+    """Fig. 6 for the largest ``G_max``, seed 1: generation, mean J of the simulated members, the
+    best member's J (NaN while it is not simulated), mean violated constraints, and the first
+    all-feasible generation (None if never)."""
     runs = table2["hybrid"].get(table2["largest"] or "", {})
     if not runs:
         return None
@@ -378,6 +380,7 @@ def fig6_series(table2: dict) -> dict | None:
     h = record["history"]
     return dict(seed=record["seed"], G=int(table2["largest"]), generation=np.asarray(h["generation"]),
                 mean_J=np.asarray([np.nan if v is None else v for v in h["mean_J"]]),
+                best_J=np.asarray([np.nan if v is None else v for v in h["best_J"]]),
                 mean_violations=np.asarray(h["mean_violations"]), all_feasible=record["all_feasible_generation"])
 
 
