@@ -48,7 +48,7 @@ def test_reproduce_paper2_tiny(tmp_path):
     assert (out / "fig6_de_phase.png").stat().st_size > 0 and "## Table 2" in summary
     table2 = (out / "table2.csv").read_text().splitlines()
     assert table2[0].startswith("G_paper,G,seed") and len(table2) == 1 + 2 * 2
-    assert sum("Table 2" in claim or "Section 3.3" in claim for claim in verdicts) == 5
+    assert sum("Table 2" in claim or "Section 3.3" in claim for claim in verdicts) >= 5
     seq = json.loads((out / "sequential" / "seed1.json").read_text())
     assert len(seq["x"]) == 51 and seq["stage1_generations"] >= 1 and seq["evaluations"]["stage2"] > 0
     # a rerun reuses the cached sequential design; another scale into the same folder is refused
@@ -94,34 +94,36 @@ def _claims(t):
 
 def test_table2_claims_follow_the_shared_rule():
     feasible = lambda js: {str(s): _record(s, j) for s, j in enumerate(js, start=1)}
-    t = {"largest": "20", "sweep": {"10": [100], "20": [200]}, "hybrid": {"10": feasible([-0.90, -0.91]),
-         "20": feasible([-0.95, -0.96])}, "de_evals": feasible([-0.80, -0.81]),
-         "de_time": {"1": _record(1, None, "infeasible"), "2": _record(2, None, "infeasible")}}
+    infeasible = {str(s): _record(s, None, "infeasible") for s in (1, 2)}
+    evals = "the hybrid ends better than DE alone at equal simulations (G_max 200, ours 20)"
+    wall = "the hybrid ends better than DE alone at equal wall time (G_max 200, ours 20)"
+    t = {"sweep": {"10": [100], "20": [200]}, "hybrid": {"10": feasible([-0.90, -0.91]),
+         "20": feasible([-0.95, -0.96])}, "de_evals": {"20": feasible([-0.80, -0.81])}, "de_time": {"20": infeasible}}
     v = _claims(t)
-    assert v["the hybrid ends better than DE alone at equal simulations"].status == "confirmed"
-    assert v["the hybrid ends better than DE alone at equal wall time"].status == "confirmed"  # feasible beats infeasible
+    assert v[evals].status == "confirmed"
+    assert v[wall].status == "confirmed"  # feasible beats infeasible
+    assert "0 seed(s) with both runs" in v["the hybrid ends better than DE alone at equal simulations "
+                                          "(G_max 100, ours 10)"].reason  # no DE run at G = 10
     assert v["a larger G_max does not always give a better J*"].status == "not confirmed"  # here it always did
     assert v["the SQP from an infeasible start diverges (small G_max)"].status == "inconclusive"  # no infeasible start
     assert v["FE > FNE once all members are feasible"].status == "inconclusive"  # never all feasible
     # DE better, a worse J* at the larger G_max, FE > FNE after the all-feasible generation, divergence
-    t["de_evals"] = feasible([-0.99, -0.98])
+    t["de_evals"]["20"] = feasible([-0.99, -0.98])
     t["hybrid"]["20"] = {str(s): _record(s, j, all_feasible=2, fe=(5, 6, 9, 9, 8), fne=(5, 4, 1, 1, 2))
                          for s, j in ((1, -0.70), (2, -0.71))}
-    t["hybrid"]["10"]["1"] = _record(1, None, "infeasible", sqp_start=False)
-    t["hybrid"]["10"]["2"] = _record(2, None, "infeasible", sqp_start=False)
+    t["hybrid"]["10"] = {str(s): _record(s, None, "infeasible", sqp_start=False) for s in (1, 2)}
     v = _claims(t)
-    assert v["the hybrid ends better than DE alone at equal simulations"].status == "not confirmed"
+    assert v[evals].status == "not confirmed"
+    assert "equal simulations (G_max 100, ours 10)" not in " ".join(v)  # nothing feasible at G = 10: no row
     assert v["FE > FNE once all members are feasible"].status == "confirmed"
     assert v["the SQP from an infeasible start diverges (small G_max)"].status == "confirmed"
     assert v["a larger G_max does not always give a better J*"].status == "inconclusive"  # one feasible G only
     t["hybrid"]["10"]["2"] = _record(2, -0.5, "feasible", sqp_start=False)  # an infeasible start that converged
     assert _claims(t)["the SQP from an infeasible start diverges (small G_max)"].status == "not confirmed"
     # one seed, or nothing feasible: inconclusive
-    one = {k: ({"1": t[k]["1"]} if k.startswith("de") else t[k]) for k in t}
-    one["hybrid"] = {G: {"1": r["1"]} for G, r in t["hybrid"].items()}
-    assert "at least 2" in _claims(one)["the hybrid ends better than DE alone at equal simulations"].reason
-    none = {**t, "hybrid": {"20": {s: _record(int(s), None, "infeasible") for s in "12"}},
-            "de_evals": {s: _record(int(s), None, "infeasible") for s in "12"}}
+    one = {**t, **{k: {G: {"1": rs["1"]} for G, rs in t[k].items()} for k in ("hybrid", "de_evals", "de_time")}}
+    assert "at least 2" in _claims(one)[evals].reason
+    none = {**t, "hybrid": {"20": infeasible}, "de_evals": {"20": infeasible}, "de_time": {"20": infeasible}}
     assert _claims(none)["the hybrid ends better than DE alone at equal simulations"].reason == \
         "no run found a feasible design"
 
@@ -142,15 +144,16 @@ def test_table2_runs_on_disk(tmp_path):
         q = small["sqp"]
         assert q is not None and small["evaluations"] == 8 * 3 + q["FE"] + q["FNE"] + q["NS"]
         # DE (a): at least the simulations the hybrid spent, less than one generation more
-        de = t["de_evals"][seed]
-        assert de["algorithm"] == "de" and large["evaluations"] <= de["evaluations"] < large["evaluations"] + 8
-        assert t["de_time"][seed]["budget"] >= 16
+        for G, hybrid in (("2", small), ("3", large)):
+            de = t["de_evals"][G][seed]
+            assert de["algorithm"] == "de" and hybrid["evaluations"] <= de["evaluations"] < hybrid["evaluations"] + 8
+            assert t["de_time"][G][seed]["budget"] >= 16
     rows = paper2.table2_rows(t)
     assert len(rows) == 4 and all((r["J_star"] == "Div.") == (r["feasibility"] == "U" and r["final_status"] != "feasible")
                                   for r in rows)
     fig6 = paper2.fig6_series(t)
     assert fig6["G"] == 3 and len(fig6["generation"]) == 4 and fig6["mean_violations"].shape == (4,)
     # a second pass skips every finished run (the wall-time budget stays the stored one)
-    stamp = (out / "table2" / "de_time_seed1" / "run.json").read_text()
+    stamp = (out / "table2" / "de_time_3_seed1" / "run.json").read_text()
     paper2.run_table2(out, scale, 2, gmax, pop_size=8)
-    assert (out / "table2" / "de_time_seed1" / "run.json").read_text() == stamp
+    assert (out / "table2" / "de_time_3_seed1" / "run.json").read_text() == stamp

@@ -19,9 +19,9 @@ What runs (``mechatron reproduce paper2``):
 - Table 2: the hybrid DE + SQP for each of the paper's ``G_max`` (100 ... 7200), scaled to
   ``G = max(2, round(G_max scale))`` generations of ``NP`` members (paper: 100), SLSQP at most
   50 iterations, ``ftol`` 1e-10, seeds ``1..R``, each a resumable run in
-  ``OUT/table2/gmax_G_seedR``; DE alone for the same seeds against the largest ``G``: with the
-  simulations the hybrid spent (``de_evals_seedR``) and for the hybrid's wall time at DE's
-  measured evaluations/s (``de_time_seedR``);
+  ``OUT/table2/gmax_G_seedR``; DE alone for the same seeds against each of them: with the
+  simulations the hybrid spent (``de_evals_G_seedR``) and for the hybrid's wall time at DE's
+  measured evaluations/s (``de_time_G_seedR``);
 - Fig. 6: mean J and mean violated constraints per generation of the largest ``G`` run
   (seed 1), the first all-feasible generation marked.
 
@@ -251,8 +251,8 @@ def _run_dir(out: Path, name: str) -> Path:
 
 def planned_table2(out: Path, scale: float, runs: int, gmax=TABLE2_GMAX, pop_size: int = TABLE2_POP_SIZE):
     """``(label, RunConfig, run directory)`` for every run, seed by seed: the hybrid for each ``G``
-    (``table2/gmax_G_seedR``), then DE alone with the simulations the largest-``G`` hybrid spent
-    (``de_evals_seedR``), then DE alone for that hybrid's wall time (``de_time_seedR``).
+    (``table2/gmax_G_seedR``), each followed by DE alone with the simulations that hybrid spent
+    (``de_evals_G_seedR``) and DE alone for that hybrid's wall time (``de_time_G_seedR``).
 
     A generator: the DE budgets are read from the finished runs before them, so run each item
     (e.g. :func:`mechatron.experiments.paper1.run_one`) before asking for the next. A DE run
@@ -262,19 +262,19 @@ def planned_table2(out: Path, scale: float, runs: int, gmax=TABLE2_GMAX, pop_siz
     sweep = table2_sweep(scale, gmax)
     if not sweep:
         return
-    largest = max(sweep)
     for seed in range(1, runs + 1):
         for G in sweep:
-            yield f"gmax_{G}_seed{seed}", hybrid_run_config(G, seed, pop_size), _run_dir(out, f"gmax_{G}_seed{seed}")
-        hybrid = read_run_info(_run_dir(out, f"gmax_{largest}_seed{seed}"))
-        spent = int(hybrid["summary"]["evaluations"])
-        evals_dir = _run_dir(out, f"de_evals_seed{seed}")
-        yield f"de_evals_seed{seed}", _stored_or(evals_dir, de_run_config(spent, seed, pop_size)), evals_dir
-        de = read_run_info(evals_dir)
-        rate = float(de["summary"]["evaluations"]) / max(float(de["summary"]["elapsed_seconds"]), 1e-9)
-        time_dir = _run_dir(out, f"de_time_seed{seed}")
-        budget = int(round(rate * float(hybrid["summary"]["elapsed_seconds"])))
-        yield f"de_time_seed{seed}", _stored_or(time_dir, de_run_config(budget, seed, pop_size)), time_dir
+            name = f"{G}_seed{seed}"
+            yield f"gmax_{name}", hybrid_run_config(G, seed, pop_size), _run_dir(out, f"gmax_{name}")
+            hybrid = read_run_info(_run_dir(out, f"gmax_{name}"))
+            spent = int(hybrid["summary"]["evaluations"])
+            evals_dir = _run_dir(out, f"de_evals_{name}")
+            yield f"de_evals_{name}", _stored_or(evals_dir, de_run_config(spent, seed, pop_size)), evals_dir
+            de = read_run_info(evals_dir)
+            rate = float(de["summary"]["evaluations"]) / max(float(de["summary"]["elapsed_seconds"]), 1e-9)
+            time_dir = _run_dir(out, f"de_time_{name}")
+            budget = int(round(rate * float(hybrid["summary"]["elapsed_seconds"])))
+            yield f"de_time_{name}", _stored_or(time_dir, de_run_config(budget, seed, pop_size)), time_dir
 
 
 def _stored_or(run_dir: Path, config: RunConfig) -> RunConfig:
@@ -353,18 +353,13 @@ def analyse_table2(out: Path, scale: float, runs: int, gmax=TABLE2_GMAX, pop_siz
     result = {"scale": scale, "runs": runs, "pop_size": pop_size, "sweep": {str(G): p for G, p in sweep.items()},
               "hybrid": {}, "de_evals": {}, "de_time": {}, "missing": []}
     for seed in range(1, runs + 1):
-        names = [(("hybrid", str(G)), f"gmax_{G}_seed{seed}") for G in sweep]
-        names += [(("de_evals", None), f"de_evals_seed{seed}"), (("de_time", None), f"de_time_seed{seed}")]
-        for (kind, G), name in names:
-            run_dir = _run_dir(out, name)
-            if not (run_dir / "best.json").exists():
-                result["missing"].append(name)
-                continue
-            record = read_hybrid_run(run_dir)
-            if kind == "hybrid":
-                result["hybrid"].setdefault(G, {})[str(seed)] = record
-            else:
-                result[kind][str(seed)] = record
+        for G in sweep:
+            for kind, name in (("hybrid", "gmax"), ("de_evals", "de_evals"), ("de_time", "de_time")):
+                run_dir = _run_dir(out, f"{name}_{G}_seed{seed}")
+                if not (run_dir / "best.json").exists():
+                    result["missing"].append(run_dir.name)
+                    continue
+                result[kind].setdefault(str(G), {})[str(seed)] = read_hybrid_run(run_dir)
     result["largest"] = str(max(sweep)) if sweep else None
     return result
 
@@ -410,14 +405,23 @@ def _better(hybrid: dict, de: dict, what: str) -> Verdict:
 def table2_claims(t: dict) -> list[tuple[str, Verdict, str]]:
     """``(claim, Verdict, our numbers)`` for Table 2 / Fig. 6 and the hybrid against DE alone."""
     rows = []
-    largest = t["largest"]
-    hybrid = t["hybrid"].get(largest, {}) if largest else {}
     fmt = lambda records: ", ".join(f"seed {r['seed']}: {_fmt(r['J'])} ({r['status']}, {r['evaluations']:,} "
                                     f"sim., {r['seconds']:.0f} s)" for r in (records[s] for s in sorted(records, key=int)))
+    # one row per G at which some run (hybrid or DE) found a feasible design
+    decidable = [G for G in sorted(t["hybrid"], key=int)
+                 if any(r["status"] == "feasible" for kind in ("hybrid", "de_evals", "de_time")
+                        for r in t[kind].get(G, {}).values())]
     for kind, what in (("de_evals", "equal simulations"), ("de_time", "equal wall time")):
-        rows.append((f"Table 2 / issue 6: the hybrid ends better than DE alone at {what}",
-                     _better(hybrid, t[kind], what) if hybrid else claim_verdict(None, "no hybrid run"),
-                     f"G_max {largest}: hybrid {fmt(hybrid)}; DE {fmt(t[kind])}" if hybrid else "not run"))
+        for G in decidable:
+            hybrid = t["hybrid"][G]
+            rows.append((f"Table 2 / issue 6: the hybrid ends better than DE alone at {what} "
+                         f"(G_max {'/'.join(map(str, t['sweep'][G]))}, ours {G})",
+                         _better(hybrid, t[kind].get(G, {}), what),
+                         f"hybrid {fmt(hybrid)}; DE {fmt(t[kind].get(G, {}))}"))
+        if not decidable:
+            rows.append((f"Table 2 / issue 6: the hybrid ends better than DE alone at {what}",
+                         claim_verdict(None, "no run found a feasible design" if t["hybrid"] else "no hybrid run"),
+                         f"G = {', '.join(sorted(t['hybrid'], key=int))}"))
     # FE > FNE once the whole population is feasible
     after = {}
     for G, records in t["hybrid"].items():
@@ -647,21 +651,25 @@ def _table2_report(t: dict | None, fig6: dict | None, out: Path) -> list[str]:
             "FE + FNE + NS). J at G_max: the "
             "best member's J (— when that design is not simulated: it breaks the dependent bounds), F/U its "
             "feasibility; J*: the final best (F/U/failed), Div. when the SQP started infeasible and stayed so.", ""]
+    records = [r for kind in ("hybrid", "de_evals", "de_time") for rs in t[kind].values() for r in rs.values()]
+    head += [f"Budget: {len(records)} runs, {sum(r['evaluations'] for r in records):,} simulations, "
+             f"{sum(r['seconds'] for r in records):,.0f} s of wall time (sum over the runs, on a shared 2-core "
+             "machine).", ""]
     if t["missing"]:
         head += [f"Not finished (rerun the command): {', '.join(t['missing'])}.", ""]
     lines = head + lines + [""]
-    de_lines = ["DE alone, same seeds, against the hybrid with the largest G_max: (a) as many simulations as the "
-                "hybrid spent (DE phase + SQP, gradients included; rounded up to whole generations), (b) a budget "
-                "of the hybrid's wall time times the evaluations/s measured in run (a).", "",
-                "| seed | hybrid J* | simulations | s | DE (a) J | simulations | s | DE (b) J | simulations | s |",
-                "|---|---|---|---|---|---|---|---|---|---|"]
-    hybrid = t["hybrid"].get(t["largest"], {})
-    for s in sorted(hybrid, key=int):
-        cells = []
-        for r in (hybrid[s], t["de_evals"].get(s), t["de_time"].get(s)):
-            cells += ["—"] * 3 if r is None else [f"{_fmt(r['J'])} ({_LETTER[r['status']]})", f"{r['evaluations']:,}",
-                                                  f"{r['seconds']:.0f}"]
-        de_lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    de_lines = ["DE alone, same seeds, against each hybrid run: (a) as many simulations as the hybrid spent (DE "
+                "phase + SQP, gradients included; rounded up to whole generations), (b) a budget of the hybrid's "
+                "wall time times the evaluations/s measured in run (a) (wall times on a shared machine: noisy).", "",
+                "| G (ours) | seed | hybrid J* | simulations | s | DE (a) J | simulations | s | DE (b) J | simulations | s |",
+                "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for G in sorted(t["hybrid"], key=int):
+        for s in sorted(t["hybrid"][G], key=int):
+            cells = []
+            for r in (t["hybrid"][G][s], t["de_evals"].get(G, {}).get(s), t["de_time"].get(G, {}).get(s)):
+                cells += ["—"] * 3 if r is None else [f"{_fmt(r['J'])} ({_LETTER[r['status']]})",
+                                                      f"{r['evaluations']:,}", f"{r['seconds']:.1f}"]
+            de_lines.append(f"| {G} | {s} | " + " | ".join(cells) + " |")
     lines += de_lines + [""]
     if fig6 is not None:
         k = fig6["all_feasible"]
@@ -735,7 +743,7 @@ def write_report(results: dict, out: Path, command: str, figures: dict[str, str]
         t = results["table2"]
         strip = lambda r: {k: v for k, v in r.items() if k != "history"}
         plain["table2"] = {**t, "hybrid": {G: {s: strip(r) for s, r in rs.items()} for G, rs in t["hybrid"].items()},
-                           "de_evals": {s: strip(r) for s, r in t["de_evals"].items()},
-                           "de_time": {s: strip(r) for s, r in t["de_time"].items()}}
+                           **{kind: {G: {s: strip(r) for s, r in rs.items()} for G, rs in t[kind].items()}
+                              for kind in ("de_evals", "de_time")}}
     write_json_atomic(out / "results.json", json.loads(json.dumps(plain, default=float)))
     return path
