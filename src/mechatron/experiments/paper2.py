@@ -407,11 +407,10 @@ def table2_claims(t: dict) -> list[tuple[str, Verdict, str]]:
     rows = []
     fmt = lambda records: ", ".join(f"seed {r['seed']}: {_fmt(r['J'])} ({r['status']}, {r['evaluations']:,} "
                                     f"sim., {r['seconds']:.0f} s)" for r in (records[s] for s in sorted(records, key=int)))
-    # one row per G at which some run (hybrid or DE) found a feasible design
-    decidable = [G for G in sorted(t["hybrid"], key=int)
-                 if any(r["status"] == "feasible" for kind in ("hybrid", "de_evals", "de_time")
-                        for r in t[kind].get(G, {}).values())]
+    # one row per G at which the hybrid or this DE found a feasible design
     for kind, what in (("de_evals", "equal simulations"), ("de_time", "equal wall time")):
+        decidable = [G for G in sorted(t["hybrid"], key=int)
+                     if any(r["status"] == "feasible" for k in ("hybrid", kind) for r in t[k].get(G, {}).values())]
         for G in decidable:
             hybrid = t["hybrid"][G]
             rows.append((f"Table 2 / issue 6: the hybrid ends better than DE alone at {what} "
