@@ -49,7 +49,9 @@ from mechatron.references import planar_path
 
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 """LLVM's relaxed floating-point flags for the kernels, without ``nnan`` and ``ninf`` so
-that NaN and inf still propagate and divergence is detected."""
+that NaN and inf still propagate and divergence is detected. The kernels also use numba's
+``error_model="numpy"``: a division by zero gives inf or NaN (a failed design downstream),
+never an exception, and the per-division zero checks go (about 10 % faster)."""
 GRAVITY = 9.81  # m/s^2, along -y
 SINGULARITY_TOLERANCE = 1e-3
 """Default: a pose with ``|sin(q1 - q2 + q3 - q4)| < 1e-3`` is singular (the passive
@@ -113,7 +115,7 @@ def _abs_real(z):
 
 
 # -- kinematics ------------------------------------------------------------------------
-@numba.njit(cache=True, fastmath=FASTMATH, inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def configuration(theta, q1, q2):
     """Closed-chain pose of actuated angles ``(q1, q2)``.
 
@@ -149,7 +151,7 @@ def configuration(theta, q1, q2):
     return True, c1, s1, c2, s2, c13, s13, c24, s24, c3, s3, c4, s4, S, px, py
 
 
-@numba.njit(cache=True, fastmath=FASTMATH, inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def passive_jacobian(theta, c1, s1, c2, s2, c13, s13, c24, s24):
     """Passive rows of ``rho``: ``(r30, r31, r40, r41)`` with ``[dq3, dq4] = [[r30, r31], [r40, r41]] dq``.
 
@@ -168,7 +170,7 @@ def passive_jacobian(theta, c1, s1, c2, s2, c13, s13, c24, s24):
     return r30, r31, r40, r41
 
 
-@numba.njit(cache=True, fastmath=FASTMATH, inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def cartesian_jacobian(theta, c1, s1, c13, s13, r30, r31):
     """End-effector Jacobian d(x, y)/d(q1, q2) through links 1-3 (eq. 17): ``(J00, J01, J10, J11)``."""
     a1, a3 = theta[0], theta[2]
@@ -176,7 +178,7 @@ def cartesian_jacobian(theta, c1, s1, c13, s13, r30, r31):
     return -a1 * s1 - a3 * s13 * w1, -a3 * s13 * r31, a1 * c1 + a3 * c13 * w1, a3 * c13 * r31
 
 
-@numba.njit(cache=True, fastmath=FASTMATH, inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def inverse_kinematics_kernel(theta, x, y, vx, vy, r, dr):
     """Actuated angles ``r`` (2,) and rates ``dr`` (2,) reaching ``(x, y)`` at ``(vx, vy)``.
 
@@ -206,7 +208,7 @@ def inverse_kinematics_kernel(theta, x, y, vx, vy, r, dr):
 
 
 # -- closed-loop parts (mechatron.simulation part signatures) ---------------------------
-@numba.njit(cache=True, fastmath=FASTMATH)
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def output_kernel(theta, q, dq, y, dy, Jy):
     """Outputs are the actuated angles (joint-space control); :func:`dynamics_kernel` checks the pose."""
     for i in range(2):
@@ -217,7 +219,7 @@ def output_kernel(theta, q, dq, y, dy, Jy):
     return True
 
 
-@numba.njit(cache=True, fastmath=FASTMATH)
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def dynamics_kernel(theta, q, dq, u, ddq):
     """Reduced-model accelerations ``ddq`` (2,) under torques ``u`` (2,), eq. 9.
 
@@ -289,7 +291,7 @@ def dynamics_kernel(theta, q, dq, u, ddq):
     return True
 
 
-@numba.njit(cache=True, fastmath=FASTMATH)
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def reference_kernel(theta, t, r, dr):
     """Task: the planar path of ``theta[TASK]`` at ``t`` mapped to actuated angles by the IK."""
     x, y, vx, vy = planar_path(theta[TASK.start], theta[TASK.start + 1], theta[TASK.start + 2],
@@ -297,7 +299,7 @@ def reference_kernel(theta, t, r, dr):
     return inverse_kinematics_kernel(theta, x, y, vx, vy, r, dr)
 
 
-@numba.njit(cache=True, fastmath=FASTMATH)
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def manipulability_kernel(theta, q1, q2):
     """``sqrt(det A) / tr A`` with ``A = J^-1 J^-T`` (= ``|det J| / ||J||_F^2``); 0 if no pose."""
     ok, c1, s1, c2, s2, c13, s13, c24, s24, c3, s3, c4, s4, S, px, py = configuration(theta, q1, q2)
@@ -310,7 +312,7 @@ def manipulability_kernel(theta, q1, q2):
     return _abs_real(det) / norm2
 
 
-@numba.njit(cache=True, fastmath=FASTMATH)
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def cost_kernel(theta, t, q, dq, e, u, cost):
     """Running cost ``[e1^2, e2^2, sqrt(det A) / tr A]`` (eq. 15 and 16 integrands)."""
     cost[0] = e[0] * e[0]
