@@ -10,35 +10,11 @@ from pathlib import Path
 
 import pytest
 
+from mechatron.examples import one_link_arm
 from mechatron.simulation import CACHE_ENV, kernel_cache_dir
 
-PARTS = textwrap.dedent('''
-    import numba
-    import numpy as np
-
-    GRAVITY = 9.81
-
-
-    @numba.njit(cache=True)
-    def reference(theta, t, r, dr):
-        r[0] = 0.5 * np.sin(2.0 * t)
-        dr[0] = np.cos(2.0 * t)
-        return True
-
-
-    @numba.njit(cache=True)
-    def output(theta, q, dq, y, dy, Jy):
-        y[0] = q[0]
-        dy[0] = dq[0]
-        Jy[0, 0] = 1.0
-        return True
-
-
-    @numba.njit(cache=True)
-    def dynamics(theta, q, dq, u, ddq):
-        ddq[0] = (u[0] - theta[0] * GRAVITY * np.cos(q[0].real)) / theta[1]
-        return True
-''')
+# the parts of the extending guide's one-link arm, copied to a module the test may edit
+PARTS = Path(one_link_arm.__file__).read_text()
 
 SCRIPT = textwrap.dedent('''
     import json, sys
@@ -50,9 +26,9 @@ SCRIPT = textwrap.dedent('''
 
     loop = ClosedLoop(reference=p.reference, output=p.output, control=joint_pid, dynamics=p.dynamics,
                       running_cost=tracking_and_effort_cost, n_joints=1, n_outputs=1, n_inputs=1, n_costs=2,
-                      n_parameters=5)
+                      n_parameters=6)
     settings = SimulationSettings(initial_state=(0.0, 0.0, 0.0), input_limit=(5.0,), dt=0.01, final_time=0.5)
-    out = simulate_batch(loop, np.array([[1.0, 0.2, 20.0, 1.0, 2.0]]), settings)
+    out = simulate_batch(loop, np.array([[1.0, 0.2, 0.01, 20.0, 1.0, 2.0]]), settings)
     kernel = compile_closed_loop(loop)
     print(json.dumps({"costs": out.costs[0].tolist(), "module": kernel.py_func.__module__,
                       "hits": sum(kernel.stats.cache_hits.values())}))
@@ -78,6 +54,7 @@ def test_second_process_loads_the_kernel_and_a_changed_part_recompiles(tmp_path)
     second = _run(tmp_path)
     assert second["module"] == first["module"] and second["hits"] >= 1  # loaded from disk
     assert second["costs"] == first["costs"]
+    assert "GRAVITY = 9.81" in PARTS
     parts.write_text(PARTS.replace("GRAVITY = 9.81", "GRAVITY = 19.62"))  # the code of a part changes
     third = _run(tmp_path)
     assert third["module"] != first["module"] and third["hits"] == 0  # a new kernel, compiled afresh
