@@ -288,7 +288,7 @@ def claims(results: dict) -> list[tuple[str, Verdict, str]]:
     moeed = ["exp1", "exp2", "exp3", "exp4"]
     out = []
     out.append(("The archive grows at least 18x once exhaustive exploitation starts (Table 2)",
-                all_of(compare(growth[n], 18, ">=", names=(f"{n} growth", "18")) if final[n].any()
+                all_of(compare(growth[n], 18, ">=", names=(f"{n} growth", "the threshold")) if final[n].any()
                        else verdict(None, f"{n}: empty archives") for n in moeed),
                 ", ".join(f"{n}: x{_fmt(mean['growth'][n], 3)}" for n in moeed) + " (final size / size at the switch)"))
     out.append(("More exploitation generations give better trade-offs: D rises from EEF 0.4 to 0.9 (Table 2)",
