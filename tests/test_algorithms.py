@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from pymoo.core.problem import Problem
 from pymoo.optimize import minimize
 from pymoo.problems import get_problem as pymoo_problem
 
@@ -307,37 +308,28 @@ def test_termination_given_to_minimize_sets_the_horizon():
     assert res.algorithm.state.n_evaluations >= 1000 and res.algorithm.state.last["phase"] == 2
 
 
-def test_a_run_without_a_feasible_design_says_so():
-    from pymoo.core.problem import Problem
+class _Infeasible(Problem):
+    """Two objectives, one constraint violated everywhere: the archive stays empty."""
 
+    def __init__(self):
+        super().__init__(n_var=2, n_obj=2, n_ieq_constr=1, xl=0.0, xu=1.0)
+
+    def _evaluate(self, X, out, *args, **kwargs):
+        out["F"] = X.copy()
+        out["G"] = np.ones((len(X), 1))
+
+
+def test_a_run_without_a_feasible_design_says_so():
     from mechatron.algorithms import EmptyArchiveWarning
 
-    class Infeasible(Problem):
-        def __init__(self):
-            super().__init__(n_var=2, n_obj=2, n_ieq_constr=1, xl=0.0, xu=1.0)
-
-        def _evaluate(self, X, out, *args, **kwargs):
-            out["F"] = X.copy()
-            out["G"] = np.ones((len(X), 1))  # violated everywhere
-
     with pytest.warns(EmptyArchiveWarning, match="no feasible design was found in 120 evaluations"):
-        res = minimize(Infeasible(), MOEED(pop_size=20, second_pop_size=40, max_generations=5), seed=1)
+        res = minimize(_Infeasible(), MOEED(pop_size=20, second_pop_size=40, max_generations=5), seed=1)
     assert res.X is None
 
 
 def test_budget_is_spent_as_asked_when_the_archive_stays_empty():
     """Phase-2 generations with an empty archive breed BP trials, not BP2: the run goes on to its budget."""
-    from pymoo.core.problem import Problem
-
-    class Infeasible(Problem):
-        def __init__(self):
-            super().__init__(n_var=2, n_obj=2, n_ieq_constr=1, xl=0.0, xu=1.0)
-
-        def _evaluate(self, X, out, *args, **kwargs):
-            out["F"] = X.copy()
-            out["G"] = np.ones((len(X), 1))
-
-    problem = Infeasible()
+    problem = _Infeasible()
     config = MOEEDConfig.for_budget(2000, pop_size=20, second_pop_size=40, eef=0.5)
     assert config.max_evaluations == 2000 and config.evaluations() >= 2000
     engine = MOEEDEngine(config)

@@ -405,14 +405,15 @@ def constraint(params: Parameters, qp) -> np.ndarray:
 
 
 def _trig(qp):
+    """Cosines and sines of ``q1, q2, q1 + q3, q2 + q4`` (the arguments of :func:`passive_jacobian`)."""
     q1, q2, q3, q4 = (float(v) for v in qp)
     return (np.cos(q1), np.sin(q1), np.cos(q2), np.sin(q2), np.cos(q1 + q3), np.sin(q1 + q3),
-            np.cos(q2 + q4), np.sin(q2 + q4), np.sin(q1 - q2 + q3 - q4))
+            np.cos(q2 + q4), np.sin(q2 + q4))
 
 
 def rho(params: Parameters, qp) -> np.ndarray:
     """``rho(q')`` (4, 2): ``dq' = rho dq`` (eq. 9)."""
-    r30, r31, r40, r41 = passive_jacobian(_theta(params), *_trig(qp)[:8])
+    r30, r31, r40, r41 = passive_jacobian(_theta(params), *_trig(qp))
     return np.array([[1.0, 0.0], [0.0, 1.0], [r30, r31], [r40, r41]])
 
 

@@ -182,14 +182,18 @@ class FiveBar(CoDesignProblem):
         )
 
     # -- design map -------------------------------------------------------------------
+    def _designs(self, X) -> np.ndarray:
+        """``X`` checked as (N, 51); complex designs (complex step) pass through as they are."""
+        return np.asarray(X) if np.iscomplexobj(X) else self.check_designs(X)
+
     def link_shapes(self, X) -> list[LinkShape]:
         """The four :class:`LinkShape` of designs ``X`` (N, 51), fields (N,)."""
-        f = _fields(np.asarray(X) if np.iscomplexobj(X) else self.check_designs(X))
+        f = _fields(self._designs(X))
         return [LinkShape(a=f["a"][:, l], **{name: f[name][:, l] for name in SHAPE_FIELDS}) for l in range(N_LINKS)]
 
     def physical_parameters(self, X) -> dict[str, np.ndarray]:
         """Masses, centre-of-mass distances and angles, inertias (N, 4), lengths (N, 5), gains (N, 6)."""
-        X = np.asarray(X) if np.iscomplexobj(X) else self.check_designs(X)
+        X = self._designs(X)
         props = [inertial_parameters(shape, five_bar_lumped_masses(l + 1, shape), self.density)
                  for l, shape in enumerate(self.link_shapes(X))]
         stack = lambda attr: np.stack([np.broadcast_to(getattr(p, attr), (len(X),)) for p in props], axis=1)
