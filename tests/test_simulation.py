@@ -154,6 +154,26 @@ def test_batch_rows_are_independent(problem, moderate_design, tm_design):
     np.testing.assert_array_equal(a.peak_input[0], b.peak_input[3])
 
 
+def test_initial_states_per_row(problem, moderate_design):
+    """``initial_states`` starts each row from its own state, exactly as a run with that state in
+    the settings does; a wrong shape is refused naming the expected one."""
+    theta = problem.design_map(np.repeat(moderate_design[None, :], 3, axis=0))
+    base = np.asarray(problem.settings.initial_state)
+    starts = np.stack([base, base * 1.1, base * 0.9])
+    settings = dataclasses.replace(problem.settings, final_time=1.0)
+    batch = simulate_batch(CLOSED_LOOP, theta, settings, initial_states=starts)
+    for n, x0 in enumerate(starts):
+        alone = simulate_batch(CLOSED_LOOP, theta[:1], dataclasses.replace(settings, initial_state=tuple(x0)))
+        np.testing.assert_array_equal(batch.costs[n], alone.costs[0])
+        np.testing.assert_array_equal(batch.peak_input[n], alone.peak_input[0])
+        slow = simulate_reference(CLEAR_LOOP, theta[n], settings, initial_state=x0)
+        assert batch.status[n] == slow["status"] == COMPLETED
+        np.testing.assert_allclose(batch.costs[n], slow["costs"], rtol=1e-8)
+    assert not np.array_equal(batch.costs[0], batch.costs[1])
+    with pytest.raises(ValueError, match=r"initial_states must have shape \(N, 9\) = \(3, 9\)"):
+        simulate_batch(CLOSED_LOOP, theta, settings, initial_states=starts[:2])
+
+
 def test_settings_validation():
     with pytest.raises(ValueError, match="integrator must be one of"):
         SimulationSettings(initial_state=(0,) * 9, input_limit=(1,) * 3, integrator="rk45")

@@ -162,7 +162,8 @@ def compile_closed_loop(loop: ClosedLoop):
     """The compiled, parallel kernel of ``loop`` (cached per loop).
 
     The kernel's signature is ``kernel(thetas, x0, dt, n_steps, use_rk4, u_max, tol,
-    record, costs, status, peak, excess, samples, peak_u, rec_y, rec_r, rec_u, rec_x)``.
+    record, costs, status, peak, excess, samples, peak_u, rec_y, rec_r, rec_u, rec_x)``;
+    ``x0`` is (1, n_states), one initial state for every design, or (N, n_states), one per row.
 
     The kernel is generic in the scalar type of ``thetas``: with complex ``thetas`` (and
     ``x0``, ``costs``, ``peak_u`` of the same dtype) every decision (limits, peaks,
@@ -215,7 +216,7 @@ def compile_closed_loop(loop: ClosedLoop):
         for n in numba.prange(thetas.shape[0]):
             theta = thetas[n]
             real = theta.dtype
-            x = x0.copy()
+            x = (x0[n] if x0.shape[0] > 1 else x0[0]).copy()  # one start for all rows, or one per row
             dx = np.empty(nx, dtype=real)
             k_sum = np.empty(nx, dtype=real)
             x_stage = np.empty(nx, dtype=real)
@@ -405,27 +406,38 @@ def _disk_cached_kernel(loop: ClosedLoop):
     return module.kernel
 
 
-def _check_thetas(thetas, settings: SimulationSettings, loop: ClosedLoop):
+def _check_thetas(thetas, settings: SimulationSettings, loop: ClosedLoop, initial_states=None):
     dtype = complex if np.iscomplexobj(thetas) else float  # complex: a complex-step evaluation
     thetas = np.ascontiguousarray(np.atleast_2d(np.asarray(thetas, dtype=dtype)))
-    x0 = np.asarray(settings.initial_state, dtype=dtype)
     u_max = np.asarray(settings.input_limit, dtype=float)
     if thetas.ndim != 2 or thetas.shape[1] != loop.n_parameters:
         raise ValueError(f"theta must have shape (N, {loop.n_parameters}) (n_parameters), got {thetas.shape}")
+    x0 = np.asarray(settings.initial_state, dtype=dtype)
     if x0.shape != (loop.n_states,):
         raise ValueError(f"initial_state must have {loop.n_states} entries [q, dq, int e], got {x0.shape}")
+    if initial_states is None:
+        x0 = x0[None, :]
+    else:
+        x0 = np.ascontiguousarray(np.asarray(initial_states, dtype=dtype))
+        if x0.shape != (thetas.shape[0], loop.n_states):
+            raise ValueError(f"initial_states must have shape (N, {loop.n_states}) = ({thetas.shape[0]}, "
+                             f"{loop.n_states}), one [q, dq, int e] per design, got {x0.shape}")
     if u_max.shape != (loop.n_inputs,) or not np.all(u_max > 0):
         raise ValueError(f"input_limit must be {loop.n_inputs} positive values, got {u_max}")
     return thetas, x0, u_max
 
 
-def simulate_batch(loop: ClosedLoop, thetas, settings: SimulationSettings, record: bool = False) -> RawSimulation:
+def simulate_batch(loop: ClosedLoop, thetas, settings: SimulationSettings, record: bool = False,
+                   initial_states=None) -> RawSimulation:
     """Simulate every design of ``thetas`` (N, n_theta) with the compiled kernel.
+
+    ``initial_states`` (N, n_states), if given, starts row n from ``initial_states[n]``
+    instead of ``settings.initial_state``.
 
     Complex ``thetas`` run the complex-step kernel (see :func:`compile_closed_loop`): then
     ``costs``, ``peak_value`` and the recorded arrays are complex too.
     """
-    thetas, x0, u_max = _check_thetas(thetas, settings, loop)
+    thetas, x0, u_max = _check_thetas(thetas, settings, loop, initial_states)
     n, n_samples = thetas.shape[0], settings.n_steps + 1
     kernel = compile_closed_loop(loop)
     shape_t = (n, n_samples) if record else (1, 1)
@@ -450,8 +462,9 @@ def simulate_batch(loop: ClosedLoop, thetas, settings: SimulationSettings, recor
     return out
 
 
-def simulate_reference(loop: ClosedLoop, theta, settings: SimulationSettings) -> dict:
-    """Slow, plain-Python simulation of one design ``theta`` (n_theta,).
+def simulate_reference(loop: ClosedLoop, theta, settings: SimulationSettings, initial_state=None) -> dict:
+    """Slow, plain-Python simulation of one design ``theta`` (n_theta,) from ``initial_state``
+    (n_states,; default ``settings.initial_state``).
 
     ``loop``'s parts may be any Python callables with the part signatures (the clear
     numpy versions, or the numba ones called from Python). Returns a dict with
@@ -459,7 +472,7 @@ def simulate_reference(loop: ClosedLoop, theta, settings: SimulationSettings) ->
     ``output, reference, input, state`` (samples, ...) arrays.
     """
     theta = np.asarray(theta, dtype=float)
-    x = np.asarray(settings.initial_state, dtype=float).copy()
+    x = np.asarray(settings.initial_state if initial_state is None else initial_state, dtype=float).copy()
     u_max = np.asarray(settings.input_limit, dtype=float)
     nq, ny, nu = loop.n_joints, loop.n_outputs, loop.n_inputs
     dt, n_steps = settings.dt, settings.n_steps
