@@ -14,6 +14,7 @@
     mechatron optimize --problem PROBLEM --algorithm de --evaluations 160100 --seed 4 --out runs/NAME
     mechatron resume runs/NAME [--plot front.png]
     mechatron demo [--out runs/demo] [--evaluations 960000]
+    mechatron explore RUN_DIR [RUN_DIR ...] [--port 8050] [--host 127.0.0.1]   (or --demo)
     mechatron --version
 
 Usage errors (unknown problem, invalid design file, bad run options, a run directory
@@ -745,6 +746,76 @@ def _reproduce_paper2(out: Path, scale: float, runs: int, table2_scale: float | 
     for claim, verdict, numbers in paper2.claims(results):
         console.print(f"  {escape(verdict)}: {escape(claim)}")
     console.print(f"summary written to {escape(str(summary_path))}")
+
+
+# -- the explorer (mechatron.explore) -----------------------------------------------------------
+DEMO_DIR = Path("runs/demo")
+
+
+@app.command()
+def explore(
+    runs: Optional[list[Path]] = typer.Argument(None, metavar="RUN_DIR...", help="Run directories (one colour each)."),
+    port: int = typer.Option(8050, "--port", help="TCP port of the web page."),
+    host: str = typer.Option("127.0.0.1", "--host", help="Address to bind (default: this machine only)."),
+    demo_run: bool = typer.Option(False, "--demo", help=f"Open on the demo run ({DEMO_DIR}); start it first, "
+                                                        "followed live, if it is not there yet."),
+    demo_out: Path = typer.Option(DEMO_DIR, "--demo-out", help="Run directory of --demo."),
+    refresh: float = typer.Option(2.0, "--refresh", help="Seconds between checks for new checkpoints."),
+) -> None:
+    """Serve the interactive Pareto explorer: fronts, histories, design cards, exports (Dash, local).
+
+    Open the address it prints in a browser. A run still being written is followed live. Designs
+    export as JSON files for `mechatron evaluate --design`; cards as PNG."""
+    try:
+        from mechatron.explore import create_app
+    except ImportError as error:
+        raise _fail(f"the explorer needs dash and plotly ({error}); pip install 'dash>=2.17' plotly") from None
+    runs = list(runs or [])
+    if not (1 <= port <= 65535):
+        raise _fail(f"--port must be in 1..65535, got {port}")
+    if not (refresh > 0):
+        raise _fail(f"--refresh must be a positive number of seconds, got {refresh}")
+    if demo_run:
+        runs.insert(0, demo_out)
+        if not (demo_out / "run.json").exists():
+            _start_demo_in_background(demo_out)
+    if not runs:
+        raise _fail("give at least one RUN_DIR (written by `mechatron optimize` or `mechatron demo`), or --demo")
+    for run in runs:
+        if not run.is_dir():
+            raise _fail(f"no run directory {run}" + (" (it is a file)" if run.exists() else "")
+                        + "; give directories written by `mechatron optimize` or `mechatron demo`")
+    application = create_app(runs, refresh_ms=int(refresh * 1000))
+    for view in application.explorer.runs:
+        if view.message:
+            err_console.print(f"[yellow]{escape(str(view.path))}:[/yellow] {escape(view.message)}", soft_wrap=True)
+    console.print(f"mechatron explore · {len(runs)} run(s) · http://{host}:{port}/  (Ctrl-C stops)")
+    try:
+        application.run(host=host, port=port, debug=False)
+    except OSError as error:
+        raise _fail(f"cannot serve on {host}:{port}: {error}; choose another --port") from None
+
+
+def _start_demo_in_background(out: Path) -> None:
+    """Start `mechatron demo`'s run in ``out`` on a thread, checkpointing often so the page follows it."""
+    import threading
+
+    from mechatron.experiments import RunConfig, start_run
+
+    _check_new_run(out)
+    config = RunConfig(problem="serial-parallel-3dof", algorithm="moeed", algorithm_options={"eef": 0.54},
+                       evaluations=DEMO_EVALUATIONS, seed=1, checkpoint_generations=25)
+
+    def work():
+        try:
+            start_run(config, out)
+        except Exception as error:  # shown in the page through run.json's status and error
+            err_console.print(f"[bold red]demo run stopped:[/bold red] {escape(str(error))}")
+
+    out.mkdir(parents=True, exist_ok=True)
+    threading.Thread(target=work, daemon=True, name="mechatron-demo-run").start()
+    console.print(f"demo run started in {escape(str(out))} ({DEMO_EVALUATIONS:,} evaluations, about 3 min); "
+                  f"if stopped early, finish it with `mechatron resume {escape(str(out))}`")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -54,6 +54,7 @@ __all__ = [
     "ALUMINIUM_DENSITY",
     "STEEL_DENSITY",
     "LinkShape",
+    "stacked_outlines",
     "PointMass",
     "InertialParameters",
     "outline",
@@ -187,6 +188,26 @@ def outline(shape: LinkShape) -> NDArray[np.float64]:
         xs = [left, left + j, right - k, right, right, right - i, left + h, left]
         ys = [bot, bot - g, bot - g, bot, top, top + f, top + f, top]
     return np.stack([np.stack(xs, axis=-1), np.stack(ys, axis=-1)], axis=-1)
+
+
+def stacked_outlines(shapes, i: int = 0) -> list[tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    """Outlines of links stacked top to bottom for drawing, design ``i`` of batched shapes.
+
+    Returns one ``(polygon (9, 2), holes (2, 2))`` per link, m: the closed outline and the
+    holes C ``(0, 0)`` and B ``(a, 0)``, shifted down so that the links do not overlap.
+    """
+    out, offset = [], 0.0
+    for shape in shapes:
+        pts = np.asarray(outline(shape), dtype=float)
+        if pts.ndim > 2:
+            pts = pts.reshape(-1, 8, 2)[i]
+        a = float(np.asarray(shape.a, dtype=float).reshape(-1)[i if np.ndim(shape.a) else 0])
+        top, bottom = np.nanmax(pts[:, 1]), np.nanmin(pts[:, 1])
+        shift = offset - top
+        closed = np.vstack([pts, pts[:1]]) + [0.0, shift]
+        out.append((closed, np.array([[0.0, shift], [a, shift]])))
+        offset = shift + bottom - 0.25 * max(top - bottom, 0.01)
+    return out
 
 
 def _polygon_moments(pts: NDArray[np.float64]):

@@ -15,7 +15,7 @@ from typing import Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from mechatron.geometry import LinkShape, outline
+from mechatron.geometry import LinkShape, stacked_outlines
 
 __all__ = ["check_figure_path", "plot_tracking", "plot_evaluation", "plot_five_bar", "plot_series", "plot_link_shapes",
            "plot_front", "plot_fronts"]
@@ -70,7 +70,7 @@ def plot_tracking(result, problem, i: int = 0, path=None) -> Figure:
     r = np.asarray(result.reference[i], dtype=float)
     u = np.asarray(result.torque[i], dtype=float)
     u_max = np.broadcast_to(np.asarray(problem.settings.input_limit, dtype=float), (u.shape[1],))
-    labels = getattr(problem, "output_labels", _DEFAULT_OUTPUTS)
+    labels = getattr(problem, "output_labels", None) or _DEFAULT_OUTPUTS
     if y.shape[1] < 3 or len(labels) < 3:
         labels = [(f"$y_{k + 1}$", "") for k in range(y.shape[1])]
 
@@ -232,22 +232,13 @@ def plot_link_shapes(shapes: Sequence[LinkShape], path=None, i: int = 0, labels:
     labels = list(labels) if labels is not None else [f"link {k + 1}" for k in range(len(shapes))]
     fig = Figure(figsize=(8.0, 1.2 + 1.1 * len(shapes)))
     ax = fig.add_subplot(1, 1, 1)
-    offset = 0.0
     ticks = []
-    for k, shape in enumerate(shapes):
-        pts = np.asarray(outline(shape), dtype=float)
-        if pts.ndim > 2:
-            pts = pts.reshape(-1, 8, 2)[i]
-        a = float(np.asarray(shape.a, dtype=float).reshape(-1)[i if np.ndim(shape.a) else 0])
-        top, bottom = np.nanmax(pts[:, 1]), np.nanmin(pts[:, 1])
-        shift = offset - top
-        closed = np.vstack([pts, pts[:1]])
+    for k, (closed, holes) in enumerate(stacked_outlines(shapes, i)):
         colour = _JOINT_COLOURS[k % len(_JOINT_COLOURS)]
-        ax.fill(closed[:, 0], closed[:, 1] + shift, color=colour, alpha=0.25, lw=0)
-        ax.plot(closed[:, 0], closed[:, 1] + shift, color=colour, lw=1.2)
-        ax.plot([0.0, a], [shift, shift], "o", color="black", ms=3.5, mfc="white")
-        ticks.append((shift, labels[k]))
-        offset = shift + bottom - 0.25 * max(top - bottom, 0.01)
+        ax.fill(closed[:, 0], closed[:, 1], color=colour, alpha=0.25, lw=0)
+        ax.plot(closed[:, 0], closed[:, 1], color=colour, lw=1.2)
+        ax.plot(holes[:, 0], holes[:, 1], "o", color="black", ms=3.5, mfc="white")
+        ticks.append((holes[0, 1], labels[k]))
     ax.set_yticks([s for s, _ in ticks], [name for _, name in ticks])
     ax.set_xlabel("x in the link frame (m)")
     ax.set_aspect("equal", adjustable="datalim")

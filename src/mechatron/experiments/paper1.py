@@ -156,9 +156,10 @@ def nearest_marked(F: np.ndarray, target) -> int:
     return int(np.argmin(np.linalg.norm(logs - np.log10(target), axis=1)))
 
 
-def initial_state_perturbations() -> list[tuple[float, tuple]]:
-    """The 20 perturbed initial states of Table 5: ``x(0) * (1 +- 0.1 k)``, k = 1..10."""
-    return [(sign * 0.1 * k, tuple(np.asarray(INITIAL_STATE) * (1 + sign * 0.1 * k)))
+def initial_state_perturbations(initial_state=INITIAL_STATE) -> list[tuple[float, tuple]]:
+    """The 20 perturbed initial states of Table 5: ``x(0) * (1 +- 0.1 k)``, k = 1..10, as
+    ``(relative change, state)``; ``initial_state`` defaults to the 3-DOF's (any problem's works)."""
+    return [(sign * 0.1 * k, tuple(np.asarray(initial_state, dtype=float) * (1 + sign * 0.1 * k)))
             for k in range(1, 11) for sign in (1, -1)]
 
 

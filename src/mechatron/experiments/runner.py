@@ -102,6 +102,7 @@ __all__ = [
     "load_front",
     "read_run_info",
     "resume_run",
+    "run_design",
     "start_run",
 ]
 
@@ -586,7 +587,17 @@ def design_from_pareto(out_dir: str | os.PathLike, row: int) -> dict:
     values = dict(zip(header, body[row]))
     x = [float(values[name]) for name in info["variable_names"]]
     objectives = ", ".join(f"{name} = {values[name]}" for name in info["objective_names"])
-    design = {"problem": config.problem, "x": x, "note": f"row {row} of {out / PARETO} ({objectives})"}
+    return run_design(info, x, f"row {row} of {out / PARETO} ({objectives})")
+
+
+def run_design(info: dict, x, note: str) -> dict:
+    """Design vector ``x`` (n_var,) of the run described by ``info`` (its ``run.json``) as a design
+    dict for :func:`mechatron.io.save_design`: ``problem``, ``variant`` (where the run set one),
+    ``x`` and ``note``. RunError for a run on a pymoo test problem."""
+    config = RunConfig.from_dict(info["config"])
+    if config.problem.startswith(PYMOO_PREFIX):
+        raise RunError(f"this is a run on {config.problem}; design files are for {', '.join(problem_names())}")
+    design = {"problem": config.problem, "x": [float(v) for v in x], "note": note}
     if "variant" in config.problem_options:
         design["variant"] = config.problem_options["variant"]
     return design

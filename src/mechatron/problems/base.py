@@ -164,6 +164,23 @@ class CoDesignProblem(Problem):
         """Cost integrals (N, n_costs) -> objectives (N, n_obj); default: time averages."""
         return costs / self.settings.final_time
 
+    output_labels: tuple | None = None  # ((name, unit), ...) per controlled output; None: y1, y2, ...
+
+    def card_views(self, x, result: SimulationResult, i: int = 0) -> list[dict]:
+        """Views of design ``x`` (n_var,) for a design card (``mechatron explore``), from design
+        ``i`` of ``result`` simulated with ``record=True``; plain data, no plotting library.
+
+        Each view is a dict: ``{"kind": "lines", "title", "xlabel", "ylabel", "equal" (bool:
+        same scale on both axes), "series": [{"name", "x", "y", "dash" (bool), "fill" (bool)}],
+        "hlines": [{"y", "name"}]}`` or ``{"kind": "table", "title", "columns", "rows"}``.
+        Default: the path against the reference (the plane of the first two outputs, and the
+        other outputs over time), the inputs against their limits, the link outlines where the
+        problem has ``link_shapes(X)``, and the physical parameters where it has
+        ``physical_parameters(X)`` (else the design variables). Override to add or replace views.
+        """
+        return [*card_path_views(self, result, i), card_input_view(self, result, i),
+                *card_link_views(self, x), card_parameter_view(self, x)]
+
     def describe(self) -> dict:
         """Configuration for result files (a study case adds its name, variant, corrections)."""
         s = self.settings
@@ -273,3 +290,86 @@ class CoDesignProblem(Problem):
         state = self.__dict__.copy()
         state["executor"] = None  # a client does not travel; workers evaluate in-process
         return state
+
+
+# -- design-card views (CoDesignProblem.card_views), plain data -------------------------------
+def _label(labels, k: int) -> str:
+    if labels is not None and k < len(labels):
+        name, unit = labels[k]
+        return f"{name} ({unit})" if unit else str(name)
+    return f"y{k + 1}"
+
+
+def lines_view(title: str, xlabel: str, ylabel: str, series: list, *, equal: bool = False,
+               hlines: list | None = None) -> dict:
+    """A ``"lines"`` card view (see :meth:`CoDesignProblem.card_views`); ``series`` items are
+    ``(name, x, y)`` or ``(name, x, y, {"dash": True, "fill": True})``."""
+    out = []
+    for item in series:
+        name, xs, ys, style = (*item, {})[:4]
+        out.append({"name": str(name), "x": np.asarray(xs, dtype=float), "y": np.asarray(ys, dtype=float),
+                    "dash": bool(style.get("dash", False)), "fill": bool(style.get("fill", False))})
+    return {"kind": "lines", "title": title, "xlabel": xlabel, "ylabel": ylabel, "equal": bool(equal),
+            "series": out, "hlines": list(hlines or [])}
+
+
+def card_path_views(problem: CoDesignProblem, result: SimulationResult, i: int = 0) -> list[dict]:
+    """The controlled outputs against the reference: the plane of outputs 1-2 (one output: over
+    time), then each further output over time."""
+    t = np.asarray(result.time, dtype=float)
+    y, r = np.asarray(result.path[i], dtype=float), np.asarray(result.reference[i], dtype=float)
+    labels = problem.output_labels
+    views = []
+    if y.shape[1] >= 2:
+        views.append(lines_view("path against the reference", _label(labels, 0), _label(labels, 1),
+                                [("reference", r[:, 0], r[:, 1], {"dash": True}), ("path", y[:, 0], y[:, 1])],
+                                equal=True))
+        rest = range(2, y.shape[1])
+    else:
+        rest = range(y.shape[1])
+    for k in rest:
+        views.append(lines_view(f"{_label(labels, k)} over time", "time (s)", _label(labels, k),
+                                [("reference", t, r[:, k], {"dash": True}), ("output", t, y[:, k])]))
+    return views
+
+
+def card_input_view(problem: CoDesignProblem, result: SimulationResult, i: int = 0) -> dict:
+    """The inputs u_j(t) against their limits +-u_max (dashed lines)."""
+    t = np.asarray(result.time, dtype=float)
+    u = np.asarray(result.torque[i], dtype=float)
+    limits = np.broadcast_to(np.asarray(problem.settings.input_limit, dtype=float), (u.shape[1],))
+    hlines = []
+    for value in sorted(set(float(v) for v in limits)):
+        hlines += [{"y": value, "name": f"+{value:g} limit"}, {"y": -value, "name": f"-{value:g} limit"}]
+    return lines_view("inputs against their limits", "time (s)", "input (N m)",
+                      [(f"u{j + 1}", t, u[:, j]) for j in range(u.shape[1])], hlines=hlines)
+
+
+def card_link_views(problem: CoDesignProblem, x) -> list[dict]:
+    """The link outlines of ``problem.link_shapes`` (none if the problem has no such method),
+    stacked top to bottom as in :func:`mechatron.geometry.stacked_outlines`."""
+    shapes = getattr(problem, "link_shapes", None)
+    if not callable(shapes):
+        return []
+    from mechatron.geometry import stacked_outlines
+
+    series = []
+    for k, (polygon, holes) in enumerate(stacked_outlines(shapes(np.atleast_2d(x)))):
+        series.append((f"link {k + 1}", polygon[:, 0], polygon[:, 1], {"fill": True}))
+        series.append((f"holes {k + 1}", holes[:, 0], holes[:, 1], {"dash": True}))
+    return [lines_view("link outlines (holes C at x = 0, B at x = a)", "x in the link frame (m)", "links (m)",
+                       series, equal=True)]
+
+
+def card_parameter_view(problem: CoDesignProblem, x) -> dict:
+    """The physical parameters and gains (``problem.physical_parameters``), else the variables."""
+    x = np.asarray(x, dtype=float).reshape(-1)
+    physical = getattr(problem, "physical_parameters", None)
+    if callable(physical):
+        values = physical(x[None])
+        rows = [[name, ", ".join(f"{v:.6g}" for v in np.asarray(value, dtype=float).reshape(-1))]
+                for name, value in values.items()]
+        return {"kind": "table", "title": "physical parameters (SI) and gains", "columns": ["quantity", "values"],
+                "rows": rows}
+    return {"kind": "table", "title": "design variables", "columns": ["variable", "value"],
+            "rows": [[str(n), f"{v:.6g}"] for n, v in zip(problem.variable_names, x)]}

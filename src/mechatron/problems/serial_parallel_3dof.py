@@ -145,6 +145,8 @@ class SerialParallel3DOF(CoDesignProblem):
             executor=executor,
         )
 
+    output_labels = (("X", "m"), ("Z", "m"), ("phi", "rad"))  # the end-effector pose (card views, figures)
+
     def link_shapes(self, X) -> list[LinkShape]:
         """The five :class:`LinkShape` of designs ``X`` (N, 64), fields of shape (N,)."""
         f = _fields(self.check_designs(X))

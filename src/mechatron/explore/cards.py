@@ -1,0 +1,83 @@
+"""Design cards: a front member simulated again (``record=True``), its views and a robustness check.
+
+The views come from the problem's :meth:`~mechatron.problems.CoDesignProblem.card_views`
+hook (plain data); :mod:`mechatron.explore.figures` draws them. Simulations run one at a
+time (``SIMULATION_LOCK``): the numba kernels run in parallel on their own.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import threading
+
+import numpy as np
+
+from mechatron.experiments.paper1 import initial_state_perturbations
+from mechatron.io import result_summary
+
+SIMULATION_LOCK = threading.Lock()
+
+
+def _simulates(problem) -> bool:
+    return callable(getattr(problem, "simulate", None)) and hasattr(problem, "settings")
+
+
+def design_card(problem, x, F) -> dict:
+    """Card data of design ``x`` (n_var,) recorded with objectives ``F`` (n_obj,).
+
+    Returns ``{"objectives": [(name, recorded, simulated)], "summary": result_summary or None,
+    "views": [view dicts], "note": str}``; a problem without a closed loop (a pymoo test
+    problem) gets its variables only.
+    """
+    x = np.asarray(x, dtype=float).reshape(-1)
+    names = [str(n) for n in getattr(problem, "objective_names", [f"f{k + 1}" for k in range(len(F))])]
+    if not _simulates(problem):
+        rows = [[f"x{k + 1}", f"{v:.6g}"] for k, v in enumerate(x)]
+        return {"objectives": [(n, float(f), None) for n, f in zip(names, F)], "summary": None, "note":
+                "a test problem without a closed loop: nothing to simulate",
+                "views": [{"kind": "table", "title": "design variables", "columns": ["variable", "value"],
+                           "rows": rows}]}
+    with SIMULATION_LOCK:
+        result = problem.simulate(x[None], record=True)
+    summary = result_summary(problem, result, 0)
+    hook = getattr(problem, "card_views", None)
+    views = hook(x, result, 0) if callable(hook) else []
+    objectives = [(n, float(f), summary.get(n)) for n, f in zip(names, F)]
+    return {"objectives": objectives, "summary": summary, "views": views, "note": ""}
+
+
+def robustness(problem, x) -> dict:
+    """Seed 000 Table 5's check of design ``x`` (n_var,): the 20 initial states
+    ``x(0) (1 +- 0.1 k)``, k = 1..10, of the problem's own ``x(0)``, simulated again.
+
+    Returns ``{"objective_names", "cases": [{"factor", "status", "objectives"}], "completed",
+    "statuses": {status: count}, "mean", "median", "std" (over the completed cases; None if none)}``.
+    """
+    if not _simulates(problem):
+        raise ValueError("this problem has no closed loop to perturb")
+    x = np.asarray(x, dtype=float).reshape(1, -1)
+    names = [str(n) for n in problem.objective_names]
+    cases = []
+    with SIMULATION_LOCK:
+        for factor, state in initial_state_perturbations(problem.settings.initial_state):
+            perturbed = copy.copy(problem)
+            perturbed.settings = dataclasses.replace(problem.settings, initial_state=tuple(state))
+            r = perturbed.simulate(x)
+            cases.append({"factor": float(factor), "status": str(r.status[0]),
+                          "objectives": [float(v) for v in r.objectives[0]]})
+    done = np.array([c["objectives"] for c in cases if c["status"] != "failed"], dtype=float).reshape(-1, len(names))
+    statuses: dict[str, int] = {}
+    for c in cases:
+        statuses[c["status"]] = statuses.get(c["status"], 0) + 1
+    return {"objective_names": names, "cases": cases, "completed": int(len(done)), "statuses": statuses,
+            "mean": done.mean(axis=0).tolist() if len(done) else None,
+            "median": np.median(done, axis=0).tolist() if len(done) else None,
+            "std": done.std(axis=0, ddof=1).tolist() if len(done) > 1 else None}
+
+
+def warm_up(problem, x) -> None:
+    """Compile the problem's recording kernel on one design (so a first click is fast)."""
+    if _simulates(problem):
+        with SIMULATION_LOCK:
+            problem.simulate(np.asarray(x, dtype=float).reshape(1, -1), record=True)
