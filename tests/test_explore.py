@@ -170,6 +170,28 @@ def test_card_views_of_each_problem():
     assert "end-effector path" in views[0]["title"] or "path" in views[0]["title"]
 
 
+def test_a_users_own_system_gets_cards(tmp_path):
+    """A run on the extending guide's one-link arm (registered by importing its module): its
+    cards come from the default hook, with no change to the explorer; the export names it."""
+    import mechatron.examples.one_link_arm  # noqa: F401 (registers "one-link-arm")
+
+    config = RunConfig(problem="one-link-arm", algorithm="moeed", evaluations=400, seed=1, checkpoint_seconds=None,
+                       algorithm_options={"pop_size": 20, "second_pop_size": 20})
+    start_run(config, tmp_path / "arm")
+    app = create_app([tmp_path / "arm"], warm=False)
+    run = app.explorer.runs[0]
+    assert len(run.F) > 0, run.message
+    cid = app.explorer.open_card(0, 0)
+    card = app.explorer.cards[cid]
+    assert card["error"] == "" and card["summary"]["status"] == "feasible"
+    assert [(n, rec) for n, rec, _ in card["objectives"]] == list(zip(["ISE", "effort"], run.F[0].tolist()))
+    assert [sim for *_, sim in card["objectives"]] == pytest.approx(run.F[0].tolist(), rel=1e-12)
+    assert [v["title"] for v in card["views"]] == ["y1 over time", "inputs against their limits", "design variables"]
+    name, text = app.explorer.design_file(cid)
+    design = json.loads(text)
+    assert design["problem"] == "one-link-arm" and design["x"] == run.X[0].tolist() and name.endswith(".json")
+
+
 # -- the page in a real browser --------------------------------------------------------------
 def _free_port() -> int:
     with socket.socket() as s:

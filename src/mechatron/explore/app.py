@@ -161,7 +161,8 @@ def _card_layout(explorer: Explorer, cid: int) -> html.Div:
         html.Button("Export design JSON", id={"type": "export", "card": cid}, className="export-button"),
         html.Button("Download card PNG", id={"type": "png", "card": cid}, className="png-button",
                     disabled=fig is None)], style={"display": "flex", "gap": "6px", "margin": "6px 0"}))
-    body.append(dcc.Loading(html.Div(id={"type": "robust-out", "card": cid}, className="robust-out")))
+    done = _robust_layout(card["robust"]) if card.get("robust") else None  # kept when the cards are redrawn
+    body.append(dcc.Loading(html.Div(done, id={"type": "robust-out", "card": cid}, className="robust-out")))
     return html.Div(body, id=f"card-{cid}", className="design-card",
                     style={"flex": "1 1 420px", "minWidth": "420px", "border": "1px solid #ccc", "borderRadius": "6px",
                            "padding": "8px", "background": "white"})
@@ -303,7 +304,8 @@ def create_app(run_dirs, *, refresh_ms: int = REFRESH_MS, warm: bool = True) -> 
             return no_update
         card = explorer.cards[cid]
         try:
-            return _robust_layout(robustness(explorer.runs[card["run"]].problem(), card["x"]))
+            card["robust"] = robustness(explorer.runs[card["run"]].problem(), card["x"])
+            return _robust_layout(card["robust"])
         except Exception as error:
             return html.Div(f"robustness check failed: {type(error).__name__}: {error}", style={"color": "#b00"})
 
