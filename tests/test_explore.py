@@ -278,3 +278,12 @@ def test_page_in_a_headless_browser(served, tmp_path):
     assert json.loads(design_file.read_text())["x"] == [float(rows[row][n]) for n in list(rows[row])[:64]]
     for name in ("J1", "J2"):
         assert evaluated[name] == pytest.approx(float(rows[row][name]), rel=1e-12)
+
+
+def test_numerical_core_imports_no_web_framework():
+    code = ("import sys, mechatron.problems, mechatron.experiments, mechatron.io, mechatron.simulation; "
+            "import mechatron.explore.runs, mechatron.explore.cards; "
+            "print(sorted(m for m in ('dash', 'plotly', 'flask', 'matplotlib') if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"

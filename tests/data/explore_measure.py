@@ -65,8 +65,15 @@ def big_runs(source: Path, out: Path, n_runs=5, n_rows=1000) -> list[Path]:
 
 
 def wait_points(page, n):
-    page.wait_for_function(f"document.querySelectorAll('#front .scatterlayer path.point').length >= {n}",
-                           timeout=120_000)
+    """Until the front's traces hold ``n`` points and are drawn (SVG points, or the WebGL canvas)."""
+    page.wait_for_function(f"""() => {{
+        const gd = document.querySelector('#front .js-plotly-plot');
+        if (!gd || !gd._fullData) return false;
+        const front = gd._fullData.filter(t => t.meta && t.meta.role === 'front');
+        const total = front.reduce((s, t) => s + t._length, 0);
+        const gl = front.some(t => t.type === 'scattergl');
+        return total >= {n} && (gl ? !!gd.querySelector('canvas') : gd.querySelectorAll('path.point').length >= {n});
+    }}""", timeout=120_000)
 
 
 def main():
@@ -130,7 +137,9 @@ def main():
             page.locator(".design-card .robust-button").first.click()
             page.wait_for_selector(".design-card .robust-summary")
             page.wait_for_timeout(500)
-            page.screenshot(path=str(args.screenshots / "explore-page.png"), full_page=False)
+            page.evaluate("window.scrollTo(0, 0)")
+            page.wait_for_timeout(300)
+            page.screenshot(path=str(args.screenshots / "explore-page.png"), full_page=True)
             page.locator(".design-card").first.screenshot(path=str(args.screenshots / "explore-card.png"))
             print("screenshots written to", args.screenshots)
         server.shutdown()

@@ -51,6 +51,7 @@ class Explorer:
     def __init__(self, run_dirs):
         self.runs = [RunView(p, label=self._label(p, run_dirs)) for p in run_dirs]
         self.cards: dict[int, dict] = {}
+        self._picks: dict = {}
         self._ids = itertools.count(1)
         self._lock = threading.Lock()
 
@@ -69,6 +70,28 @@ class Explorer:
     def refresh(self) -> bool:
         return any([run.refresh() for run in self.runs])
 
+    def front(self, xname, yname, logs, weights, filters: dict) -> tuple[dict, str]:
+        """The front figure and a message (bad pseudo-weights), picks cached per run state."""
+        message, picks = "", {}
+        key_filters = tuple(sorted((n, lo, hi) for n, (lo, hi) in filters.items()))
+        for r, run in enumerate(self.runs):
+            if not len(run.F):
+                continue
+            try:
+                w = parse_weights(weights, run.F.shape[1])
+            except ValueError as error:
+                message, w = str(error), None
+            key = (r, run.version, key_filters, None if w is None else tuple(w))
+            if key not in self._picks:
+                keep = np.flatnonzero(figures.visible(run.F, run.objective_names, filters))
+                self._picks[key] = {label: [int(keep[m]) for m in members]
+                                    for label, members in mcdm_picks(run.F[keep], w).items()}
+                if len(self._picks) > 256:
+                    self._picks.pop(next(iter(self._picks)))
+            picks[r] = self._picks[key]
+        logs = logs or []
+        return figures.front_figure(self.runs, xname, yname, "x" in logs, "y" in logs, filters, picks), message
+
     def open_card(self, r: int, k: int) -> int:
         """A card for member ``k`` of run ``r``'s front (simulated now); returns its id."""
         run = self.runs[r]
@@ -83,6 +106,13 @@ class Explorer:
             cid = next(self._ids)
             self.cards[cid] = card
         return cid
+
+    def card_layout(self, cid: int) -> html.Div:
+        """Card ``cid`` drawn (built once, again after its robustness check)."""
+        card = self.cards[cid]
+        if "layout" not in card:
+            card["layout"] = _card_layout(self, cid)
+        return card["layout"]
 
     def design_file(self, cid: int) -> tuple[str, str]:
         """(file name, JSON text) of card ``cid``'s design, as ``mechatron evaluate --design`` reads it."""
@@ -207,36 +237,40 @@ def create_app(run_dirs, *, refresh_ms: int = REFRESH_MS, warm: bool = True) -> 
     def not_a_run_file(anything: str):
         abort(404, description="only /files/RUN/NAME of the runs given is served")
 
-    names = explorer.objective_names()
-    x0 = names[0] if len(names) >= 2 else figures.MEMBER
-    y0 = names[1] if len(names) >= 2 else (names[0] if names else "")
-    axis_options = ([figures.MEMBER] if any(len(r.objective_names) == 1 for r in explorer.runs) else []) + names
-    app.layout = html.Div([
-        html.H2("mechatron explore", style={"margin": "4px 0"}),
-        html.Div(_run_status(explorer), id="run-status"),
-        html.Div([
-            html.Div(["x ", dcc.Dropdown(axis_options, x0, id="x-axis", clearable=False, style={"width": "160px"})]),
-            html.Div(["y ", dcc.Dropdown(names, y0, id="y-axis", clearable=False, style={"width": "160px"})]),
-            dcc.Checklist([{"label": " log x", "value": "x"}, {"label": " log y", "value": "y"}], ["x", "y"],
-                          id="log-axes", inline=True),
-            html.Div(["pseudo-weights ", dcc.Input(id="weights", type="text", debounce=True,
-                                                   placeholder="equal", style={"width": "90px"})]),
-            html.Div(_filters(explorer), style=_STYLE_ROW, id="filters"),
-        ], style={**_STYLE_ROW, "alignItems": "center", "margin": "6px 0"}),
-        html.Div(id="control-message", style={"color": "#b00"}),
-        html.Div([
-            html.Div(dcc.Graph(id="front", figure=figures.front_figure(explorer.runs, x0, y0, True, True, {}, {}),
-                               config={"displaylogo": False}), style={"flex": "3 1 560px"}),
-            html.Div(dcc.Graph(id="history", figure=figures.history_figure(explorer.runs),
-                               config={"displaylogo": False}), style={"flex": "2 1 380px"}),
-        ], style=_STYLE_ROW),
-        html.Div(id="cards", style={**_STYLE_ROW, "marginTop": "8px"}),
-        dcc.Store(id="card-ids", data=[]),
-        dcc.Store(id="versions", data=[run.version for run in explorer.runs]),
-        dcc.Download(id="download"),
-        dcc.Interval(id="tick", interval=refresh_ms),
-        html.Div(id="png-done", style={"display": "none"}),
-    ], style={"fontFamily": "sans-serif", "margin": "8px"})
+    def layout():
+        explorer.refresh()
+        names = explorer.objective_names()
+        x0 = names[0] if len(names) >= 2 else figures.MEMBER
+        y0 = names[1] if len(names) >= 2 else (names[0] if names else "")
+        axis_options = ([figures.MEMBER] if any(len(r.objective_names) == 1 for r in explorer.runs) else []) + names
+        front, _ = explorer.front(x0, y0, ["x", "y"], None, {})
+        return html.Div([
+            html.H2("mechatron explore", style={"margin": "4px 0"}),
+            html.Div(_run_status(explorer), id="run-status"),
+            html.Div([
+                html.Div(["x ", dcc.Dropdown(axis_options, x0, id="x-axis", clearable=False, style={"width": "160px"})]),
+                html.Div(["y ", dcc.Dropdown(names, y0, id="y-axis", clearable=False, style={"width": "160px"})]),
+                dcc.Checklist([{"label": " log x", "value": "x"}, {"label": " log y", "value": "y"}], ["x", "y"],
+                              id="log-axes", inline=True),
+                html.Div(["pseudo-weights ", dcc.Input(id="weights", type="text", debounce=True,
+                                                       placeholder="equal", style={"width": "90px"})]),
+                html.Div(_filters(explorer), style=_STYLE_ROW, id="filters"),
+            ], style={**_STYLE_ROW, "alignItems": "center", "margin": "6px 0"}),
+            html.Div(id="control-message", style={"color": "#b00"}),
+            html.Div([
+                html.Div(dcc.Graph(id="front", figure=front,
+                                   config={"displaylogo": False}), style={"flex": "3 1 560px"}),
+                html.Div(dcc.Graph(id="history", figure=figures.history_figure(explorer.runs),
+                                   config={"displaylogo": False}), style={"flex": "2 1 380px"}),
+            ], style=_STYLE_ROW),
+            html.Div(id="cards", style={**_STYLE_ROW, "marginTop": "8px"}),
+            dcc.Store(id="card-ids", data=[]),
+            dcc.Store(id="versions", data=[run.version for run in explorer.runs]),
+            dcc.Download(id="download"),
+            dcc.Interval(id="tick", interval=refresh_ms),
+        ], style={"fontFamily": "sans-serif", "margin": "8px"})
+
+    app.layout = layout  # built at each page load: the runs as they are now
 
     @app.callback(Output("versions", "data"), Output("run-status", "children"), Input("tick", "n_intervals"),
                   State("versions", "data"))
@@ -251,23 +285,11 @@ def create_app(run_dirs, *, refresh_ms: int = REFRESH_MS, warm: bool = True) -> 
                   Input("versions", "data"), Input("x-axis", "value"), Input("y-axis", "value"),
                   Input("log-axes", "value"), Input("weights", "value"),
                   Input({"type": "fmin", "name": ALL}, "value"), Input({"type": "fmax", "name": ALL}, "value"),
-                  State({"type": "fmin", "name": ALL}, "id"))
+                  State({"type": "fmin", "name": ALL}, "id"), prevent_initial_call=True)
     def draw(_, xname, yname, logs, weights, lows, highs, ids):
         filters = {i["name"]: (lo, hi) for i, lo, hi in zip(ids, lows, highs)}
-        message, picks = "", {}
-        for r, run in enumerate(explorer.runs):
-            if not len(run.F):
-                continue
-            try:
-                w = parse_weights(weights, run.F.shape[1])
-            except ValueError as error:
-                message, w = str(error), None
-            keep = np.flatnonzero(figures.visible(run.F, run.objective_names, filters))
-            picks[r] = {label: [int(keep[m]) for m in members]
-                        for label, members in mcdm_picks(run.F[keep], w).items()}
-        history = figures.history_figure(explorer.runs) if ctx.triggered_id in (None, "versions") else no_update
-        front = figures.front_figure(explorer.runs, xname, yname, "x" in (logs or []), "y" in (logs or []),
-                                     filters, picks)
+        front, message = explorer.front(xname, yname, logs, weights, filters)
+        history = figures.history_figure(explorer.runs) if ctx.triggered_id == "versions" else no_update
         return front, history, message
 
     @app.callback(Output("cards", "children"), Output("card-ids", "data"), Input("front", "clickData"),
@@ -290,11 +312,11 @@ def create_app(run_dirs, *, refresh_ms: int = REFRESH_MS, warm: bool = True) -> 
                 cid = explorer.open_card(r, k)
             except (IndexError, ValueError, TypeError) as error:
                 return [html.Div(f"cannot open a card: {error}", className="card-error")] + [
-                    _card_layout(explorer, i) for i in ids], ids
+                    explorer.card_layout(i) for i in ids], ids
             ids = (ids + [cid])[-MAX_CARDS:]
         else:
             return no_update, no_update
-        return [_card_layout(explorer, i) for i in ids if i in explorer.cards], ids
+        return [explorer.card_layout(i) for i in ids if i in explorer.cards], ids
 
     @app.callback(Output({"type": "robust-out", "card": MATCH}, "children"),
                   Input({"type": "robust", "card": MATCH}, "n_clicks"), prevent_initial_call=True)
@@ -305,6 +327,7 @@ def create_app(run_dirs, *, refresh_ms: int = REFRESH_MS, warm: bool = True) -> 
         card = explorer.cards[cid]
         try:
             card["robust"] = robustness(explorer.runs[card["run"]].problem(), card["x"])
+            card.pop("layout", None)
             return _robust_layout(card["robust"])
         except Exception as error:
             return html.Div(f"robustness check failed: {type(error).__name__}: {error}", style={"color": "#b00"})
@@ -336,7 +359,11 @@ def create_app(run_dirs, *, refresh_ms: int = REFRESH_MS, warm: bool = True) -> 
 
 
 def _warm(explorer: Explorer) -> None:
-    """Compile each run's recording kernel in the background (errors surface on the cards)."""
+    """Compute the default picks, then compile each run's recording kernel, in the background
+    (errors surface on the cards)."""
+    names = explorer.objective_names()
+    if len(names) >= 2:
+        explorer.front(names[0], names[1], ["x", "y"], None, {})
     done = set()
     for run in explorer.runs:
         try:

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
-import plotly.graph_objects as go
-from plotly.subplots import make_subplots
 
 COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf", "#7f7f7f",
            "#bcbd22")
 MEMBER = "front member"  # the x axis of a single-objective front
+GL_POINTS = 500  # a front of more points is drawn with WebGL (fast), fewer as SVG (each point an element)
 
 
 def colour(k: int) -> str:
@@ -27,12 +26,13 @@ def visible(F: np.ndarray, names: list[str], filters: dict) -> np.ndarray:
     return keep
 
 
-def front_figure(runs, xname: str, yname: str, log_x: bool, log_y: bool, filters: dict, picks: dict) -> go.Figure:
-    """The fronts of ``runs`` (RunView list) in the plane (xname, yname), one colour per run.
+def front_figure(runs, xname: str, yname: str, log_x: bool, log_y: bool, filters: dict, picks: dict) -> dict:
+    """The fronts of ``runs`` (RunView list) in the plane (xname, yname), one colour per run
+    (a plain plotly dict).
 
-    Each point's ``customdata`` is ``[run index, front member]``; ``picks`` {run index:
-    {label: [members]}} are marked on top (knee, pseudo-weights)."""
-    fig = go.Figure()
+    Each point's ``customdata`` is ``[run index, front member, objectives...]``; ``picks``
+    {run index: {label: [members]}} are marked on top (knee, pseudo-weights)."""
+    data = []
     for r, run in enumerate(runs):
         names = run.objective_names
         if not len(run.F) or yname not in names or (xname != MEMBER and xname not in names):
@@ -40,84 +40,112 @@ def front_figure(runs, xname: str, yname: str, log_x: bool, log_y: bool, filters
         keep = np.flatnonzero(visible(run.F, names, filters))
         F = run.F[keep]
         xs = keep.astype(float) if xname == MEMBER else F[:, names.index(xname)]
-        ys = F[:, names.index(yname)]
         hover = "<br>".join(f"{n} = %{{customdata[{2 + k}]:.6g}}" for k, n in enumerate(names))
-        custom = np.column_stack([np.full(len(keep), r), keep, F])
-        fig.add_trace(go.Scatter(x=xs.tolist(), y=ys.tolist(), mode="markers",  # lists: exact values in the page name=f"{run.label} ({len(keep)})",
-                                 marker=dict(color=colour(r), size=7, opacity=0.8), customdata=custom,
-                                 hovertemplate=f"<b>{run.label}</b> #%{{customdata[1]}}<br>{hover}<extra></extra>",
-                                 meta={"run": r, "role": "front"}))
+        data.append({"type": "scattergl" if len(keep) > GL_POINTS else "scatter", "mode": "markers",
+                     "name": f"{run.label} ({len(keep)})",
+                     "x": xs.tolist(), "y": F[:, names.index(yname)].tolist(),  # lists: exact values in the page
+                     "marker": {"color": colour(r), "size": 7, "opacity": 0.8},
+                     "customdata": np.column_stack([np.full(len(keep), r), keep, F]).tolist(),
+                     "hovertemplate": f"<b>{run.label}</b> #%{{customdata[1]}}<br>{hover}<extra></extra>",
+                     "meta": {"run": r, "role": "front"}})
+        shown = set(keep.tolist())
         for label, members in (picks.get(r) or {}).items():
-            members = [m for m in members if m in set(keep.tolist())]
+            members = [m for m in members if m in shown]
             if not members:
                 continue
             Fm = run.F[members]
-            fig.add_trace(go.Scatter(
-                x=np.asarray(members, dtype=float) if xname == MEMBER else Fm[:, names.index(xname)],
-                y=Fm[:, names.index(yname)], mode="markers", name=f"{run.label}: {label}",
-                marker=dict(color=colour(r), size=15, symbol="diamond-open" if "knee" in label else "star-open",
-                            line=dict(width=2.5)),
-                customdata=np.column_stack([np.full(len(members), r), members, Fm]),
-                hovertemplate=f"<b>{run.label}</b> {label} #%{{customdata[1]}}<extra></extra>",
-                meta={"run": r, "role": label}))
-    fig.update_layout(margin=dict(l=60, r=10, t=30, b=50), clickmode="event", hovermode="closest",
-                      legend=dict(orientation="h", y=-0.18), uirevision="front", height=480,
-                      title=dict(text="feasible non-dominated designs (click a point for its card)", font_size=13))
-    fig.update_xaxes(title_text=xname, type="log" if log_x and xname != MEMBER else "linear")
-    fig.update_yaxes(title_text=yname, type="log" if log_y else "linear")
-    return fig
+            data.append({"type": "scatter", "mode": "markers", "name": f"{run.label}: {label}",
+                         "x": members if xname == MEMBER else Fm[:, names.index(xname)].tolist(),
+                         "y": Fm[:, names.index(yname)].tolist(),
+                         "marker": {"color": colour(r), "size": 15, "line": {"width": 2.5, "color": colour(r)},
+                                    "symbol": "diamond-open" if "knee" in label else "star-open"},
+                         "customdata": np.column_stack([np.full(len(members), r), members, Fm]).tolist(),
+                         "hovertemplate": f"<b>{run.label}</b> {label} #%{{customdata[1]}}<extra></extra>",
+                         "meta": {"run": r, "role": label}})
+    layout = {"margin": {"l": 60, "r": 10, "t": 30, "b": 50}, "clickmode": "event", "hovermode": "closest",
+              "legend": {"orientation": "h", "y": -0.18}, "uirevision": "front", "height": 480,
+              "title": {"text": "feasible non-dominated designs (click a point for its card)", "font": {"size": 13}},
+              "xaxis": {"title": {"text": xname}, "type": "log" if log_x and xname != MEMBER else "linear"},
+              "yaxis": {"title": {"text": yname}, "type": "log" if log_y else "linear"}}
+    return {"data": data, "layout": layout}
 
 
 HISTORY_PANELS = (("archive_size", "archive size"), ("feasible_fraction", "feasible share"),
                   ("evaluations", "evaluations"))
 
 
-def history_figure(runs) -> go.Figure:
-    """Archive size, feasible share and evaluations over the generations of each run."""
-    fig = make_subplots(rows=len(HISTORY_PANELS), cols=1, shared_xaxes=True, vertical_spacing=0.05)
+def history_figure(runs) -> dict:
+    """Archive size, feasible share and evaluations over the generations of each run (a plotly dict)."""
+    data = []
+    grid = _grid(len(HISTORY_PANELS), 1, gap_y=0.05)
+    layout = {"margin": {"l": 60, "r": 10, "t": 30, "b": 40}, "height": 480, "uirevision": "history",
+              "legend": {"orientation": "h", "y": -0.15}, "title": {"text": "run history", "font": {"size": 13}}}
+    for n, ((_, yd), (_, label)) in enumerate(zip(grid, HISTORY_PANELS)):
+        axis = "" if n == 0 else str(n + 1)
+        layout[f"yaxis{axis}"] = {"domain": yd, "anchor": f"x{axis}", "title": {"text": label}}
+        layout[f"xaxis{axis}"] = {"anchor": f"y{axis}", "showticklabels": n == len(HISTORY_PANELS) - 1,
+                                  **({"matches": "x"} if n else {})}
+    layout[f"xaxis{len(HISTORY_PANELS)}"]["title"] = {"text": "generation"}
     for r, run in enumerate(runs):
         h = run.history
         if "generation" not in h:
             continue
-        for row, (column, _) in enumerate(HISTORY_PANELS, start=1):
+        for n, (column, _) in enumerate(HISTORY_PANELS):
             if column in h:
-                fig.add_trace(go.Scatter(x=h["generation"], y=h[column], mode="lines", name=run.label,
-                                         legendgroup=run.label, showlegend=row == 1,
-                                         line=dict(color=colour(r), width=1.5)), row=row, col=1)
-    for row, (_, label) in enumerate(HISTORY_PANELS, start=1):
-        fig.update_yaxes(title_text=label, row=row, col=1)
-    fig.update_xaxes(title_text="generation", row=len(HISTORY_PANELS), col=1)
-    fig.update_layout(margin=dict(l=60, r=10, t=30, b=40), height=480, uirevision="history",
-                      legend=dict(orientation="h", y=-0.15), title=dict(text="run history", font_size=13))
-    return fig
+                axis = "" if n == 0 else str(n + 1)
+                data.append({"type": "scatter", "mode": "lines", "x": h["generation"], "y": h[column],
+                             "name": run.label, "legendgroup": run.label, "showlegend": n == 0,
+                             "xaxis": f"x{axis}", "yaxis": f"y{axis}", "line": {"color": colour(r), "width": 1.5}})
+    return {"data": data, "layout": layout}
 
 
-def card_figure(views: list[dict], title: str) -> go.Figure | None:
-    """One figure with a panel per ``"lines"`` view (None if there is none)."""
+def _grid(n: int, cols: int, gap_x: float = 0.14, gap_y: float = 0.1) -> list[tuple[list, list]]:
+    """(x domain, y domain) of panel k of an n-panel grid with ``cols`` columns, top-left first."""
+    rows = (n + cols - 1) // cols
+    width, height = (1 - gap_x * (cols - 1)) / cols, (1 - gap_y * (rows - 1)) / rows
+    out = []
+    for k in range(n):
+        r, c = divmod(k, cols)
+        x0, y1 = c * (width + gap_x), 1 - r * (height + gap_y)
+        out.append(([x0, x0 + width], [y1 - height, y1]))
+    return out
+
+
+def card_figure(views: list[dict], title: str) -> dict | None:
+    """One figure (a plain plotly dict: fast to build) with a panel per ``"lines"`` view (None if none)."""
     lines = [v for v in views if v.get("kind") == "lines"]
     if not lines:
         return None
     cols = 2 if len(lines) > 1 else 1
     rows = (len(lines) + cols - 1) // cols
-    fig = make_subplots(rows=rows, cols=cols, subplot_titles=[v["title"] for v in lines],
-                        vertical_spacing=0.12 if rows > 1 else 0.1, horizontal_spacing=0.14)
-    for n, view in enumerate(lines):
-        row, col = n // cols + 1, n % cols + 1
-        for k, s in enumerate(view["series"]):
-            fig.add_trace(go.Scatter(
-                x=s["x"], y=s["y"], mode="lines", name=s["name"], showlegend=False,
-                line=dict(width=1.2, dash="dash" if s["dash"] else "solid",
-                          color="black" if s["dash"] and not s["fill"] else colour(k if not s["fill"] else k // 2)),
-                fill="toself" if s["fill"] else None, opacity=0.9,
-                hovertemplate=f"{s['name']}<br>%{{x:.4g}}, %{{y:.4g}}<extra></extra>"), row=row, col=col)
-        for h in view.get("hlines") or []:
-            fig.add_hline(y=h["y"], line=dict(color="grey", dash="dot", width=1), row=row, col=col)
-        axis = n + 1
-        fig.update_xaxes(title_text=view["xlabel"], row=row, col=col)
-        fig.update_yaxes(title_text=view["ylabel"], row=row, col=col)
+    data, shapes, annotations = [], [], []
+    layout = {"title": {"text": title, "font": {"size": 12}}, "height": 330 * rows + 60, "showlegend": False,
+              "margin": {"l": 55, "r": 10, "t": 70, "b": 40}, "hovermode": "closest"}
+    for n, ((xd, yd), view) in enumerate(zip(_grid(len(lines), cols, gap_y=0.12 if rows > 1 else 0.1), lines)):
+        axis = "" if n == 0 else str(n + 1)
+        xa, ya = f"x{axis}", f"y{axis}"
+        layout[f"xaxis{axis}"] = {"domain": xd, "anchor": ya, "title": {"text": view["xlabel"]}}
+        layout[f"yaxis{axis}"] = {"domain": yd, "anchor": xa, "title": {"text": view["ylabel"]}}
         if view.get("equal"):
-            fig.update_yaxes(scaleanchor=f"x{'' if axis == 1 else axis}", scaleratio=1, row=row, col=col)
-    fig.update_layout(title=dict(text=title, font_size=12), height=330 * rows + 60,
-                      margin=dict(l=55, r=10, t=70, b=40))
-    fig.update_annotations(font_size=11)
-    return fig
+            layout[f"yaxis{axis}"].update(scaleanchor=xa, scaleratio=1)
+        annotations.append({"text": view["title"], "x": sum(xd) / 2, "y": yd[1], "xref": "paper", "yref": "paper",
+                            "xanchor": "center", "yanchor": "bottom", "showarrow": False, "font": {"size": 11}})
+        view_has_fill = any(item["fill"] for item in view["series"])
+        for k, series in enumerate(view["series"]):
+            dashed, filled = series["dash"], series["fill"]
+            tone = "black" if dashed else colour(k // 2 if view_has_fill else k)
+            trace = {"type": "scatter", "mode": "lines", "x": series["x"], "y": series["y"], "name": series["name"],
+                     "xaxis": xa, "yaxis": ya, "line": {"width": 1.2, "dash": "dash" if dashed else "solid",
+                                                        "color": tone},
+                     "hovertemplate": f"{series['name']}<br>%{{x:.4g}}, %{{y:.4g}}<extra></extra>"}
+            if filled:
+                trace.update(fill="toself", line={"width": 1.2, "color": colour(k // 2)})
+            if series.get("points"):
+                trace.update(mode="markers", marker={"size": 6, "color": "white", "line": {"width": 1.2,
+                                                                                       "color": "black"}})
+            data.append(trace)
+        for h in view.get("hlines") or []:
+            shapes.append({"type": "line", "xref": f"{xa} domain", "yref": ya, "x0": 0, "x1": 1, "y0": h["y"],
+                           "y1": h["y"], "line": {"color": "grey", "dash": "dot", "width": 1}})
+    layout.update(shapes=shapes, annotations=annotations)
+    return {"data": data, "layout": layout}

@@ -171,7 +171,8 @@ class CoDesignProblem(Problem):
         ``i`` of ``result`` simulated with ``record=True``; plain data, no plotting library.
 
         Each view is a dict: ``{"kind": "lines", "title", "xlabel", "ylabel", "equal" (bool:
-        same scale on both axes), "series": [{"name", "x", "y", "dash" (bool), "fill" (bool)}],
+        same scale on both axes), "series": [{"name", "x", "y", "dash", "fill", "points" (bools: dashed,
+        filled outline, markers only)}],
         "hlines": [{"y", "name"}]}`` or ``{"kind": "table", "title", "columns", "rows"}``.
         Default: the path against the reference (the plane of the first two outputs, and the
         other outputs over time), the inputs against their limits, the link outlines where the
@@ -303,12 +304,13 @@ def _label(labels, k: int) -> str:
 def lines_view(title: str, xlabel: str, ylabel: str, series: list, *, equal: bool = False,
                hlines: list | None = None) -> dict:
     """A ``"lines"`` card view (see :meth:`CoDesignProblem.card_views`); ``series`` items are
-    ``(name, x, y)`` or ``(name, x, y, {"dash": True, "fill": True})``."""
+    ``(name, x, y)`` or ``(name, x, y, {"dash": True, "fill": True, "points": True})``."""
     out = []
     for item in series:
         name, xs, ys, style = (*item, {})[:4]
         out.append({"name": str(name), "x": np.asarray(xs, dtype=float), "y": np.asarray(ys, dtype=float),
-                    "dash": bool(style.get("dash", False)), "fill": bool(style.get("fill", False))})
+                    "dash": bool(style.get("dash", False)), "fill": bool(style.get("fill", False)),
+                    "points": bool(style.get("points", False))})
     return {"kind": "lines", "title": title, "xlabel": xlabel, "ylabel": ylabel, "equal": bool(equal),
             "series": out, "hlines": list(hlines or [])}
 
@@ -356,7 +358,7 @@ def card_link_views(problem: CoDesignProblem, x) -> list[dict]:
     series = []
     for k, (polygon, holes) in enumerate(stacked_outlines(shapes(np.atleast_2d(x)))):
         series.append((f"link {k + 1}", polygon[:, 0], polygon[:, 1], {"fill": True}))
-        series.append((f"holes {k + 1}", holes[:, 0], holes[:, 1], {"dash": True}))
+        series.append((f"holes {k + 1}", holes[:, 0], holes[:, 1], {"points": True}))
     return [lines_view("link outlines (holes C at x = 0, B at x = a)", "x in the link frame (m)", "links (m)",
                        series, equal=True)]
 
