@@ -211,17 +211,58 @@ def served(fixture_run):
     server.shutdown()
 
 
+def _launch(p):
+    assert Path(CHROMIUM).exists(), f"Debian's chromium is needed at {CHROMIUM}: apt-get install -y chromium"
+    return p.chromium.launch(executable_path=CHROMIUM, headless=True)
+
+
+@pytest.mark.slow
+def test_page_follows_a_run_being_written(tmp_path):
+    """The page redraws as the run's files land: first no front (a run before its first
+    checkpoint, a half-written history), then, once pareto.csv and the final run.json are
+    there, every point."""
+    from playwright.sync_api import sync_playwright
+    from werkzeug.serving import make_server
+
+    out = tmp_path / "live"
+    out.mkdir()
+    info = json.loads((FIXTURE / "run.json").read_text())
+    (out / "run.json").write_text(json.dumps({**info, "status": "running"}))
+    history = (FIXTURE / "history.csv").read_text()
+    (out / "history.csv").write_text(history[: len(history) // 2])  # cut inside a line
+    app = create_app([out], refresh_ms=300, warm=False)
+    server = make_server("127.0.0.1", _free_port(), app.server, threaded=True)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        with sync_playwright() as p:
+            browser = _launch(p)
+            page = browser.new_page()
+            page.goto(f"http://127.0.0.1:{server.server_port}/")
+            page.wait_for_selector("#history .js-plotly-plot .scatterlayer .trace")
+            assert "running" in page.inner_text("#run-status")
+            assert page.locator("#front .scatterlayer path.point").count() == 0
+            shutil.copy(FIXTURE / "pareto.csv", out / "pareto.csv")
+            (out / "history.csv").write_text(history)
+            (out / "run.json").write_text(json.dumps(info))  # "complete" last, as the runner does
+            page.wait_for_function("document.querySelector('#front .scatterlayer .trace') && document"
+                                   ".querySelector('#front .scatterlayer .trace').querySelectorAll('path.point')"
+                                   ".length === 158", timeout=30_000)
+            assert "complete" in page.inner_text("#run-status")
+            browser.close()
+    finally:
+        server.shutdown()
+
+
 @pytest.mark.slow
 def test_page_in_a_headless_browser(served, tmp_path):
     """Points = pareto.csv rows; a click opens the card with that design's J values and its path;
     the exported design evaluates to the same J through `mechatron evaluate --design`."""
-    assert Path(CHROMIUM).exists(), f"Debian's chromium is needed at {CHROMIUM}: apt-get install -y chromium"
     from playwright.sync_api import sync_playwright
 
     url, run = served
     _, rows = pareto_rows(run)
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, headless=True)
+        browser = _launch(p)
         page = browser.new_page(viewport={"width": 1500, "height": 1000}, accept_downloads=True)
         requests = []
         page.on("request", lambda r: requests.append(r.url))

@@ -788,8 +788,11 @@ def explore(
     application = create_app(runs, refresh_ms=int(refresh * 1000))
     for view in application.explorer.runs:
         if view.message:
-            err_console.print(f"[yellow]{escape(str(view.path))}:[/yellow] {escape(view.message)}", soft_wrap=True)
+            err_console.print(f"[yellow]warning:[/yellow] {escape(view.message)}", soft_wrap=True)
     console.print(f"mechatron explore · {len(runs)} run(s) · http://{host}:{port}/  (Ctrl-C stops)")
+    import logging
+
+    logging.getLogger("werkzeug").setLevel(logging.WARNING)  # no line per request
     try:
         application.run(host=host, port=port, debug=False)
     except OSError as error:
