@@ -187,6 +187,10 @@ def test_a_users_own_system_gets_cards(tmp_path):
     assert [(n, rec) for n, rec, _ in card["objectives"]] == list(zip(["ISE", "effort"], run.F[0].tolist()))
     assert [sim for *_, sim in card["objectives"]] == pytest.approx(run.F[0].tolist(), rel=1e-12)
     assert [v["title"] for v in card["views"]] == ["y1 over time", "inputs against their limits", "design variables"]
+    # a live front re-read since the page was drawn: the member is found by its objectives
+    assert app.explorer.cards[app.explorer.open_card(0, len(run.F) - 1, run.F[0].tolist())]["k"] == 0
+    with pytest.raises(IndexError, match="left the front"):
+        app.explorer.open_card(0, 0, [-1.0, -1.0])
     name, text = app.explorer.design_file(cid)
     design = json.loads(text)
     assert design["problem"] == "one-link-arm" and design["x"] == run.X[0].tolist() and name.endswith(".json")

@@ -92,9 +92,20 @@ class Explorer:
         logs = logs or []
         return figures.front_figure(self.runs, xname, yname, "x" in logs, "y" in logs, filters, picks), message
 
-    def open_card(self, r: int, k: int) -> int:
-        """A card for member ``k`` of run ``r``'s front (simulated now); returns its id."""
+    def open_card(self, r: int, k: int, clicked=None) -> int:
+        """A card for member ``k`` of run ``r``'s front (simulated now); returns its id.
+
+        ``clicked``: the objectives the page showed for the point; a live front may have been
+        re-read since, so the member is looked up by them (IndexError if it has left the front)."""
         run = self.runs[r]
+        if clicked is not None:
+            clicked = np.asarray(clicked, dtype=float)
+            if not (0 <= k < len(run.F) and np.array_equal(run.F[k], clicked)):
+                same = np.flatnonzero(np.all(run.F == clicked, axis=1)) if run.F.shape[1:] == clicked.shape else []
+                if not len(same):
+                    raise IndexError("that design has left the front since the page was drawn (a live run); "
+                                     "click a point of the redrawn front")
+                k = int(same[0])
         x, F, row = run.design(k)
         card = {"run": r, "k": k, "row": row, "source": run.source, "x": x, "F": F, "error": ""}
         try:
@@ -309,7 +320,7 @@ def create_app(run_dirs, *, refresh_ms: int = REFRESH_MS, warm: bool = True) -> 
                 r, k = int(custom[0]), int(custom[1])
                 if not 0 <= r < len(explorer.runs):
                     raise IndexError(f"no run {r}")
-                cid = explorer.open_card(r, k)
+                cid = explorer.open_card(r, k, [float(v) for v in custom[2:]])
             except (IndexError, ValueError, TypeError) as error:
                 return [html.Div(f"cannot open a card: {error}", className="card-error")] + [
                     explorer.card_layout(i) for i in ids], ids
