@@ -86,17 +86,22 @@ def main():
         browser = p.chromium.launch(executable_path="/usr/bin/chromium", headless=True)
         runs = big_runs(args.big, Path(tmp) / "big")
         app, server, url = serve(runs)
-        loads = []
+        loads, busy = [], []
         for _ in range(args.repeats):
             page = browser.new_page(viewport={"width": 1500, "height": 1000})
+            cdp = page.context.new_cdp_session(page)
+            cdp.send("Performance.enable")
             t0 = time.perf_counter()
             page.goto(url)
             wait_points(page, 5000)
             loads.append(time.perf_counter() - t0)
+            metrics = {m["name"]: m["value"] for m in cdp.send("Performance.getMetrics")["metrics"]}
+            busy.append(metrics["TaskDuration"])  # the page's main thread at work, s (CPU, not waiting)
             page.close()
         server.shutdown()
         print(f"first page load, 5 runs x 1,000 designs: median {statistics.median(loads):.2f} s "
-              f"(min {min(loads):.2f}, max {max(loads):.2f}, {len(loads)} loads)")
+              f"(min {min(loads):.2f}, max {max(loads):.2f}, {len(loads)} loads); the page's main thread "
+              f"busy {statistics.median(busy):.2f} s of it (median)")
 
         run = Path(tmp) / "moeed-s1"
         shutil.copytree(FIXTURE, run)
