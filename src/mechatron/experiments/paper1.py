@@ -34,6 +34,7 @@ from mechatron.experiments.runner import RunConfig, read_run_info, resume_run, s
 from mechatron.io import example_design_path, load_design, physical_arguments, write_bytes_atomic, write_json_atomic
 from mechatron.problems import get_problem
 from mechatron.problems.serial_parallel_3dof import INITIAL_STATE, VARIABLE_NAMES
+from mechatron.robust import table5_offsets
 
 EXPERIMENTS = [  # (name, algorithm, eef, paper generations)
     ("exp1", "moeed", 0.40, 6000),
@@ -159,8 +160,7 @@ def nearest_marked(F: np.ndarray, target) -> int:
 def initial_state_perturbations(initial_state=INITIAL_STATE) -> list[tuple[float, tuple]]:
     """The 20 perturbed initial states of Table 5: ``x(0) * (1 +- 0.1 k)``, k = 1..10, as
     ``(relative change, state)``; ``initial_state`` defaults to the 3-DOF's (any problem's works)."""
-    return [(sign * 0.1 * k, tuple(np.asarray(initial_state, dtype=float) * (1 + sign * 0.1 * k)))
-            for k in range(1, 11) for sign in (1, -1)]
+    return [(f, tuple(np.asarray(initial_state, dtype=float) * (1 + f))) for f in table5_offsets(20, 0.1)]
 
 
 def _scale(fronts) -> np.ndarray:

@@ -202,6 +202,12 @@ class CoDesignProblem(Problem):
     def simulate(self, X, record: bool = False) -> SimulationResult:
         """Evaluate designs ``X`` (N, n_var); never raises for bad values in ``X``."""
         X = self.check_designs(X)
+        theta, static, box = self._design_terms(X)
+        return self._simulate_rows(X, theta, static, box, record)
+
+    def _design_terms(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``theta`` (N, n_theta), static constraints (N, n_static) and box violations (N, n_var) of
+        checked designs ``X``: what a simulation needs besides the closed loop."""
         with np.errstate(all="ignore"):
             theta = self.design_map(X)
             static = np.asarray(self.static_constraints(X), dtype=float)
@@ -211,9 +217,15 @@ class CoDesignProblem(Problem):
         with np.errstate(all="ignore"):
             span = np.where(self.xu > self.xl, self.xu - self.xl, 1.0)
             box = np.maximum(0.0, np.maximum(self.xl - X, X - self.xu)) / span
+        return theta, static, box
+
+    def _simulate_rows(self, X, theta, static, box, record: bool, initial_states=None) -> SimulationResult:
+        """Simulate rows (designs ``X``, parameters ``theta``, their static and box terms), each from
+        ``initial_states[n]`` (N, n_states) if given; non-physical rows are not simulated."""
+        with np.errstate(all="ignore"):
             nonphysical = ~np.asarray(self.physically_valid(theta), dtype=bool) & np.all(np.isfinite(theta), axis=1)
         theta = np.where(nonphysical[:, None], np.nan, theta)  # the kernel skips them at once
-        raw = self._run(theta, record)
+        raw = self._run(theta, record, initial_states)
         raw.status[nonphysical] = NONPHYSICAL
         return self._assemble(X, raw, static, box, record)
 
@@ -228,12 +240,15 @@ class CoDesignProblem(Problem):
         return self._assemble(None, raw, np.zeros((n, len(self.static_constraint_names))),
                               np.zeros((n, self.n_var)), record)
 
-    def _run(self, theta: np.ndarray, record: bool) -> RawSimulation:
+    def _run(self, theta: np.ndarray, record: bool, initial_states=None) -> RawSimulation:
+        """The kernel on ``theta`` (N, n_theta), row n from ``initial_states[n]`` if given (N, n_states)."""
         if self.executor is None:
-            return simulate_batch(self.closed_loop, theta, self.settings, record=record)
+            return simulate_batch(self.closed_loop, theta, self.settings, record=record,
+                                  initial_states=initial_states)
         from mechatron.executors import simulate_distributed
 
-        return simulate_distributed(self.executor, self.closed_loop, theta, self.settings, record=record)
+        return simulate_distributed(self.executor, self.closed_loop, theta, self.settings, record=record,
+                                    initial_states=initial_states)
 
     def _assemble(self, X, raw: RawSimulation, static, box, record) -> SimulationResult:
         code = raw.status.copy()

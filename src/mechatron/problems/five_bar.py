@@ -211,6 +211,12 @@ class FiveBar(CoDesignProblem):
     def design_map(self, X):
         return self.pack(**self.physical_parameters(X))
 
+    def physical_parameter_slices(self) -> dict:
+        """Where ``theta`` holds the masses (4) and inertias (4) of links 1-4, and the mass of
+        link 3, whose tip is the end effector (a payload's place): for
+        :meth:`mechatron.robust.Scenarios.parameters`."""
+        return {"mass": plant.MASS, "inertia": plant.INERTIA, "payload": plant.MASS.start + 2}
+
     def physically_valid(self, theta):
         """Positive masses, inertias and lengths."""
         t = theta.real

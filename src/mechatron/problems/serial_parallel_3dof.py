@@ -165,6 +165,12 @@ class SerialParallel3DOF(CoDesignProblem):
         p = self.physical_parameters(X)
         return plant.pack_theta(p["mass"], p["com_distance"], p["com_angle"], p["inertia"], p["length"], p["gains"])
 
+    def physical_parameter_slices(self) -> dict:
+        """Where ``theta`` holds the masses (5) and inertias (5) of links 1-5, and the mass of
+        link 5, which carries the end effector (a payload's place): for
+        :meth:`mechatron.robust.Scenarios.parameters`."""
+        return {"mass": plant.MASS, "inertia": plant.INERTIA, "payload": plant.MASS.start + 4}
+
     def physically_valid(self, theta):
         """Positive masses, inertias and lengths of all five links."""
         return (np.all(theta[:, plant.MASS] > 0, axis=1) & np.all(theta[:, plant.INERTIA] > 0, axis=1)
