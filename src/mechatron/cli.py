@@ -180,6 +180,43 @@ def _refuse_missing_folders(*targets: Optional[Path]) -> None:
             raise _fail(f"cannot write {target}: no directory {target.parent}")
 
 
+_ROBUST_HELP = ("Judge over scenarios: terms initial-state:K:SPREAD[:box|table5], parameters:K:SPREAD[:PAYLOAD_KG], "
+                "nominal, joined by * (every pair) or + (both sets), e.g. initial-state:20:0.1.")
+
+
+def _robust_problem(problem, spec: str | None, statistic: str, seed: int, max_failure_share: float):
+    """``problem`` over the scenarios of ``spec`` (None: ``problem`` itself); usage error on bad input."""
+    if spec is None:
+        if statistic != "mean" or max_failure_share != 0.0:
+            raise _fail("--robust-statistic and --max-failure-share apply with --robust SPEC")
+        return problem
+    from mechatron.robust import parse_scenarios, parse_statistic, robust
+
+    try:
+        return robust(problem, parse_scenarios(problem, spec, seed), parse_statistic(statistic), max_failure_share)
+    except (TypeError, ValueError) as error:
+        raise _fail(str(error)) from None
+
+
+def _print_robust(problem, result) -> None:
+    """Per-scenario table of one design over a robust problem's scenarios, then the aggregate."""
+    per = result.per_scenario
+    table = Table(title=f"{problem.n_scenarios} scenarios · objectives: {problem.statistic} over completed ones")
+    table.add_column("scenario")
+    for name in problem.objective_names:
+        table.add_column(name, justify="right")
+    table.add_column("status")
+    table.add_column("failure")
+    for k, label in enumerate(problem.scenarios.labels):
+        failed = per.status[0, k] == "failed"
+        table.add_row(label, *[("—" if failed else _fmt(v)) for v in per.objectives[0, k]], per.status[0, k],
+                      per.failure[0, k] or "—")
+    agg_failed = result.status[0] == "failed"
+    table.add_row(f"[bold]{problem.statistic}[/bold]", *[("—" if agg_failed else _fmt(v)) for v in result.objectives[0]],
+                  f"[bold]{result.status[0]}[/bold]", f"failed in {100 * result.failure_share[0]:.3g} %")
+    console.print(table)
+
+
 @app.command()
 def evaluate(
     problem_name: str = typer.Argument(..., metavar="PROBLEM", callback=_check_problem,
@@ -196,8 +233,16 @@ def evaluate(
                                                          "serial-parallel-3dof euler, five-bar rk4)."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Write the tracking figure (PNG, PDF, SVG)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write the result summary as JSON."),
+    robust_spec: Optional[str] = typer.Option(None, "--robust", metavar="SPEC",
+                                              help=_ROBUST_HELP + " Prints a table over the scenarios; --plot "
+                                                                  "then writes a box plot of J over them."),
+    robust_statistic: str = typer.Option("mean", "--robust-statistic",
+                                         help="With --robust: mean, worst or cvar:ALPHA."),
+    robust_seed: int = typer.Option(0, "--robust-seed", help="With --robust: seed of the random scenarios."),
+    max_failure_share: float = typer.Option(0.0, "--max-failure-share",
+                                            help="With --robust: share of scenarios a design may fail in."),
 ) -> None:
-    """Simulate one design and report objectives, constraints and peak torques."""
+    """Simulate one design and report objectives, constraints and peak torques (with --robust: over scenarios)."""
     _check_plot(plot)  # before simulating, so a typo costs nothing
     _refuse_missing_folders(plot, json_out)
     path = resolve_design_path(design)
@@ -226,6 +271,9 @@ def evaluate(
             design_dict = reference_design(problem, design)
         else:
             design_dict = load_design(path, problem=problem)  # recheck the widths against this problem
+        if robust_spec is not None:
+            return _evaluate_robust(problem, design_dict, path, robust_spec, robust_statistic, robust_seed,
+                                    max_failure_share, plot, json_out)
         result = evaluate_design(problem, design_dict, record=plot is not None or along_task)
     except ValueError as error:
         raise _fail(str(error)) from None
@@ -271,6 +319,42 @@ def evaluate(
             raise _fail(f"cannot write the figure {plot}: {error}", code=1) from None
         console.print(f"figure written to {escape(str(plot))}")
     if json_out is not None:
+        try:
+            write_json_atomic(json_out, {**summary, "design_file": str(path)})
+        except OSError as error:
+            raise _fail(f"cannot write {json_out}: {error}", code=1) from None
+        console.print(f"summary written to {escape(str(json_out))}")
+
+
+def _evaluate_robust(problem, design_dict, path, spec, statistic, seed, max_failure_share, plot, json_out) -> None:
+    """``evaluate --robust``: the design over the scenarios, a table, a box plot of J, a JSON summary."""
+    rp = _robust_problem(problem, spec, statistic, seed, max_failure_share)
+    result = evaluate_design(rp, design_dict)
+    console.print(f"[bold]{escape(str(problem.describe().get('problem', '')))}[/bold] · design "
+                  f"{escape(str(path.name))} · robust {escape(spec)} · {problem.settings.integrator}")
+    _print_robust(rp, result)
+    nominal = evaluate_design(problem, design_dict)
+    per = result.per_scenario
+    if plot is not None:
+        from mechatron.plotting import plot_scenario_boxes
+
+        groups = {name: np.where(per.status[0] == "failed", np.nan, per.objectives[0, :, j])
+                  for j, name in enumerate(problem.objective_names)}
+        reference = {name: (nominal.objectives[0, j] if nominal.status[0] != "failed" else np.nan)
+                     for j, name in enumerate(problem.objective_names)}
+        try:
+            plot_scenario_boxes(groups, path=plot, ylabel="objective value", reference=reference,
+                                title=f"{path.name}: objectives over {rp.n_scenarios} scenarios ({spec})")
+        except (OSError, ValueError) as error:
+            raise _fail(f"cannot write the figure {plot}: {error}", code=1) from None
+        console.print(f"box plot written to {escape(str(plot))}")
+    if json_out is not None:
+        summary = result_summary(rp, result)
+        summary["failure_share"] = float(result.failure_share[0])
+        summary["scenarios"] = [dict(label=label, status=str(per.status[0, k]), failure=str(per.failure[0, k]),
+                                     **{name: (None if per.status[0, k] == "failed" or not np.isfinite(v) else float(v))
+                                        for name, v in zip(problem.objective_names, per.objectives[0, k])})
+                                for k, label in enumerate(rp.scenarios.labels)]
         try:
             write_json_atomic(json_out, {**summary, "design_file": str(path)})
         except OSError as error:
@@ -489,6 +573,15 @@ def optimize(
     checkpoint_generations: Optional[int] = typer.Option(None, "--checkpoint-generations",
                                                          help="Also checkpoint every this many generations."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Also write the front figure (PNG, PDF, SVG)."),
+    robust_spec: Optional[str] = typer.Option(None, "--robust", metavar="SPEC",
+                                              help=_ROBUST_HELP + " The budget counts robust evaluations (each K "
+                                                                  "simulations); the scenarios go into run.json."),
+    robust_statistic: str = typer.Option("mean", "--robust-statistic",
+                                         help="With --robust: mean, worst or cvar:ALPHA over the scenarios."),
+    robust_seed: int = typer.Option(0, "--robust-seed", help="With --robust: seed of the random scenarios."),
+    max_failure_share: float = typer.Option(0.0, "--max-failure-share",
+                                            help="With --robust: share of scenarios a design may fail in "
+                                                 "(a constraint; default 0)."),
 ) -> None:
     """Run MOEED, MODE, hybrid or DE in a resumable run directory.
 
@@ -517,10 +610,24 @@ def optimize(
     if problem_options and problem_name.startswith("pymoo:"):
         raise _fail(f"--{' and --'.join(problem_options)} apply to mechatron problems "
                     f"({', '.join(problem_names())}), not to {problem_name}")
+    robust_config = None
+    if robust_spec is not None or robust_statistic != "mean" or max_failure_share != 0.0:
+        if problem_name.startswith("pymoo:"):
+            raise _fail(f"--robust applies to mechatron problems ({', '.join(problem_names())}), not to {problem_name}")
+        try:
+            nominal = get_problem(problem_name, **problem_options)
+        except ValueError as error:
+            raise _fail(str(error)) from None
+        rp = _robust_problem(nominal, robust_spec, robust_statistic, robust_seed, max_failure_share)
+        robust_config = {"scenarios": rp.scenarios.to_dict(), "max_failure_share": rp.max_failure_share,
+                         "statistic": list(rp.statistic) if isinstance(rp.statistic, tuple) else rp.statistic}
+        robust_config["scenarios"]["recipe"] = {"spec": robust_spec, "seed": robust_seed,
+                                                **rp.scenarios.recipe}
     try:
         config = RunConfig(problem=problem_name, problem_options=problem_options, algorithm=algorithm,
                            algorithm_options=options, evaluations=evaluations, seed=seed,
-                           checkpoint_seconds=checkpoint_seconds, checkpoint_generations=checkpoint_generations)
+                           checkpoint_seconds=checkpoint_seconds, checkpoint_generations=checkpoint_generations,
+                           robust=robust_config)
         config.build_problem()
     except ValueError as error:
         raise _fail(str(error)) from None
@@ -533,6 +640,9 @@ def optimize(
         total = engine.evaluations()
         budget = (f"DE {engine.switch_generation:,} generations ({total:,} evaluations), then SQP "
                   f"<= {engine.sqp_max_iter} iterations")
+    if robust_config is not None:
+        k = len(robust_config["scenarios"]["labels"])
+        budget += f" x {k} scenarios ({config.evaluations * k:,} simulations)"
     console.print(f"[bold]{config.algorithm}[/bold] on {escape(config.problem)} · {budget} "
                   f"· seed {seed} · {escape(str(out))}")
     summary = _drive(lambda update: start_run(config, out, progress=update), total, config.algorithm, out)

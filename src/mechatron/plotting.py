@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 from mechatron.geometry import LinkShape, stacked_outlines
 
 __all__ = ["check_figure_path", "plot_tracking", "plot_evaluation", "plot_five_bar", "plot_series", "plot_link_shapes",
-           "plot_front", "plot_fronts"]
+           "plot_front", "plot_fronts", "plot_scenario_boxes", "plot_shares"]
 
 _DEFAULT_OUTPUTS = (("X", "m"), ("Z", "m"), (r"$\phi$", "rad"))
 _JOINT_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
@@ -359,6 +359,62 @@ def plot_series(time, panels, path=None, title: str | None = None, hlines: dict 
             ax.set_xlabel(xlabel)
     if title:
         fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    _save(fig, path)
+    return fig
+
+
+def plot_scenario_boxes(groups: dict, path=None, ylabel: str = "J", title: str | None = None, log: bool = True,
+                        reference: dict | None = None) -> Figure:
+    """Box plots of values over scenarios, one box per group ``{name: values (K,)}`` (e.g. a design's
+    J1 over K scenarios, or a front's perturbed/nominal ratios). Non-finite values (failed
+    scenarios) are left out and counted in the tick label; log axes where every value is > 0.
+    ``reference`` ``{name: value}`` draws each group's nominal value as a red tick."""
+    names = list(groups)
+    if not names:
+        raise ValueError("plot_scenario_boxes needs at least one group of values")
+    clean = [np.asarray(groups[n], dtype=float).ravel() for n in names]
+    kept = [v[np.isfinite(v)] for v in clean]
+    use_log = bool(log and all(np.all(v > 0) for v in kept) and any(len(v) for v in kept))
+    fig = Figure(figsize=(max(4.0, 1.1 * len(names) + 2), 4.2))
+    ax = fig.add_subplot(1, 1, 1)
+    ax.boxplot([v if len(v) else [np.nan] for v in kept], showfliers=True)
+    ticks = [f"{n}\n({len(v)} of {len(c)})" if len(v) < len(c) else f"{n}\n({len(c)})"
+             for n, v, c in zip(names, kept, clean)]
+    ax.set_xticks(range(1, len(names) + 1), ticks, fontsize=8)
+    for k, n in enumerate(names, start=1):
+        if reference and n in reference and np.isfinite(reference[n]):
+            ax.plot([k - 0.3, k + 0.3], [reference[n]] * 2, color="tab:red", lw=1.5,
+                    label="nominal" if k == 1 else None)
+    if reference:
+        ax.legend(fontsize=8)
+    if use_log:
+        ax.set_yscale("log")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title or "over the scenarios (count of completed in brackets)", fontsize=10)
+    fig.tight_layout()
+    _save(fig, path)
+    return fig
+
+
+def plot_shares(shares: dict, path=None, ylabel: str = "share", title: str | None = None,
+                target: float | None = None) -> Figure:
+    """Bars of shares in [0, 1] ``{name: share}`` (e.g. divergence over (design, scenario) pairs),
+    with an optional ``target`` line."""
+    names = list(shares)
+    fig = Figure(figsize=(max(4.0, 1.2 * len(names) + 2), 3.6))
+    ax = fig.add_subplot(1, 1, 1)
+    values = [float(shares[n]) for n in names]
+    bars = ax.bar(range(len(names)), values, color=[_JOINT_COLOURS[k % len(_JOINT_COLOURS)] for k in range(len(names))])
+    for bar, v in zip(bars, values):
+        ax.text(bar.get_x() + bar.get_width() / 2, v, f"{100 * v:.1f} %", ha="center", va="bottom", fontsize=8)
+    if target is not None:
+        ax.axhline(target, color="black", ls="--", lw=1, label=f"target {100 * target:g} %")
+        ax.legend(fontsize=8)
+    ax.set_xticks(range(len(names)), names, fontsize=8)
+    ax.set_ylim(0, max(1e-3, max(values + [target or 0])) * 1.2)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title or "", fontsize=10)
     fig.tight_layout()
     _save(fig, path)
     return fig

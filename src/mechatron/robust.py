@@ -456,9 +456,21 @@ class RobustProblem(CoDesignProblem):
                             time=self.settings.time if record else None,
                             failure_share=share, per_scenario=per)
 
-    def simulate_theta(self, theta, record: bool = False):
-        raise NotImplementedError("a robust problem evaluates designs X (simulate); use the nominal problem's "
-                                  "simulate_theta for kernel parameters")
+    def simulate_theta(self, theta, record: bool = False) -> RobustResult:
+        """Kernel parameter vectors (N, n_theta) over the scenarios (box and static terms not evaluated)."""
+        theta = np.atleast_2d(np.asarray(theta, dtype=float))
+        rows, x0 = self.scenarios.apply(theta)
+        flat = self.nominal.simulate_theta(rows, record, initial_states=x0)
+        return self._aggregate(_per_scenario(flat, len(theta), self.n_scenarios), len(theta), self.n_scenarios,
+                               record)
+
+    def simulate_physical(self, *args, **kwargs) -> RobustResult:
+        """The nominal problem's ``simulate_physical`` (physical parameters, bypassing the geometry),
+        over the scenarios."""
+        method = getattr(type(self.nominal), "simulate_physical", None)
+        if method is None:
+            raise AttributeError(f"{type(self.nominal).__name__} has no simulate_physical")
+        return method(self, *args, **kwargs)  # it packs theta and calls self.simulate_theta
 
 
 def robust(problem: CoDesignProblem, scenarios: Scenarios, statistic="mean",

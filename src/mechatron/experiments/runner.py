@@ -153,6 +153,34 @@ def _json_canonical(name: str, value: Any) -> Any:
         raise ValueError(f"{name} must be JSON-serialisable (numbers, strings, lists, dicts): {error}") from None
 
 
+def _check_robust(value, problem: str) -> dict:
+    """``RunConfig.robust`` checked (keys, statistic, allowance) and canonical; the scenarios are
+    checked against the problem when it is built."""
+    keys = ("scenarios", "statistic", "max_failure_share")
+    if not isinstance(value, dict):
+        raise ValueError(f"robust must be None or a dict with {', '.join(keys)}, got {type(value).__name__}")
+    if problem.startswith(PYMOO_PREFIX):
+        raise ValueError(f"robust: scenarios perturb a mechatron problem's closed loop; {problem} has none")
+    value = _json_canonical("robust", {"statistic": "mean", "max_failure_share": 0.0, **value})
+    unknown = [k for k in value if k not in keys]
+    if unknown or "scenarios" not in value:
+        raise ValueError(f"robust: unknown key(s) {', '.join(map(repr, unknown))}; valid keys: {', '.join(keys)}"
+                         if unknown else "robust: give 'scenarios' (Scenarios.to_dict())")
+    from mechatron.robust import check_statistic
+
+    try:
+        kind, alpha = check_statistic(tuple(value["statistic"]) if isinstance(value["statistic"], list)
+                                      else value["statistic"])
+    except ValueError as error:
+        raise ValueError(f"robust: {error}") from None
+    value["statistic"] = [kind, alpha] if kind == "cvar" else kind
+    share = value["max_failure_share"]
+    if not isinstance(share, (int, float)) or isinstance(share, bool) or not 0 <= share < 1:
+        raise ValueError(f"robust: max_failure_share must be a number in [0, 1), got {share!r}")
+    value["max_failure_share"] = float(share)
+    return value
+
+
 @dataclass(frozen=True, kw_only=True)
 class RunConfig:
     """Everything that determines a run's results (plus when to checkpoint).
@@ -179,6 +207,11 @@ class RunConfig:
     checkpoint_seconds : checkpoint when this many seconds passed since the last one
         (``None``: never on time)
     checkpoint_generations : checkpoint every this many generations (``None``: never on count)
+    robust : None (the problem as it is), or ``{"scenarios": Scenarios.to_dict(), "statistic":
+        "mean" | "worst" | ["cvar", alpha], "max_failure_share": s}``: the problem judged over
+        those scenarios (:func:`mechatron.robust.robust`); ``evaluations`` then counts robust
+        evaluations, each costing K simulations. Recorded in ``run.json`` (exactly, so a
+        resumed run uses the same scenarios); left out of :meth:`to_dict` when None.
 
     Invalid values raise ValueError naming the field and the valid values.
     """
@@ -191,6 +224,7 @@ class RunConfig:
     seed: int
     checkpoint_seconds: float | None = 60.0
     checkpoint_generations: int | None = None
+    robust: dict | None = None
 
     def __post_init__(self) -> None:
         # problem
@@ -257,6 +291,9 @@ class RunConfig:
                                  f"got {self.checkpoint_generations!r}")
             object.__setattr__(self, "checkpoint_generations", int(self.checkpoint_generations))
 
+        if self.robust is not None:
+            object.__setattr__(self, "robust", _check_robust(self.robust, self.problem))
+
         self.engine_config()  # option values (F, CR, bound_handling, ...) checked by MOEEDConfig
 
     def engine_config(self) -> MOEEDConfig | HybridConfig:
@@ -283,6 +320,16 @@ class RunConfig:
         """A fresh problem instance; ValueError naming ``problem``/``problem_options`` if it cannot be
         built, or ``algorithm`` if a single-objective algorithm meets several objectives."""
         problem = self._build_problem()
+        if self.robust is not None:
+            from mechatron.robust import Scenarios, robust
+
+            statistic = self.robust["statistic"]
+            try:
+                problem = robust(problem, Scenarios.from_dict(self.robust["scenarios"]),
+                                 tuple(statistic) if isinstance(statistic, list) else statistic,
+                                 self.robust["max_failure_share"])
+            except (TypeError, ValueError) as error:
+                raise ValueError(f"robust: {error}") from None
         if self.algorithm in SINGLE_OBJECTIVE and int(problem.n_obj) != 1:
             raise ValueError(f"algorithm: {self.algorithm} is single-objective (n_obj == 1), but {self.problem} "
                              f"has {problem.n_obj} objectives; use moeed or mode, or a single-objective form")
@@ -307,8 +354,11 @@ class RunConfig:
             raise ValueError(f"problem_options: {error}") from None
 
     def to_dict(self) -> dict:
-        """Plain JSON-able fields (the inverse of :meth:`from_dict`)."""
-        return json.loads(json.dumps(asdict(self)))
+        """Plain JSON-able fields (the inverse of :meth:`from_dict`); ``robust`` only when set."""
+        data = json.loads(json.dumps(asdict(self)))
+        if data["robust"] is None:
+            del data["robust"]  # nominal runs keep the run.json they always had
+        return data
 
     @classmethod
     def from_dict(cls, data: dict) -> "RunConfig":
@@ -660,7 +710,9 @@ def _best_record(problem, config: RunConfig, engine: HybridEngine, state: Hybrid
 
 def _initial_info(config: RunConfig, engine_cfg: MOEEDConfig, problem) -> dict:
     now = _now()
+    robust = {} if config.robust is None else {"simulations_per_evaluation": int(problem.n_scenarios)}
     return {
+        **robust,
         "status": "running",
         "config": config.to_dict(),
         "seed": config.seed,

@@ -229,13 +229,14 @@ class CoDesignProblem(Problem):
         raw.status[nonphysical] = NONPHYSICAL
         return self._assemble(X, raw, static, box, record)
 
-    def simulate_theta(self, theta, record: bool = False) -> SimulationResult:
-        """Evaluate kernel parameter vectors directly (N, n_theta), bypassing the design map.
+    def simulate_theta(self, theta, record: bool = False, initial_states=None) -> SimulationResult:
+        """Evaluate kernel parameter vectors directly (N, n_theta), bypassing the design map;
+        row n from ``initial_states[n]`` (N, n_states) if given.
 
         Box bounds and static constraints are not evaluated (counted as satisfied).
         """
         theta = np.atleast_2d(np.asarray(theta, dtype=float))
-        raw = self._run(theta, record)
+        raw = self._run(theta, record, initial_states)
         n = len(theta)
         return self._assemble(None, raw, np.zeros((n, len(self.static_constraint_names))),
                               np.zeros((n, self.n_var)), record)
