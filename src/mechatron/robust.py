@@ -76,7 +76,7 @@ def _check_spread(spread, upper: float | None = None) -> float:
     ok = isinstance(spread, (int, float, np.integer, np.floating)) and not isinstance(spread, bool) \
         and math.isfinite(spread) and spread >= 0 and (upper is None or spread < upper)
     if not ok:
-        valid = f"in [0, {upper})" if upper is not None else ">= 0"
+        valid = f"in [0, {upper:g})" if upper is not None else ">= 0"
         raise ValueError(f"spread must be a finite number {valid} (relative perturbation), got {spread!r}")
     return float(spread)
 
@@ -207,12 +207,14 @@ class Scenarios:
                              f"n_theta {other.n_theta})")
 
     def __mul__(self, other: "Scenarios") -> "Scenarios":
-        """Every pair (K1 K2 scenarios, ``self`` outer): the state deviations add, the scales
-        multiply, the offsets add."""
+        """Every pair (K1 K2 scenarios, ``self`` outer): the state deviations from x(0) add (an
+        entry one side leaves nominal is the other side's, exactly), the scales multiply, the
+        offsets add."""
         self._same_problem(other, "*")
         x0 = np.asarray(self.nominal_state)
         i, j = np.divmod(np.arange(len(self) * len(other)), len(other))
-        states = self.states[i] + other.states[j] - x0[None]
+        a, b = self.states[i], other.states[j]
+        states = np.where(b == x0, a, np.where(a == x0, b, a + b - x0))  # exact where one side is nominal
         labels = [f"{self.labels[a]} * {other.labels[b]}" for a, b in zip(i, j)]
         return Scenarios(self.problem, self.n_states, self.n_theta, self.nominal_state, states,
                          self.theta_scale[i] * other.theta_scale[j], self.theta_offset[i] + other.theta_offset[j],
