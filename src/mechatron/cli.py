@@ -796,6 +796,76 @@ def reproduce(
     console.print(f"summary written to {escape(str(summary_path))}")
 
 
+@app.command()
+def study(
+    name: str = typer.Argument(..., metavar="STUDY", help="Which study: robust (issue 9)."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output folder (runs, results.json, figures, summary.md)."),
+    simulations: int = typer.Option(200_000, "--simulations", help="Closed-loop simulations per run."),
+    train: int = typer.Option(10, "--train-scenarios", help="Training initial states of the robust run."),
+    heldout: int = typer.Option(20, "--heldout-scenarios", help="Held-out initial states for both fronts."),
+    spread: float = typer.Option(0.1, "--spread", help="Relative half-width of the initial-state box."),
+    statistic: str = typer.Option("mean", "--robust-statistic", help="mean, worst or cvar:ALPHA."),
+    seed: int = typer.Option(1, "--seed", help="Seed of both MOEED runs."),
+) -> None:
+    """A nominal and a robust MOEED run on serial-parallel-3dof at the same number of simulations, both
+    fronts then simulated from held-out initial states (see mechatron.experiments.robust_study).
+
+    Rerunning the command resumes an interrupted study and skips the finished runs."""
+    import sys
+
+    from mechatron.experiments import robust_study
+    from mechatron.plotting import plot_fronts, plot_scenario_boxes, plot_shares
+    from mechatron.robust import parse_statistic
+
+    if name != "robust":
+        raise _fail(f"unknown study {name!r}; valid: robust")
+    try:
+        stat = parse_statistic(statistic)
+        robust_study.study_configs(simulations, train, spread, statistic=stat)  # checks before any run
+    except ValueError as error:
+        raise _fail(str(error)) from None
+    out.mkdir(parents=True, exist_ok=True)
+    console.print(f"[bold]study robust[/bold] · {simulations:,} simulations per run · {train} training, "
+                  f"{heldout} held-out starts · {escape(str(out))}")
+    def progress(run, row):
+        if row["generation"] % 200 == 0:
+            console.print(f"  {run}: generation {row['generation']}, {row['evaluations']:,} evaluations")
+
+    try:
+        results = robust_study.run_study(out, progress=progress, simulations=simulations, train=train,
+                                         heldout=heldout, spread=spread, statistic=stat, seed=seed)
+    except ValueError as error:
+        raise _fail(str(error)) from None
+    held = results["heldout"]
+    labels = get_problem("serial-parallel-3dof").objective_labels
+    figures = {}
+    fronts = {"nominal run, nominal start": held["nominal"]["nominal_F"],
+              "robust run, nominal start": held["robust"]["nominal_F"],
+              f"robust run, {statistic} over training starts": results["fronts"]["robust"]}
+    plot_fronts({k: np.asarray(v, dtype=float).reshape(-1, 2) for k, v in fronts.items()},
+                path=out / "fronts.png", labels=labels, title="final archives of both runs")
+    figures["Both fronts (nominal start; the robust run's own objectives too)"] = "fronts.png"
+    plot_scenario_boxes({"nominal front": held["nominal"]["J1"], "robust front": held["robust"]["J1"]},
+                        path=out / "heldout_J1.png", ylabel="J1 from a held-out start",
+                        title="J1 over (design, held-out start) pairs that completed")
+    figures["Held-out J1 distributions"] = "heldout_J1.png"
+    plot_scenario_boxes({"nominal front": held["nominal"]["J1_ratio"], "robust front": held["robust"]["J1_ratio"]},
+                        path=out / "heldout_J1_ratio.png", ylabel="perturbed J1 / nominal J1",
+                        title="J1 growth from a held-out start, per completed pair")
+    figures["Held-out J1 / nominal J1"] = "heldout_J1_ratio.png"
+    plot_shares({f"{k} diverged": held[k]["diverged_share"] or 0.0 for k in ("nominal", "robust")},
+                path=out / "heldout_divergence.png", ylabel="share of (design, start) pairs",
+                title="divergence from held-out starts", target=robust_study.TARGET_DIVERGENCE)
+    figures["Held-out divergence"] = "heldout_divergence.png"
+    command = "mechatron study " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else f"mechatron study robust --out {out}"
+    path = robust_study.write_summary(results, out, command, figures)
+    for k in ("nominal", "robust"):
+        h = held[k]
+        console.print(f"  {k}: {h['designs']} designs, diverged {100 * (h['diverged_share'] or 0):.3g} % of "
+                      f"{h['pairs']} pairs, median J1 ratio {h['median_J1_ratio']}")
+    console.print(f"summary written to {escape(str(path))}")
+
+
 def _reproduce_paper2(out: Path, scale: float, runs: int, table2_scale: float | None = None,
                       table2_runs: int | None = None, table2_gmax: str = "all", table2_pop_size: int = 100) -> None:
     """``mechatron reproduce paper2``: see :mod:`mechatron.experiments.paper2`."""
