@@ -219,12 +219,27 @@ def test_bad_input_names_the_valid_values(short):
         parse_scenarios(short, "start:3:0.1")
 
 
-def test_a_problem_without_the_hook_is_told_what_to_add(short):
-    class NoHook(type(short)):
-        physical_parameter_slices = None
+def test_a_users_problem_runs_robust_with_our_algorithms_and_no_edit():
+    from pymoo.optimize import minimize
 
+    from mechatron.algorithms import get_algorithm
+    from mechatron.examples.one_link_arm import OneLinkArm
+
+    arm = OneLinkArm(final_time=1.0)
     with pytest.raises(ValueError, match="no physical_parameter_slices\\(\\) hook"):
-        Scenarios.parameters(NoHook(final_time=1.0), 3, 0.1)
+        Scenarios.parameters(arm, 3, 0.1)
+    S = Scenarios.initial_state(arm, 4, 0.2, seed=1, scale=(1.0, 1.0, 0.0))  # x0 = 0: absolute spread (rad, rad/s)
+    assert np.all(S.states[:, 2] == 0) and np.all(np.abs(S.states[:, :2]) <= 0.2) and np.ptp(S.states) > 0
+    rp = robust(arm, S, "worst")
+    for name in ("moeed", "mode"):
+        res = minimize(rp, get_algorithm(name, pop_size=8, second_pop_size=8), ("n_gen", 3), seed=1, verbose=False)
+        assert res.algorithm.evaluator.n_eval > 0
+    x = np.array([[0.3, 0.03, 60.0, 10.0, 0.5]])
+    per = rp.simulate(x).per_scenario
+    for k in range(4):
+        alone = OneLinkArm(final_time=1.0)
+        alone.settings = type(alone.settings)(**{**alone.settings.__dict__, "initial_state": tuple(S.states[k])})
+        np.testing.assert_array_equal(per.objectives[0, k], alone.simulate(x).objectives[0])
 
 
 def test_five_bar_hook_points_at_its_masses_and_inertias():

@@ -146,8 +146,10 @@ class Scenarios:
         return cls._of(problem, x0, np.ones((1, n_theta)), np.zeros((1, n_theta)), ["nominal"], {"kind": "nominal"})
 
     @classmethod
-    def initial_state(cls, problem, n: int, spread: float, seed: int = 0, scheme: str = "box") -> "Scenarios":
-        """``n`` perturbed initial states ``x0_i (1 + d_i)`` of ``problem`` (zero entries stay zero).
+    def initial_state(cls, problem, n: int, spread: float, seed: int = 0, scheme: str = "box",
+                      scale=None) -> "Scenarios":
+        """``n`` perturbed initial states ``x0_i (1 + d_i)`` of ``problem`` (zero entries stay zero),
+        or ``x0_i + d_i scale_i`` with ``scale`` (n_states,) in the state's units.
 
         ``scheme="box"``: ``d_i`` drawn uniformly in ``[-spread, spread]``, independently per entry
         and scenario (``numpy.random.default_rng(seed)``); ``scheme="table5"``: one common
@@ -158,6 +160,10 @@ class Scenarios:
         if scheme not in SCHEMES:
             raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
         x0 = np.asarray(problem.settings.initial_state, dtype=float)
+        if scale is not None:
+            scale = np.asarray(scale, dtype=float)
+            if scale.shape != x0.shape or not np.all(np.isfinite(scale) & (scale >= 0)):
+                raise ValueError(f"scale must be {len(x0)} finite values >= 0 (one per state entry), got {scale}")
         if scheme == "table5":
             offsets = table5_offsets(n, spread)
             d = np.repeat(np.asarray(offsets)[:, None], len(x0), axis=1)
@@ -166,8 +172,10 @@ class Scenarios:
             d = np.random.default_rng(seed).uniform(-spread, spread, size=(n, len(x0)))
             labels = [f"x0 box {k}" for k in range(n)]
         n_theta = problem.closed_loop.n_parameters
-        recipe = {"kind": "initial-state", "n": n, "spread": spread, "seed": seed, "scheme": scheme}
-        return cls._of(problem, x0[None] * (1 + d), np.ones((n, n_theta)), np.zeros((n, n_theta)), labels, recipe)
+        recipe = {"kind": "initial-state", "n": n, "spread": spread, "seed": seed, "scheme": scheme,
+                  "scale": None if scale is None else scale.tolist()}
+        states = x0[None] * (1 + d) if scale is None else x0[None] + d * scale[None]
+        return cls._of(problem, states, np.ones((n, n_theta)), np.zeros((n, n_theta)), labels, recipe)
 
     @classmethod
     def parameters(cls, problem, n: int, spread: float, seed: int = 0, payload: float = 0.0) -> "Scenarios":
@@ -413,8 +421,18 @@ class RobustProblem(CoDesignProblem):
         out = dict(self.nominal.describe()) if callable(getattr(self.nominal, "describe", None)) else {}
         out["robust"] = {"statistic": list(self.statistic) if isinstance(self.statistic, tuple) else self.statistic,
                          "max_failure_share": self.max_failure_share, "n_scenarios": self.n_scenarios,
-                         "scenarios": self.scenarios.to_dict()}
+                         "scenario_recipe": json.loads(json.dumps(self.scenarios.recipe)),
+                         "scenario_labels": list(self.scenarios.labels)}  # the arrays: Scenarios.to_dict()
         return out
+
+    def gradients(self, X):
+        """Not provided (the nominal problem's would be wrong here): algorithms fall back to finite
+        differences."""
+        raise NotImplementedError("a robust problem has no exact gradients; use finite differences")
+
+    def _evaluate(self, X, out, *args, **kwargs):
+        super()._evaluate(X, out, *args, **kwargs)
+        out["simulations"] = np.full(len(X), self.n_scenarios)  # each evaluation costs K simulations
 
     def simulate(self, X, record: bool = False) -> RobustResult:
         """Evaluate designs ``X`` (N, n_var) over the K scenarios in one batch of N K rows."""
