@@ -336,3 +336,30 @@ def test_cli_optimize_and_evaluate_robust(tmp_path, moderate_design):
     bad = runner.invoke(app, ["optimize", "--evaluations", "200", "--seed", "1", "--out", str(tmp_path / "y"),
                               "--robust", "initial-state:2:0.1", "--robust-sed", "3"])
     assert bad.exit_code == 2 and "--robust-seed" in bad.output
+
+
+# -- the study ----------------------------------------------------------------------------------------
+def test_study_pipeline_at_a_tiny_budget(tmp_path, moderate_design):
+    from mechatron.experiments import robust_study
+
+    configs = robust_study.study_configs(simulations=800, train=2)
+    assert configs["robust"].evaluations * 2 == configs["nominal"].evaluations == 800
+    with pytest.raises(ValueError, match="simulations must be at least 400"):
+        robust_study.study_configs(simulations=300, train=2)
+    results = robust_study.run_study(tmp_path, simulations=800, train=2, heldout=3)
+    for name in ("nominal", "robust"):
+        run = results["runs"][name]
+        assert 800 <= run["simulations"] <= 800 + 2 * 200 * (2 if name == "robust" else 1)  # one generation more
+        h = results["heldout"][name]
+        assert h["pairs"] == 3 * h["designs"]
+    # the held-out metrics on a known design: derived from direct simulations
+    S = Scenarios.initial_state(get_problem("serial-parallel-3dof"), 3, 0.1, seed=11)
+    m = robust_study.heldout_metrics(moderate_design[None], S)
+    direct = [get_problem("serial-parallel-3dof", initial_state=tuple(x0)).simulate(moderate_design) for x0 in S.states]
+    nominal = get_problem("serial-parallel-3dof").simulate(moderate_design)
+    failed = [r.status[0] == "failed" for r in direct]
+    assert m["failed_share"] == pytest.approx(np.mean(failed))
+    ratios = [r.objectives[0, 0] / nominal.objectives[0, 0] for r, f in zip(direct, failed) if not f]
+    assert m["median_J1_ratio"] == pytest.approx(np.median(ratios)) if ratios else m["median_J1_ratio"] is None
+    path = robust_study.write_summary(results, tmp_path, "test", {})
+    assert "held-out" in path.read_text()
