@@ -343,7 +343,7 @@ def _evaluate_robust(problem, design_dict, path, spec, statistic, seed, max_fail
         reference = {name: (nominal.objectives[0, j] if nominal.status[0] != "failed" else np.nan)
                      for j, name in enumerate(problem.objective_names)}
         try:
-            plot_scenario_boxes(groups, path=plot, ylabel="objective value", reference=reference,
+            plot_scenario_boxes(groups, path=plot, ylabel="objective value", reference=reference, separate=True,
                                 title=f"{path.name}: objectives over {rp.n_scenarios} scenarios ({spec})")
         except (OSError, ValueError) as error:
             raise _fail(f"cannot write the figure {plot}: {error}", code=1) from None

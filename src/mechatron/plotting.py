@@ -365,33 +365,38 @@ def plot_series(time, panels, path=None, title: str | None = None, hlines: dict 
 
 
 def plot_scenario_boxes(groups: dict, path=None, ylabel: str = "J", title: str | None = None, log: bool = True,
-                        reference: dict | None = None) -> Figure:
+                        reference: dict | None = None, separate: bool = False) -> Figure:
     """Box plots of values over scenarios, one box per group ``{name: values (K,)}`` (e.g. a design's
     J1 over K scenarios, or a front's perturbed/nominal ratios). Non-finite values (failed
     scenarios) are left out and counted in the tick label; log axes where every value is > 0.
-    ``reference`` ``{name: value}`` draws each group's nominal value as a red tick."""
+    ``reference`` ``{name: value}`` draws each group's nominal value as a red line;
+    ``separate``: one panel (own scale, labelled by the group's name) per group."""
     names = list(groups)
     if not names:
         raise ValueError("plot_scenario_boxes needs at least one group of values")
-    clean = [np.asarray(groups[n], dtype=float).ravel() for n in names]
-    kept = [v[np.isfinite(v)] for v in clean]
-    use_log = bool(log and all(np.all(v > 0) for v in kept) and any(len(v) for v in kept))
-    fig = Figure(figsize=(max(4.0, 1.1 * len(names) + 2), 4.2))
-    ax = fig.add_subplot(1, 1, 1)
-    ax.boxplot([v if len(v) else [np.nan] for v in kept], showfliers=True)
-    ticks = [f"{n}\n({len(v)} of {len(c)})" if len(v) < len(c) else f"{n}\n({len(c)})"
-             for n, v, c in zip(names, kept, clean)]
-    ax.set_xticks(range(1, len(names) + 1), ticks, fontsize=8)
-    for k, n in enumerate(names, start=1):
-        if reference and n in reference and np.isfinite(reference[n]):
-            ax.plot([k - 0.3, k + 0.3], [reference[n]] * 2, color="tab:red", lw=1.5,
-                    label="nominal" if k == 1 else None)
-    if reference:
-        ax.legend(fontsize=8)
-    if use_log:
-        ax.set_yscale("log")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title or "over the scenarios (count of completed in brackets)", fontsize=10)
+    clean = {n: np.asarray(groups[n], dtype=float).ravel() for n in names}
+    kept = {n: v[np.isfinite(v)] for n, v in clean.items()}
+    panels = [[n] for n in names] if separate else [names]
+    fig = Figure(figsize=((3.2 * len(names) + 1) if separate else max(4.0, 1.1 * len(names) + 2), 4.2))
+    for p, members in enumerate(panels):
+        ax = fig.add_subplot(1, len(panels), p + 1)
+        values = [kept[n] for n in members]
+        refs = [reference.get(n, np.nan) if reference else np.nan for n in members]
+        ax.boxplot([v if len(v) else [np.nan] for v in values], showfliers=True)
+        ax.set_xticks(range(1, len(members) + 1),
+                      [f"{n}\n({len(kept[n])} of {len(clean[n])})" for n in members], fontsize=8)
+        drawn = False
+        for k, r in enumerate(refs, start=1):
+            if np.isfinite(r):
+                ax.plot([k - 0.3, k + 0.3], [r, r], color="tab:red", lw=1.5, label=None if drawn else "nominal")
+                drawn = True
+        if drawn:
+            ax.legend(fontsize=8)
+        everything = np.concatenate(values + [np.asarray([r for r in refs if np.isfinite(r)])])
+        if log and everything.size and np.all(everything > 0):
+            ax.set_yscale("log")
+        ax.set_ylabel(members[0] if separate else ylabel)
+    fig.suptitle(title or "over the scenarios (completed of all in brackets)", fontsize=10)
     fig.tight_layout()
     _save(fig, path)
     return fig
