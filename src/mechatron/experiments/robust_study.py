@@ -113,13 +113,14 @@ def _num(value, digits: int = 3) -> str:
     return "—" if value is None else f"{value:.{digits}g}"
 
 
-def write_summary(results: dict, out: Path, command: str, figures: dict[str, str]) -> Path:
-    """``out/summary.md`` from ``results`` (:func:`run_study`); ``figures`` ``{caption: file}``."""
+def write_summary(results: dict, out: Path, command: str, figures: dict[str, str], note: str = "") -> Path:
+    """``out/summary.md`` from ``results`` (:func:`run_study`); ``figures`` ``{caption: file}``;
+    ``note``: a paragraph after the command (e.g. where the run directories are)."""
     o, runs, held = results["options"], results["runs"], results["heldout"]
     rob, nom = held["robust"], held["nominal"]
     met = rob["diverged_share"] is not None and rob["diverged_share"] <= TARGET_DIVERGENCE
     lines = ["# Robust co-design of the 3-DOF arm: held-out initial states", "",
-             f"Command: `{command}`", "",
+             f"Command: `{command}`", "", *([note, ""] if note else []),
              f"Budget: {o['simulations']:,} closed-loop simulations per run (10 s, Euler, dt 5 ms). The nominal MOEED "
              f"run (eef 0.54, seed {o['seed']}) spent {runs['nominal']['simulations']:,}; the robust one "
              f"{runs['robust']['evaluations']:,} evaluations x {o['train']} training starts = "
@@ -137,6 +138,12 @@ def write_summary(results: dict, out: Path, command: str, figures: dict[str, str
         lines.append(f"| {name} | {h['designs']} | {h['nominal_feasible']} | {h['pairs']} | "
                      f"{_fmt(h['diverged_share'])} | {_fmt(h['failed_share'])} | {_fmt(h['surviving_designs_share'])} | "
                      f"{_num(h['median_J1_ratio'])} | {_fmt(h.get('heldout_infeasible_share'))} |")
+    lines += ["", "From the nominal start (the price of robustness):", ""]
+    for name in ("nominal", "robust"):
+        F = np.asarray(held[name]["nominal_F"], dtype=float).reshape(-1, 2)
+        if len(F):
+            lines.append(f"- {name} front: J1 from {F[:, 0].min():.3g} (median {np.median(F[:, 0]):.3g}), J2 from "
+                         f"{F[:, 1].min():.3g} (median {np.median(F[:, 1]):.3g})")
     lines += ["", "## Verdict", ""]
     if not rob["designs"]:
         lines.append("Inconclusive: the robust run's archive is empty at this budget (no design found), so there is "
@@ -149,6 +156,12 @@ def write_summary(results: dict, out: Path, command: str, figures: dict[str, str
         lines.append(f"Gap: the robust front's designs diverge in {_fmt(rob['diverged_share'])} of the held-out "
                      f"pairs, above the {100 * TARGET_DIVERGENCE:g} % target (nominal front: "
                      f"{_fmt(nom['diverged_share'])}). Target not met at this budget.")
+    if rob["designs"] and nom["designs"]:
+        lines.append("")
+        lines.append("What robustness costs: from the nominal start the robust front's best J1 is "
+                     f"{min(f[0] for f in rob['nominal_F']):.3g} against {min(f[0] for f in nom['nominal_F']):.3g} "
+                     "for the nominal front (a design tuned to start on the reference has almost no transient; one "
+                     "judged over perturbed starts pays for the transient of each).")
     lines += ["", "J1 ratios are taken over the pairs that completed (failed pairs have no J1); the robust front's "
               "own objectives are means over the training starts, so its front figure also shows both fronts "
               "simulated from the nominal start.", "", "## Figures", ""]
