@@ -328,7 +328,7 @@ def test_cli_optimize_and_evaluate_robust(tmp_path, moderate_design):
     assert len(data["scenarios"]) == 4 and 0 <= data["failure_share"] <= 1
 
     bad = runner.invoke(app, ["evaluate", "serial-parallel-3dof", "--design", str(design), "--robust",
-                              "initial-state:4:0.1", "--robust-statistic", "median"])
+                              "initial-state:4:0.1", "--statistic", "median"])
     assert bad.exit_code == 2 and "valid: mean, worst, cvar:ALPHA" in bad.output
     bad = runner.invoke(app, ["optimize", "--evaluations", "200", "--seed", "1", "--out", str(tmp_path / "x"),
                               "--robust-statistic", "worst"])

@@ -180,8 +180,8 @@ def _refuse_missing_folders(*targets: Optional[Path]) -> None:
             raise _fail(f"cannot write {target}: no directory {target.parent}")
 
 
-_ROBUST_HELP = ("Judge over scenarios: terms initial-state:K:SPREAD[:box|table5], parameters:K:SPREAD[:PAYLOAD_KG], "
-                "nominal, joined by * (every pair) or + (both sets), e.g. initial-state:20:0.1.")
+_ROBUST_HELP = ("Judge over scenarios, e.g. initial-state:20:0.1 (20 starts within 10 %), parameters:4:0.1 "
+                "(plants), nominal, joined by * or +; see docs/robust.md.")
 
 
 def _robust_problem(problem, spec: str | None, statistic: str, seed: int, max_failure_share: float):
@@ -236,13 +236,13 @@ def evaluate(
     robust_spec: Optional[str] = typer.Option(None, "--robust", metavar="SPEC",
                                               help=_ROBUST_HELP + " Prints a table over the scenarios; --plot "
                                                                   "then writes a box plot of J over them."),
-    robust_statistic: str = typer.Option("mean", "--robust-statistic",
+    robust_statistic: str = typer.Option("mean", "--statistic",
                                          help="With --robust: mean, worst or cvar:ALPHA."),
-    robust_seed: int = typer.Option(0, "--robust-seed", help="With --robust: seed of the random scenarios."),
-    max_failure_share: float = typer.Option(0.0, "--max-failure-share",
-                                            help="With --robust: share of scenarios a design may fail in."),
+    robust_seed: int = typer.Option(0, "--seed", help="With --robust: seed of the random scenarios."),
 ) -> None:
     """Simulate one design and report objectives, constraints and peak torques (with --robust: over scenarios)."""
+    if robust_spec is None and (robust_statistic != "mean" or robust_seed != 0):
+        raise _fail("--statistic and --seed apply with --robust SPEC")
     _check_plot(plot)  # before simulating, so a typo costs nothing
     _refuse_missing_folders(plot, json_out)
     path = resolve_design_path(design)
@@ -273,7 +273,7 @@ def evaluate(
             design_dict = load_design(path, problem=problem)  # recheck the widths against this problem
         if robust_spec is not None:
             return _evaluate_robust(problem, design_dict, path, robust_spec, robust_statistic, robust_seed,
-                                    max_failure_share, plot, json_out)
+                                    plot, json_out)
         result = evaluate_design(problem, design_dict, record=plot is not None or along_task)
     except ValueError as error:
         raise _fail(str(error)) from None
@@ -326,9 +326,9 @@ def evaluate(
         console.print(f"summary written to {escape(str(json_out))}")
 
 
-def _evaluate_robust(problem, design_dict, path, spec, statistic, seed, max_failure_share, plot, json_out) -> None:
+def _evaluate_robust(problem, design_dict, path, spec, statistic, seed, plot, json_out) -> None:
     """``evaluate --robust``: the design over the scenarios, a table, a box plot of J, a JSON summary."""
-    rp = _robust_problem(problem, spec, statistic, seed, max_failure_share)
+    rp = _robust_problem(problem, spec, statistic, seed, 0.0)
     result = evaluate_design(rp, design_dict)
     console.print(f"[bold]{escape(str(problem.describe().get('problem', '')))}[/bold] · design "
                   f"{escape(str(path.name))} · robust {escape(spec)} · {problem.settings.integrator}")
