@@ -170,6 +170,32 @@ def test_card_views_of_each_problem():
     assert "end-effector path" in views[0]["title"] or "path" in views[0]["title"]
 
 
+def test_robustness_card_is_table5_simulated_as_one_batch():
+    """The card's robustness check: each of Table 5's 20 cases equals a simulation of the design
+    from that perturbed start, taken alone."""
+    import dataclasses
+
+    import mechatron.examples.one_link_arm  # noqa: F401 (registers "one-link-arm")
+    from mechatron.experiments.paper1 import initial_state_perturbations
+    from mechatron.explore.cards import robustness
+    from mechatron.problems import get_problem
+
+    problem = get_problem("one-link-arm")
+    problem.settings = dataclasses.replace(problem.settings, initial_state=(0.3, 0.0, 0.0))
+    x = (problem.xl + problem.xu) / 2
+    summary = robustness(problem, x)
+    assert len(summary["cases"]) == 20
+    for case, (factor, state) in zip(summary["cases"], initial_state_perturbations(problem.settings.initial_state)):
+        alone = dataclasses.replace(problem.settings, initial_state=tuple(state))
+        direct = get_problem("one-link-arm")
+        direct.settings = alone
+        r = direct.simulate(x[None])
+        assert case["factor"] == pytest.approx(factor)
+        assert case["status"] == r.status[0]
+        assert case["objectives"] == [float(v) for v in r.objectives[0]]
+    assert sum(summary["statuses"].values()) == 20
+
+
 def test_a_users_own_system_gets_cards(tmp_path):
     """A run on the extending guide's one-link arm (registered by importing its module): its
     cards come from the default hook, with no change to the explorer; the export names it."""

@@ -7,14 +7,12 @@ time (``SIMULATION_LOCK``): the numba kernels run in parallel on their own.
 
 from __future__ import annotations
 
-import copy
-import dataclasses
 import threading
 
 import numpy as np
 
-from mechatron.experiments.paper1 import initial_state_perturbations
 from mechatron.io import result_summary
+from mechatron.robust import Scenarios, robust, table5_offsets
 
 SIMULATION_LOCK = threading.Lock()
 
@@ -58,14 +56,12 @@ def robustness(problem, x) -> dict:
         raise ValueError("this problem has no closed loop to perturb")
     x = np.asarray(x, dtype=float).reshape(1, -1)
     names = [str(n) for n in problem.objective_names]
-    cases = []
+    scenarios = Scenarios.initial_state(problem, 20, 0.1, scheme="table5")  # one batch of 20 rows
     with SIMULATION_LOCK:
-        for factor, state in initial_state_perturbations(problem.settings.initial_state):
-            perturbed = copy.copy(problem)
-            perturbed.settings = dataclasses.replace(problem.settings, initial_state=tuple(state))
-            r = perturbed.simulate(x)
-            cases.append({"factor": float(factor), "status": str(r.status[0]),
-                          "objectives": [float(v) for v in r.objectives[0]]})
+        per = robust(problem, scenarios).simulate(x).per_scenario
+    cases = [{"factor": float(factor), "status": str(per.status[0, k]),
+              "objectives": [float(v) for v in per.objectives[0, k]]}
+             for k, factor in enumerate(table5_offsets(20, 0.1))]
     done = np.array([c["objectives"] for c in cases if c["status"] != "failed"], dtype=float).reshape(-1, len(names))
     statuses: dict[str, int] = {}
     for c in cases:
