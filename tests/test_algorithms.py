@@ -451,3 +451,22 @@ def test_phase2_offer_rule(rule, offered, archived):
     # the archive keeps (10, 0) and what was offered and not dominated; (2, 2) falls to (1, 1)
     np.testing.assert_array_equal(np.sort(state.archive.X[:, 0]), np.sort([1.0] + archived))
     assert state.generation == 4
+
+
+def test_paper_preset_is_bit_identical_to_the_fixture():
+    """``MOEED()``/``MODE()`` (the paper's algorithm) reproduce runs recorded before the improved preset existed
+    (tests/data/make_moeed_paper_fixture.py)."""
+    import importlib.util
+    from pathlib import Path
+
+    data = Path(__file__).parent / "data"
+    spec = importlib.util.spec_from_file_location("make_moeed_paper_fixture", data / "make_moeed_paper_fixture.py")
+    maker = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(maker)
+    stored = np.load(data / "moeed_paper_fixture.npz")
+    for label in maker.CASES:
+        AX, AF, BX, n = maker.run(label)
+        np.testing.assert_array_equal(AX, stored[f"{label}_archive_X"], err_msg=label)
+        np.testing.assert_array_equal(AF, stored[f"{label}_archive_F"], err_msg=label)
+        np.testing.assert_array_equal(BX, stored[f"{label}_base_X"], err_msg=label)
+        assert n == int(stored[f"{label}_evaluations"]), label
