@@ -136,3 +136,41 @@ def population_evaluation(pop, ranked: bool) -> Evaluation:
         return Evaluation(pop.get("F"), pop.get("violation_count").astype(int), pop.get("constraint_distance"),
                           pop.get("tier").astype(int))
     return Evaluation.from_constraints(pop.get("F"), pop.get("G"), pop.get("H"))
+
+
+def crowded_survivors(evaluation: Evaluation, k: int, rng: np.random.Generator) -> np.ndarray:
+    """Indices (k,) of the ``k`` best of a pool under constrained dominance with crowding (GDE3's survival).
+
+    Feasible designs first, by non-dominated front; the front that does not fit whole loses,
+    one at a time, its member of least crowding distance (recomputed after each removal; a
+    front's end points stay). Then infeasible designs by fewer violated constraints, then
+    smaller constraint distance; failed designs last, in an order drawn from ``rng``.
+    ValueError if the pool has fewer than ``k`` designs.
+    """
+    from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
+
+    from mechatron.algorithms.archive import crowding_distance
+
+    if not 0 <= k <= len(evaluation):
+        raise ValueError(f"k must be in [0, {len(evaluation)}] (the pool size), got {k}")
+    tier = evaluation.tier
+    chosen: list[np.ndarray] = []
+    feasible = np.flatnonzero(tier == FEASIBLE)
+    room = k
+    if len(feasible) and room:
+        for front in NonDominatedSorting().do(evaluation.F[feasible]):
+            members = feasible[front]
+            if len(members) > room:
+                members = members.copy()
+                while len(members) > room:
+                    members = np.delete(members, int(np.argmin(crowding_distance(evaluation.F[members]))))
+            chosen.append(members)
+            room -= len(members)
+            if room == 0:
+                break
+    if room:
+        rest = np.flatnonzero(tier != FEASIBLE)
+        order = np.lexsort((rng.random(len(rest)), evaluation.constraint_distance[rest],
+                            evaluation.violation_count[rest], tier[rest]))
+        chosen.append(rest[order[:room]])
+    return np.concatenate(chosen) if chosen else np.empty(0, dtype=np.int64)

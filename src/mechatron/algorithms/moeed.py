@@ -44,10 +44,11 @@ from pymoo.termination.max_gen import MaximumGenerationTermination
 
 from mechatron.algorithms.archive import Archive, accept, grid_cells
 from mechatron.algorithms.de import BOUND_HANDLING, binomial_crossover, distinct_indices, handle_bounds, rand1_bin
-from mechatron.algorithms.dominance import (FEASIBLE, Evaluation, constrained_dominates, pareto_dominates,
-                                           population_evaluation)
+from mechatron.algorithms.dominance import (FEASIBLE, Evaluation, constrained_dominates, crowded_survivors,
+                                           pareto_dominates, population_evaluation)
 
 PHASE2_SELECTION = ("non-dominated", "dominates-base")
+PHASE1_SELECTION = ("replace", "crowding")
 PYMOO_OPTIONS = ("output", "display", "callback", "archive", "save_history", "verbose", "seed", "evaluator")
 """Keyword options passed on to ``pymoo.core.algorithm.Algorithm`` (it would swallow any other)."""
 
@@ -78,22 +79,43 @@ def _interval(name: str, value, low: float, high: float) -> tuple[float, float]:
     return pair
 
 
+PRESETS = {
+    "paper": {"eef": 0.54, "CR": 0.85, "phase1_selection": "replace"},
+    "improved": {"eef": 0.9, "CR": 0.3, "phase1_selection": "crowding"},
+}
+"""Values of the preset-governed options (``None`` in :class:`MOEEDConfig` = the preset's value).
+
+``"paper"`` is seed 000's MOEED; ``"improved"`` keeps its archive and phase 2 and changes
+three things, each chosen by the measurements in docs/moeed-improved.md: GDE3's selection
+with crowding in phase 1 (the paper's one-to-one replacement lets the base population
+collapse onto one end of a concave front, ZDT2), ``CR = 0.3`` (the paper's 0.85 converges
+~10x slower on ZDT1-3 at 19,000 evaluations) and ``eef = 0.9`` (phase 1 spends most of
+the budget; phase 2 refines the archive).
+"""
+
+
 @dataclass(frozen=True)
 class MOEEDConfig:
-    """Frozen hyper-parameters (paper defaults); see the module docstring."""
+    """Frozen hyper-parameters (paper defaults); see the module docstring.
+
+    ``preset`` (``"paper"`` or ``"improved"``, :data:`PRESETS`) fills ``eef``, ``CR`` and
+    ``phase1_selection`` where they are left ``None``; a value given explicitly wins.
+    """
 
     pop_size: int = 100
     second_pop_size: int = 200
     archive_size: int = 1000
     grid_divisions: int = 10
     cell_capacity: int = 40
-    eef: float = 0.54
+    eef: float | None = None  # paper: 0.54
     max_generations: int = 6000
     F: tuple = (0.3, 0.9)
-    CR: tuple = (0.85, 0.85)
+    CR: tuple | float | None = None  # paper: 0.85
     bound_handling: str = "clip"
     phase2_selection: str = "non-dominated"
     archive_initial: bool = True
+    phase1_selection: str | None = None  # paper: "replace"
+    preset: str = "paper"
     max_evaluations: int | None = None  # a budget: run until it is spent (see ``for_budget``)
 
     def __post_init__(self) -> None:
@@ -102,17 +124,24 @@ class MOEEDConfig:
             if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= minimum):
                 raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
 
+        if not (isinstance(self.preset, str) and self.preset in PRESETS):
+            raise ValueError(f"preset must be one of {', '.join(map(repr, PRESETS))}, got {self.preset!r}")
+        for name, value in PRESETS[self.preset].items():
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, value)
         positive_int("pop_size", 4)  # rand/1: r1, r2, r3 distinct and distinct from the target
         for name in ("second_pop_size", "archive_size", "grid_divisions", "cell_capacity", "max_generations"):
             positive_int(name)
         if self.max_evaluations is not None:
             positive_int("max_evaluations")
-        if not (0.0 < self.eef <= 1.0):
+        if isinstance(self.eef, bool) or not isinstance(self.eef, (int, float)) or not (0.0 < self.eef <= 1.0):
             raise ValueError(f"eef must be in (0, 1] (1 = MODE, no exhaustive exploitation), got {self.eef!r}")
         object.__setattr__(self, "F", _interval("F", self.F, 0.0, 2.0))
         object.__setattr__(self, "CR", _interval("CR", self.CR, 0.0, 1.0))
         if self.bound_handling not in BOUND_HANDLING:
             raise ValueError(f"bound_handling must be one of {BOUND_HANDLING}, got {self.bound_handling!r}")
+        if self.phase1_selection not in PHASE1_SELECTION:
+            raise ValueError(f"phase1_selection must be one of {PHASE1_SELECTION}, got {self.phase1_selection!r}")
         if self.phase2_selection not in PHASE2_SELECTION:
             raise ValueError(f"phase2_selection must be one of {PHASE2_SELECTION}, got {self.phase2_selection!r}")
 
@@ -257,6 +286,9 @@ class MOEEDEngine:
             state.X, state.evaluation = X, evaluation
             state.archive = Archive.empty(X.shape[1], evaluation.F.shape[1])
             offered = feasible if c.archive_initial else np.zeros(len(X), dtype=bool)
+        elif kind == "phase1" and c.phase1_selection == "crowding":
+            offered = self._crowding_selection(state, X, evaluation)
+            state.generation += 1
         elif kind == "phase1":
             wins = constrained_dominates(evaluation, state.evaluation, rng)
             state.X = np.where(wins[:, None], X, state.X)
@@ -281,6 +313,24 @@ class MOEEDEngine:
                       "offered": int(offered.sum()), "archive_before": before}
         state.pending = {}
 
+    def _crowding_selection(self, state: EngineState, X: np.ndarray, evaluation: Evaluation) -> np.ndarray:
+        """GDE3's selection (Kukkonen and Lampinen 2005): a trial that constrained-dominates its target
+        replaces it, one its target dominates is dropped, and a feasible trial and feasible target that
+        do not dominate each other both stay; the pool (``pop_size`` to ``2 pop_size`` designs) is cut
+        back to ``pop_size`` by :func:`crowded_survivors`. Returns the trials offered to the archive (N,)."""
+        rng, old = state.rng, state.evaluation
+        wins = constrained_dominates(evaluation, old, rng)
+        loses = constrained_dominates(old, evaluation, rng)
+        both = (evaluation.tier == FEASIBLE) & (old.tier == FEASIBLE) & ~wins & ~loses
+        keep_target, keep_trial = ~wins, wins | both
+        pool_X = np.concatenate([state.X[keep_target], X[keep_trial]])
+        pool = Evaluation.concatenate([old.take(keep_target), evaluation.take(keep_trial)])
+        if len(pool) > self.config.pop_size:
+            survivors = np.sort(crowded_survivors(pool, self.config.pop_size, rng))
+            pool_X, pool = pool_X[survivors], pool.take(survivors)
+        state.X, state.evaluation = pool_X, pool
+        return keep_trial & (evaluation.tier == FEASIBLE)
+
     def history_row(self, state: EngineState) -> dict:
         """Per-generation record: generation, evaluations, archive size, occupied cells, shares."""
         A = state.archive
@@ -302,16 +352,18 @@ class MOEED(Algorithm):
     """
 
     def __init__(self, pop_size=100, second_pop_size=200, archive_size=1000, grid_divisions=10, cell_capacity=40,
-                 eef=0.54, max_generations=6000, F=(0.3, 0.9), CR=0.85, bound_handling="clip",
-                 phase2_selection="non-dominated", archive_initial=True, termination=None, **kwargs):
+                 eef=None, max_generations=6000, F=(0.3, 0.9), CR=None, bound_handling="clip",
+                 phase2_selection="non-dominated", archive_initial=True, phase1_selection=None, preset="paper",
+                 termination=None, **kwargs):
         refuse_unknown_options(type(self).__name__, kwargs,
                                [*(f.name for f in fields(MOEEDConfig)), "termination", *PYMOO_OPTIONS])
-        if type(self) is MOEED:
+        if type(self) is MOEED and eef is not None:
             check_moeed_eef(eef)
         self.config = MOEEDConfig(pop_size=pop_size, second_pop_size=second_pop_size, archive_size=archive_size,
                                   grid_divisions=grid_divisions, cell_capacity=cell_capacity, eef=eef,
                                   max_generations=max_generations, F=F, CR=CR, bound_handling=bound_handling,
-                                  phase2_selection=phase2_selection, archive_initial=archive_initial)
+                                  phase2_selection=phase2_selection, archive_initial=archive_initial,
+                                  phase1_selection=phase1_selection, preset=preset)
         if termination is None:
             termination = MaximumGenerationTermination(max_generations + 1)  # pymoo counts the initial population
         super().__init__(termination=termination, **kwargs)
