@@ -5,6 +5,7 @@ import pytest
 from pymoo.core.problem import Problem
 from pymoo.optimize import minimize
 from pymoo.problems import get_problem as pymoo_problem
+from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
 
 from mechatron.algorithms import MODE, MOEED, Evaluation, MOEEDConfig, MOEEDEngine, evaluate, get_algorithm
 from mechatron.algorithms.archive import Archive, accept, crowding_distance, grid_cells
@@ -470,3 +471,96 @@ def test_paper_preset_is_bit_identical_to_the_fixture():
         np.testing.assert_array_equal(AF, stored[f"{label}_archive_F"], err_msg=label)
         np.testing.assert_array_equal(BX, stored[f"{label}_base_X"], err_msg=label)
         assert n == int(stored[f"{label}_evaluations"]), label
+
+
+# -- the improved preset --------------------------------------------------------------------------
+def test_presets_fill_the_options_not_given_and_refuse_unknown_names():
+    paper, improved = MOEED().config, MOEED(preset="improved").config
+    assert (paper.preset, paper.eef, paper.CR, paper.phase1_selection) == ("paper", 0.54, (0.85, 0.85), "replace")
+    assert (improved.eef, improved.CR, improved.phase1_selection) == (0.9, (0.3, 0.3), "crowding")
+    assert MOEED(preset="improved", CR=0.85, eef=0.5).config.CR == (0.85, 0.85)  # explicit values win
+    assert MOEED(preset="improved", eef=0.5).config.eef == 0.5
+    assert get_algorithm("moeed", preset="improved").config == improved
+    assert get_algorithm("mode", preset="improved").config.phase1_selection == "crowding"
+    assert MOEEDConfig.for_budget(19_000, preset="improved").phase1_selection == "crowding"
+    with pytest.raises(ValueError, match="preset must be one of 'paper', 'improved', got 'best'"):
+        MOEED(preset="best")
+    with pytest.raises(ValueError, match="phase1_selection must be one of"):
+        MOEED(phase1_selection="tournament")
+
+
+def test_crowded_survivors_order_tiers_fronts_and_crowding():
+    from mechatron.algorithms.dominance import crowded_survivors
+
+    F = np.array([[0.0, 1.0], [0.5, 0.5], [0.45, 0.55], [1.0, 0.0],  # front 1 (0..3)
+                  [1.0, 1.0],  # front 2 (4)
+                  [np.inf, np.inf], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]])  # failed, infeasible x3
+    tier = np.array([FEASIBLE] * 5 + [FAILED] + [INFEASIBLE] * 3)
+    ev = Evaluation(F, np.array([0, 0, 0, 0, 0, 0, 2, 1, 1]), np.array([0, 0, 0, 0, 0, np.inf, 0.1, 5.0, 3.0]),
+                    tier)
+    rng = np.random.default_rng(0)
+    # the first front does not fit whole: the crowded member of the pair (0.5, 0.5), (0.45, 0.55) leaves
+    assert set(crowded_survivors(ev, 3, rng)) in ({0, 2, 3}, {0, 1, 3})
+    assert set(crowded_survivors(ev, 4, rng)) == {0, 1, 2, 3}
+    order = crowded_survivors(ev, 9, rng)
+    assert list(order[4:]) == [4, 8, 7, 6, 5]  # front 2, then fewer violations / smaller distance, failed last
+    with pytest.raises(ValueError, match="k must be in"):
+        crowded_survivors(ev, 10, rng)
+
+
+def test_crowding_selection_keeps_both_of_a_non_dominated_pair():
+    """Phase 1 under the improved preset: the base population takes trials that do not dominate their
+    target as well as those that do, cut back to pop_size by fronts and crowding (GDE3)."""
+    problem = pymoo_problem("zdt1")
+    config = MOEEDConfig(pop_size=10, second_pop_size=20, max_generations=5, preset="improved")
+    engine = MOEEDEngine(config)
+    state = engine.start(problem.xl, problem.xu, np.random.default_rng(4))
+    X = engine.ask(state)
+    engine.tell(state, X, evaluate(problem, X))
+    before = state.evaluation.F.copy()
+    trial = engine.ask(state)
+    ev = evaluate(problem, trial)
+    engine.tell(state, trial, ev)
+    assert state.X.shape == (10, problem.n_var)
+    # GDE3's pool by hand (ZDT1 is unconstrained): a target its trial dominates leaves, a trial its target
+    # dominates is dropped, a mutually non-dominated pair both stay
+    old = before
+    wins = np.all(ev.F <= old, axis=1) & np.any(ev.F < old, axis=1)
+    loses = np.all(old <= ev.F, axis=1) & np.any(old < ev.F, axis=1)
+    pool = np.concatenate([old[~wins], ev.F[~loses]])
+    assert len(pool) > 10  # some pair stayed together, so the cut was needed
+    front_of = np.empty(len(pool), dtype=int)
+    for k, front in enumerate(NonDominatedSorting().do(pool)):
+        front_of[front] = k
+    kept = np.array([np.flatnonzero(np.all(pool == f, axis=1))[0] for f in state.evaluation.F])
+    dropped = np.setdiff1d(np.arange(len(pool)), kept)
+    assert front_of[kept].max() <= front_of[dropped].min()  # whole fronts first
+    assert any(any(np.array_equal(f, g) for g in ev.F[~wins & ~loses]) for f in state.evaluation.F)
+
+
+# Measured at 5,000 evaluations on ZDT1, seeds 1..10 (this branch): IGD ratio improved / NSGA-II
+# (pop 100) 0.42 .. 0.96 (seed 1: 0.96); the paper preset's ratio is far above 2 (its IGD ~ 0.3 .. 0.4).
+def test_improved_preset_within_twice_nsga2_on_zdt1_at_a_reduced_budget():
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+
+    problem = pymoo_problem("zdt1")
+    R = problem.pareto_front()
+    run = lambda algorithm: minimize(problem, algorithm, termination=("n_eval", 5000), seed=1).F  # noqa: E731
+    nsga2 = igd(run(NSGA2(pop_size=100)), R)
+    improved = igd(run(MOEED(preset="improved")), R)
+    paper = igd(run(MOEED()), R)
+    assert improved <= 2 * nsga2, (improved, nsga2)
+    assert paper > 2 * nsga2, (paper, nsga2)  # the bound is one the paper's algorithm does not meet
+
+
+def test_zdt2_no_longer_collapses_under_the_improved_preset():
+    """19,000 evaluations: the archive spans ZDT2's whole front (the paper's collapses to one point) and lies
+    on it; the IGD bound is 0.05 x that of the front's two end points alone."""
+    problem = pymoo_problem("zdt2")
+    R = problem.pareto_front()
+    F = minimize(problem, MOEED(preset="improved"), termination=("n_eval", 19_000), seed=1).F
+    ends = R[[np.argmin(R[:, 0]), np.argmax(R[:, 0])]]
+    span = (F.max(axis=0) - F.min(axis=0)) / (R.max(axis=0) - R.min(axis=0))
+    assert np.all(span >= 0.95), span
+    assert igd(R, F) < 0.01  # convergence (GD)
+    assert igd(F, R) < 0.05 * igd(ends, R)

@@ -572,3 +572,28 @@ def test_export_a_pareto_row_as_a_design_file_round_trip(tmp_path, moderate_desi
     np.testing.assert_array_equal(evaluate_design(problem, design).objectives[0], F[1])
     bad = runner.invoke(app, ["export", str(out), "--row", "2", "--out", str(tmp_path / "e.json")])
     assert bad.exit_code == 2 and "row must be an integer in 0..1" in bad.output
+
+
+def test_improved_preset_resumes_identically_and_the_cli_takes_it(tmp_path):
+    """MOEED(preset="improved") through the runner: an interrupted run resumes bit-identically; the CLI's
+    --preset reaches run.json, and an unknown preset is refused naming the valid ones."""
+    config = replace(ZDT1, algorithm_options={"pop_size": 20, "second_pop_size": 40, "preset": "improved"})
+    whole = tmp_path / "whole"
+    start_run(config, whole)
+    run = tmp_path / "interrupted"
+    with pytest.raises(_Stop):
+        start_run(config, run, progress=_stop_after(20))  # phase 1 (eef 0.9): the crowding selection's state
+    resume_run(run)
+    assert (run / "pareto.csv").read_bytes() == (whole / "pareto.csv").read_bytes()
+    assert _history_without_time(run / "history.csv") == _history_without_time(whole / "history.csv")
+    assert read_run_info(whole)["engine_config"]["phase1_selection"] == "crowding"
+
+    out = tmp_path / "cli"
+    result = runner.invoke(app, ["optimize", "--problem", "pymoo:zdt1", "--evaluations", "600", "--seed", "1",
+                                 "--out", str(out), "--pop-size", "10", "--preset", "improved"])
+    assert result.exit_code == 0, result.output
+    assert read_run_info(out)["config"]["algorithm_options"] == {"pop_size": 10, "preset": "improved"}
+    bad = runner.invoke(app, ["optimize", "--problem", "pymoo:zdt1", "--evaluations", "600", "--seed", "1",
+                              "--out", str(tmp_path / "bad"), "--preset", "best"])
+    assert bad.exit_code == 2 and "preset must be one of 'paper', 'improved'" in bad.output
+    assert not (tmp_path / "bad").exists()

@@ -553,7 +553,11 @@ def optimize(
     seed: int = typer.Option(..., "--seed", help="Random seed (non-negative integer)."),
     out: Path = typer.Option(..., "--out", "-o", help="Run directory (must not hold a run yet)."),
     eef: Optional[float] = typer.Option(None, "--eef", help="MOEED: share of generations before the exhaustive "
-                                                            "exploitation, in (0, 1) (default 0.54)."),
+                                                            "exploitation, in (0, 1) (default: the preset's, "
+                                                            "paper 0.54)."),
+    preset: Optional[str] = typer.Option(None, "--preset",
+                                         help="moeed, mode: paper (seed 000's algorithm, default) or improved "
+                                              "(GDE3 selection in phase 1, CR 0.3, eef 0.9; docs/moeed-improved.md)."),
     pop_size: Optional[int] = typer.Option(None, "--pop-size", "--population",
                                            help="Population: MOEED's base population BP, the hybrid's NP "
                                                 "(default 100)."),
@@ -590,8 +594,8 @@ def optimize(
     de; and .lock, held while a process runs there). Continue an interrupted run with `mechatron resume`."""
     from mechatron.experiments import RunConfig, start_run
 
-    options = {k: v for k, v in (("eef", eef), ("pop_size", pop_size), ("second_pop_size", second_pop_size),
-                                 ("sqp_max_iter", sqp_max_iter)) if v is not None}
+    options = {k: v for k, v in (("eef", eef), ("preset", preset), ("pop_size", pop_size),
+                                 ("second_pop_size", second_pop_size), ("sqp_max_iter", sqp_max_iter)) if v is not None}
     if switch_generation is not None:
         if algorithm.lower() != "hybrid":
             raise _fail(f"--switch-generation applies to --algorithm hybrid, not {algorithm!r}; "

@@ -1,0 +1,134 @@
+"""MOEED presets against NSGA-II: the table of docs/moeed-improved.md.
+
+    python benchmarks/bench_moeed_presets.py [--evaluations 19000] [--seeds 1 2 3 4 5]
+        [--problems zdt1 zdt2 zdt3 bnh srn] [--variants paper improved ...]
+        [--codesign-evaluations 40000] [--codesign-seeds 1 2 3] [--out table.md] [--csv runs.csv]
+
+Test problems (pymoo's, fronts computed locally): median IGD over the seeds of the final
+front (MOEED: its archive; NSGA-II, population 100: its non-dominated population) against
+``problem.pareto_front()``, at the same evaluation budget, and its ratio to NSGA-II's.
+serial-parallel-3dof: hypervolume of each run's archive (MOEED variants only), reference
+point 1.1 x the nadir of the non-dominated union of all runs in the table (stated in the
+output); a run without a feasible design has hypervolume 0. ``--codesign-evaluations 0``
+skips it. Variants are MOEED option sets (``VARIANTS``): the presets and the one-change
+ablations that chose the improved preset.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+import warnings
+
+import numpy as np
+
+VARIANTS = {  # label: MOEED options
+    "paper": {},
+    "improved": {"preset": "improved"},
+    "improved, paper selection": {"preset": "improved", "phase1_selection": "replace"},
+    "improved, CR 0.85": {"preset": "improved", "CR": 0.85},
+    "improved, eef 0.54": {"preset": "improved", "eef": 0.54},
+    "improved, CR U[0.1, 0.9]": {"preset": "improved", "CR": (0.1, 0.9)},
+    "improved, midpoint bounds": {"preset": "improved", "bound_handling": "midpoint"},
+    "paper + crowding": {"phase1_selection": "crowding"},
+    "paper + CR 0.3": {"CR": 0.3},
+}
+
+
+def run_one(problem, label: str, evaluations: int, seed: int) -> tuple[np.ndarray | None, float]:
+    """(final front (n, m) or None, wall seconds) of one seeded run of ``label`` (a VARIANTS key or nsga2)."""
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+    from pymoo.optimize import minimize
+
+    from mechatron.algorithms import MOEED, EmptyArchiveWarning
+
+    algorithm = NSGA2(pop_size=100) if label == "nsga2" else MOEED(**VARIANTS[label])
+    start = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", EmptyArchiveWarning)
+        res = minimize(problem, algorithm, termination=("n_eval", evaluations), seed=seed)
+    return res.F, time.perf_counter() - start
+
+
+def main() -> None:
+    from pymoo.problems import get_problem as pymoo_problem
+
+    from mechatron.metrics import filtered_front, hypervolume, igd
+    from mechatron.problems import get_problem
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--evaluations", type=int, default=19_000)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
+    parser.add_argument("--problems", nargs="*", default=["zdt1", "zdt2", "zdt3", "bnh", "srn"])
+    parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    parser.add_argument("--codesign-evaluations", type=int, default=40_000)
+    parser.add_argument("--codesign-seeds", type=int, nargs="+", default=[1, 2, 3])
+    parser.add_argument("--out", default=None, help="write the markdown table here too")
+    parser.add_argument("--csv", default=None, help="write one row per run here")
+    args = parser.parse_args()
+
+    rows, lines = [], []
+    say = lambda text="": (print(text, flush=True), lines.append(text))  # noqa: E731
+    labels = ["nsga2", *args.variants]
+    if args.problems:
+        say(f"### IGD, {args.evaluations:,} evaluations, median over seeds {args.seeds} (ratio to NSGA-II)")
+        say()
+        say("| problem | " + " | ".join(labels) + " |")
+        say("|---" * (len(labels) + 1) + "|")
+        for name in args.problems:
+            problem = pymoo_problem(name)
+            R = problem.pareto_front()
+            median = {}
+            for label in labels:
+                values = []
+                for seed in args.seeds:
+                    F, wall = run_one(problem, label, args.evaluations, seed)
+                    value = float(igd(F, R)) if F is not None and len(F) else float("inf")
+                    values.append(value)
+                    rows.append({"problem": name, "variant": label, "seed": seed, "evaluations": args.evaluations,
+                                 "igd": value, "hypervolume": "", "front_size": 0 if F is None else len(F),
+                                 "wall_s": round(wall, 2)})
+                median[label] = float(np.median(values))
+            cells = [f"{median['nsga2']:.4f}"] + [f"{median[k]:.4f} ({median[k] / median['nsga2']:.2f}x)"
+                                                  for k in args.variants]
+            say(f"| {name} | " + " | ".join(cells) + " |")
+        say()
+    if args.codesign_evaluations:
+        problem = get_problem("serial-parallel-3dof")
+        fronts = {}
+        for label in args.variants:
+            for seed in args.codesign_seeds:
+                F, wall = run_one(problem, label, args.codesign_evaluations, seed)
+                fronts[label, seed] = (np.empty((0, problem.n_obj)) if F is None else F, wall)
+        union = filtered_front(*(F for F, _ in fronts.values()))
+        reference = 1.1 * union.max(axis=0) if len(union) else np.ones(problem.n_obj)
+        say(f"### serial-parallel-3dof, {args.codesign_evaluations:,} evaluations, seeds {args.codesign_seeds}: "
+            f"hypervolume (reference point {np.array2string(reference, precision=4)}, 1.1 x the union's nadir)")
+        say()
+        say("| variant | median HV | HV per seed | front size per seed | wall s per seed |")
+        say("|---|---|---|---|---|")
+        for label in args.variants:
+            hv = [float(hypervolume(fronts[label, s][0], reference)) if len(fronts[label, s][0]) else 0.0
+                  for s in args.codesign_seeds]
+            sizes = [len(fronts[label, s][0]) for s in args.codesign_seeds]
+            walls = [round(fronts[label, s][1], 1) for s in args.codesign_seeds]
+            for s, value, n, w in zip(args.codesign_seeds, hv, sizes, walls):
+                rows.append({"problem": "serial-parallel-3dof", "variant": label, "seed": s,
+                             "evaluations": args.codesign_evaluations, "igd": "", "hypervolume": value,
+                             "front_size": n, "wall_s": w})
+            say(f"| {label} | {np.median(hv):.5f} | {', '.join(f'{v:.5f}' for v in hv)} | "
+                f"{', '.join(map(str, sizes))} | {', '.join(map(str, walls))} |")
+        say()
+    if args.out:
+        with open(args.out, "w") as handle:
+            handle.write("\n".join(lines) + "\n")
+    if args.csv:
+        with open(args.csv, "w", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+
+
+if __name__ == "__main__":
+    main()
