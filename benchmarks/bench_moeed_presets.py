@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import sys
 import time
 import warnings
 
@@ -48,7 +49,10 @@ def run_one(problem, label: str, evaluations: int, seed: int) -> tuple[np.ndarra
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", EmptyArchiveWarning)
         res = minimize(problem, algorithm, termination=("n_eval", evaluations), seed=seed)
-    return res.F, time.perf_counter() - start
+    wall = time.perf_counter() - start
+    print(f"  {label} seed {seed}: {0 if res.F is None else len(res.F)} points, {wall:.1f} s", file=sys.stderr,
+          flush=True)
+    return res.F, wall
 
 
 def main() -> None:

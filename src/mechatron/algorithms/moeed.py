@@ -26,6 +26,11 @@ it (``bound_handling="clip"``; the paper is silent; ``"midpoint"``, ``"reflect"`
 ``"reinitialize"`` are options: on ZDT1-3, whose optima lie on a bound, clipping converged
 best and reinitialising worst). MODE is MOEED with ``eef = 1`` (no phase 2).
 
+``preset="paper"`` (the default) is the algorithm above; ``preset="improved"`` (:data:`PRESETS`)
+selects GDE3's selection in phase 1 (``phase1_selection="crowding"``: a trial and its target
+that do not dominate each other both stay, and the pool is cut back to BP by non-dominated
+fronts and crowding distance), ``CR = 0.3`` and ``eef = 0.9`` (docs/moeed-improved.md).
+
 The engine's state is a plain picklable value (:class:`EngineState`, holding its own
 ``numpy.random.Generator``), so a checkpoint is the state itself and a resumed run is
 bit-identical to an uninterrupted one.
