@@ -37,14 +37,28 @@ VARIANTS = {  # label: MOEED options
 }
 
 
-def run_one(problem, label: str, evaluations: int, seed: int) -> tuple[np.ndarray | None, float]:
-    """(final front (n, m) or None, wall seconds) of one seeded run of ``label`` (a VARIANTS key or nsga2)."""
+def run_one(problem, label: str, evaluations: int, seed: int, cache=None) -> tuple[np.ndarray | None, float]:
+    """(final front (n, m) or None, wall seconds) of one seeded run of ``label`` (a VARIANTS key or nsga2).
+
+    ``cache``: a folder where each run's front is kept (``.npz``) and read back instead of rerun.
+    """
+    import json
+    from pathlib import Path
+
     from pymoo.algorithms.moo.nsga2 import NSGA2
     from pymoo.optimize import minimize
 
     from mechatron.algorithms import MOEED, EmptyArchiveWarning
 
-    algorithm = NSGA2(pop_size=100) if label == "nsga2" else MOEED(**VARIANTS[label])
+    options = {"nsga2": {"pop_size": 100}}.get(label, VARIANTS.get(label))
+    key = json.dumps([type(problem).__name__, label, options, evaluations, seed], sort_keys=True)
+    path = None
+    if cache is not None:
+        path = Path(cache) / ("".join(c if c.isalnum() else "_" for c in key) + ".npz")
+        if path.is_file():
+            data = np.load(path)
+            return (data["F"] if data["found"] else None), float(data["wall"])
+    algorithm = NSGA2(pop_size=100) if label == "nsga2" else MOEED(**options)
     start = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", EmptyArchiveWarning)
@@ -52,6 +66,9 @@ def run_one(problem, label: str, evaluations: int, seed: int) -> tuple[np.ndarra
     wall = time.perf_counter() - start
     print(f"  {label} seed {seed}: {0 if res.F is None else len(res.F)} points, {wall:.1f} s", file=sys.stderr,
           flush=True)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(path, F=np.empty((0, 0)) if res.F is None else res.F, found=res.F is not None, wall=wall)
     return res.F, wall
 
 
@@ -70,6 +87,7 @@ def main() -> None:
     parser.add_argument("--codesign-seeds", type=int, nargs="+", default=[1, 2, 3])
     parser.add_argument("--out", default=None, help="write the markdown table here too")
     parser.add_argument("--csv", default=None, help="write one row per run here")
+    parser.add_argument("--cache", default=None, help="keep each run's front in this folder and reuse it")
     args = parser.parse_args()
 
     rows, lines = [], []
@@ -87,7 +105,7 @@ def main() -> None:
             for label in labels:
                 values = []
                 for seed in args.seeds:
-                    F, wall = run_one(problem, label, args.evaluations, seed)
+                    F, wall = run_one(problem, label, args.evaluations, seed, args.cache)
                     value = float(igd(F, R)) if F is not None and len(F) else float("inf")
                     values.append(value)
                     rows.append({"problem": name, "variant": label, "seed": seed, "evaluations": args.evaluations,
@@ -103,7 +121,7 @@ def main() -> None:
         fronts = {}
         for label in args.variants:
             for seed in args.codesign_seeds:
-                F, wall = run_one(problem, label, args.codesign_evaluations, seed)
+                F, wall = run_one(problem, label, args.codesign_evaluations, seed, args.cache)
                 fronts[label, seed] = (np.empty((0, problem.n_obj)) if F is None else F, wall)
         union = filtered_front(*(F for F, _ in fronts.values()))
         reference = 1.1 * union.max(axis=0) if len(union) else np.ones(problem.n_obj)

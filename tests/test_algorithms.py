@@ -203,7 +203,8 @@ def test_same_seed_same_front_other_seed_other_front():
 # ZDT2 is a known failure of both: without diversity preservation in the DE selection the base
 # population collapses to the x1 = 0 end of the concave front; the archive is the single point
 # near (0, 1), whose IGD (0.61) is that end point's alone. Its convergence is asserted; its spread
-# is a strict xfail, which turns red the day the collapse is fixed.
+# is a strict xfail, which turns red the day the collapse is fixed. (The paper's algorithm keeps it;
+# MOEED(preset="improved") does not collapse: test_zdt2_no_longer_collapses_under_the_improved_preset.)
 IGD_CASES = [  # name, algorithm, gd, extent, igd
     ("zdt1", "moeed", 0.07, 0.95, 0.06), ("zdt1", "mode", 0.13, 0.7, 0.15),
     ("zdt3", "moeed", 0.03, 0.95, 0.05), ("zdt3", "mode", 0.09, 0.7, 0.15),
