@@ -7,11 +7,12 @@
 Test problems (pymoo's, fronts computed locally): median IGD over the seeds of the final
 front (MOEED: its archive; NSGA-II, population 100: its non-dominated population) against
 ``problem.pareto_front()``, at the same evaluation budget, and its ratio to NSGA-II's.
-serial-parallel-3dof: hypervolume of each run's archive (MOEED variants only), reference
-point 1.1 x the nadir of the non-dominated union of all runs in the table (stated in the
-output); a run without a feasible design has hypervolume 0. ``--codesign-evaluations 0``
-skips it. Variants are MOEED option sets (``VARIANTS``): the presets and the one-change
-ablations that chose the improved preset.
+serial-parallel-3dof: hypervolume of each run's archive (MOEED variants only) for two
+reference points, both stated in the output: "wide", 1.1 x the largest value of each
+objective over the fronts of all runs in the table (every point of every run counts), and
+"tight", 1.1 x the nadir of their non-dominated union (only points near the best-known front
+count); a run without a feasible design has hypervolume 0. ``--codesign-evaluations 0`` skips it. Variants are MOEED option sets
+(``VARIANTS``): the presets and the one-change ablations that chose the improved preset.
 """
 
 from __future__ import annotations
@@ -109,7 +110,7 @@ def main() -> None:
                     value = float(igd(F, R)) if F is not None and len(F) else float("inf")
                     values.append(value)
                     rows.append({"problem": name, "variant": label, "seed": seed, "evaluations": args.evaluations,
-                                 "igd": value, "hypervolume": "", "front_size": 0 if F is None else len(F),
+                                 "igd": value, "hypervolume": "", "hypervolume_tight": "", "front_size": 0 if F is None else len(F),
                                  "wall_s": round(wall, 2)})
                 median[label] = float(np.median(values))
             cells = [f"{median['nsga2']:.4f}"] + [f"{median[k]:.4f} ({median[k] / median['nsga2']:.2f}x)"
@@ -123,24 +124,32 @@ def main() -> None:
             for seed in args.codesign_seeds:
                 F, wall = run_one(problem, label, args.codesign_evaluations, seed, args.cache)
                 fronts[label, seed] = (np.empty((0, problem.n_obj)) if F is None else F, wall)
+        every = np.concatenate([F for F, _ in fronts.values()])
         union = filtered_front(*(F for F, _ in fronts.values()))
-        reference = 1.1 * union.max(axis=0) if len(union) else np.ones(problem.n_obj)
+        wide = 1.1 * every.max(axis=0) if len(every) else np.ones(problem.n_obj)
+        tight = 1.1 * union.max(axis=0) if len(union) else np.ones(problem.n_obj)
+        show = lambda r: np.array2string(r, precision=4)  # noqa: E731
         say(f"### serial-parallel-3dof, {args.codesign_evaluations:,} evaluations, seeds {args.codesign_seeds}: "
-            f"hypervolume (reference point {np.array2string(reference, precision=4)}, 1.1 x the union's nadir)")
+            f"hypervolume")
         say()
-        say("| variant | median HV | HV per seed | front size per seed | wall s per seed |")
-        say("|---|---|---|---|---|")
+        say(f"Reference points: wide {show(wide)} (1.1 x the largest value of each objective over all runs' "
+            f"fronts: every point counts), tight {show(tight)} (1.1 x the nadir of the non-dominated union of all "
+            f"runs: only points near the best-known front count).")
+        say()
+        say("| variant | median HV, wide | HV per seed, wide | median HV, tight | HV per seed, tight "
+            "| front size per seed | wall s per seed |")
+        say("|---|---|---|---|---|---|---|")
         for label in args.variants:
-            hv = [float(hypervolume(fronts[label, s][0], reference)) if len(fronts[label, s][0]) else 0.0
-                  for s in args.codesign_seeds]
+            hv = {name: [float(hypervolume(fronts[label, s][0], r)) if len(fronts[label, s][0]) else 0.0
+                         for s in args.codesign_seeds] for name, r in (("wide", wide), ("tight", tight))}
             sizes = [len(fronts[label, s][0]) for s in args.codesign_seeds]
             walls = [round(fronts[label, s][1], 1) for s in args.codesign_seeds]
-            for s, value, n, w in zip(args.codesign_seeds, hv, sizes, walls):
+            for k, s in enumerate(args.codesign_seeds):
                 rows.append({"problem": "serial-parallel-3dof", "variant": label, "seed": s,
-                             "evaluations": args.codesign_evaluations, "igd": "", "hypervolume": value,
-                             "front_size": n, "wall_s": w})
-            say(f"| {label} | {np.median(hv):.5f} | {', '.join(f'{v:.5f}' for v in hv)} | "
-                f"{', '.join(map(str, sizes))} | {', '.join(map(str, walls))} |")
+                             "evaluations": args.codesign_evaluations, "igd": "", "hypervolume": hv["wide"][k],
+                             "hypervolume_tight": hv["tight"][k], "front_size": sizes[k], "wall_s": walls[k]})
+            cells = [f"{np.median(v):.5f} | {', '.join(f'{x:.5f}' for x in v)}" for v in hv.values()]
+            say(f"| {label} | {' | '.join(cells)} | {', '.join(map(str, sizes))} | {', '.join(map(str, walls))} |")
         say()
     if args.out:
         with open(args.out, "w") as handle:
