@@ -540,7 +540,8 @@ def test_crowding_selection_keeps_both_of_a_non_dominated_pair():
 
 
 # Measured at 5,000 evaluations on ZDT1, seeds 1..10 (this branch): IGD ratio improved / NSGA-II
-# (pop 100) 0.42 .. 0.96 (seed 1: 0.96); the paper preset's ratio is far above 2 (its IGD ~ 0.3 .. 0.4).
+# (pop 100) 0.42 .. 0.96 (seed 1: 0.96, the worst: the 2x bound leaves a factor 2 of room); NSGA-II
+# 0.085 .. 0.19; the paper preset's IGD 0.29 .. 0.63 (seeds 1..5), over 2x NSGA-II's at every seed.
 def test_improved_preset_within_twice_nsga2_on_zdt1_at_a_reduced_budget():
     from pymoo.algorithms.moo.nsga2 import NSGA2
 
