@@ -16,8 +16,15 @@ running_cost   ``(theta, t, q, dq, e, u, cost) -> None``     cost integrands (n_
 
 The reference must depend on ``(theta, t)`` alone (not on the state): the kernel reuses
 its value where two evaluations fall at the same time (RK4's two mid-step stages; a step's
-end and the next step's start). A part returning False stops that design's simulation
-(a *failed* evaluation). The
+end and the next step's start). A loop declaring ``reference_is_time_only`` (a reference
+that ignores ``theta``) has it tabulated once per batch at every sample time (and, for
+RK4, every mid-step time) and shared by all rows. An optional ``prepare(theta, work)``
+part writes a per-design work vector (n_work,) once, before the first step; ``output``
+and ``dynamics`` then receive ``work`` in place of ``theta`` (state-independent terms
+computed once per design; ``output`` may leave state-dependent terms there for
+``dynamics``, which the simulator always calls next at the same state). Without
+``prepare`` they receive a copy of ``theta``. A part returning False stops that design's
+simulation (a *failed* evaluation). The
 state is ``x = [q, dq, int e]`` (n_joints, n_joints, n_outputs). At each of the
 ``n_steps + 1`` samples ``t_i = i dt`` the simulator evaluates the loop, checks the
 input limits ``|u_j(t_i)| <= u_max_j``, and (for ``i < n_steps``) adds
@@ -71,6 +78,11 @@ class ClosedLoop:
 
     ``n_parameters`` is the width of ``theta`` the parts read (plant parameters, then
     the controller's gains last); the simulator refuses other widths.
+    ``reference_is_time_only``: the reference ignores ``theta`` (tabulated once per batch).
+    ``prepare``: optional ``prepare(theta, work) -> None`` writing ``work`` (n_work,), which
+    ``output`` and ``dynamics`` then receive in place of ``theta``.
+    ``fastmath``: numba float flags of the kernel and of the parts it inlines (empty: strict
+    IEEE); ``nnan`` and ``ninf`` are refused, as they would hide NaN and inf from the checks.
     """
 
     reference: Callable
@@ -83,6 +95,26 @@ class ClosedLoop:
     n_inputs: int
     n_costs: int
     n_parameters: int
+    reference_is_time_only: bool = False
+    prepare: Callable | None = None
+    n_work: int = 0
+    fastmath: frozenset = frozenset()
+
+    def __post_init__(self) -> None:
+        allowed = {"contract", "reassoc", "arcp", "nsz", "afn"}
+        if not set(self.fastmath) <= allowed:
+            raise ValueError(f"fastmath flags must be among {sorted(allowed)} (no nnan/ninf: they would hide "
+                             f"NaN and inf from the failure checks), got {sorted(self.fastmath)}")
+        object.__setattr__(self, "fastmath", frozenset(self.fastmath))
+        if self.prepare is None and self.n_work != 0:
+            raise ValueError(f"n_work must be 0 without a prepare part, got {self.n_work!r}")
+        if self.prepare is not None and not (isinstance(self.n_work, int) and self.n_work >= 1):
+            raise ValueError(f"n_work must be an integer >= 1 with a prepare part, got {self.n_work!r}")
+
+    @property
+    def work_size(self) -> int:
+        """Width of the vector ``output`` and ``dynamics`` receive (n_work, or n_parameters)."""
+        return self.n_work if self.prepare is not None else self.n_parameters
 
     @property
     def n_states(self) -> int:
@@ -173,11 +205,15 @@ def compile_closed_loop(loop: ClosedLoop):
     complex-safe themselves (real parts in their comparisons).
     """
     key = (loop.reference, loop.output, loop.control, loop.dynamics, loop.running_cost,
-           loop.n_joints, loop.n_outputs, loop.n_inputs, loop.n_costs)
+           loop.n_joints, loop.n_outputs, loop.n_inputs, loop.n_costs,
+           loop.reference_is_time_only, loop.prepare, loop.work_size, loop.fastmath)
     if key in _KERNELS:
         return _KERNELS[key]
     reference, output, control = loop.reference, loop.output, loop.control
     dynamics, running_cost = loop.dynamics, loop.running_cost
+    prepare = loop.prepare if loop.prepare is not None else copy_parameters
+    time_only, nw = bool(loop.reference_is_time_only), loop.work_size
+    fastmath = set(loop.fastmath) or False
     nq, ny, nu, nc = loop.n_joints, loop.n_outputs, loop.n_inputs, loop.n_costs
     nx = 2 * nq + ny
     cached = _disk_cached_kernel(loop)  # the same source, compiled from a module numba caches on disk
@@ -185,14 +221,27 @@ def compile_closed_loop(loop: ClosedLoop):
         _KERNELS[key] = cached
         return cached
 
-    @numba.njit(inline="always")
-    def derivative(theta, t, x, dx, r, dr, ref_t, y, dy, Jy, e, de, u, ddq):
-        q, dq, ie = x[:nq], x[nq : 2 * nq], x[2 * nq :]
-        if t != ref_t[0]:  # the reference depends on (theta, t) only: RK4's two mid-step
-            if not reference(theta, t, r, dr):  # stages and a step's end and the next
-                return REFERENCE_FAILED  # step's start share one evaluation
+    @numba.njit(inline="always", fastmath=fastmath)
+    def fetch_reference(theta, t, row, r, dr, ref_t, tab_r, tab_dr, tab_ok):
+        # r, dr at time t: row ``row`` of the batch's table (a time-only reference), else
+        # evaluated, reusing the held value where t repeats (RK4's two mid-step stages)
+        if time_only:
+            if not tab_ok[row]:
+                return False
+            for k in range(ny):
+                r[k] = tab_r[row, k]
+                dr[k] = tab_dr[row, k]
+            return True
+        if t != ref_t[0]:
+            if not reference(theta, t, r, dr):
+                return False
             ref_t[0] = t
-        if not output(theta, q, dq, y, dy, Jy):
+        return True
+
+    @numba.njit(inline="always", fastmath=fastmath)
+    def derivative(theta, work, x, dx, r, dr, y, dy, Jy, e, de, u, ddq):
+        q, dq, ie = x[:nq], x[nq : 2 * nq], x[2 * nq :]
+        if not output(work, q, dq, y, dy, Jy):
             return OUTPUT_FAILED
         for i in range(ny):
             e[i] = r[i] - y[i]
@@ -201,7 +250,7 @@ def compile_closed_loop(loop: ClosedLoop):
         for j in range(nu):
             if not np.isfinite(u[j]):
                 return DIVERGED
-        if not dynamics(theta, q, dq, u, ddq):
+        if not dynamics(work, q, dq, u, ddq):
             return DYNAMICS_FAILED
         for i in range(nq):
             dx[i] = dq[i]
@@ -210,9 +259,23 @@ def compile_closed_loop(loop: ClosedLoop):
             dx[2 * nq + i] = e[i]
         return COMPLETED
 
-    @numba.njit(parallel=True)
+    @numba.njit(parallel=True, fastmath=fastmath)
     def kernel(thetas, x0, dt, n_steps, use_rk4, u_max, tol, record,
                costs, status, peak, excess, samples, peak_u, rec_y, rec_r, rec_u, rec_x):
+        # a time-only reference, tabulated once for the batch: row sub*i at t_i, sub*i + 1 at t_i + dt/2
+        sub = 2 if use_rk4 else 1
+        n_rows = sub * n_steps + 1 if time_only else 1
+        tab_r = np.zeros((n_rows, ny), dtype=thetas.dtype)
+        tab_dr = np.zeros((n_rows, ny), dtype=thetas.dtype)
+        tab_ok = np.zeros(n_rows, dtype=np.bool_)
+        if time_only and thetas.shape[0] > 0:
+            r0, dr0 = np.zeros(ny, dtype=thetas.dtype), np.zeros(ny, dtype=thetas.dtype)
+            for row in range(n_rows):
+                t = (row // sub) * dt + (0.5 * dt if row % sub == 1 else 0.0)
+                tab_ok[row] = reference(thetas[0], t, r0, dr0)
+                for k in range(ny):
+                    tab_r[row, k] = r0[k]
+                    tab_dr[row, k] = dr0[k]
         for n in numba.prange(thetas.shape[0]):
             theta = thetas[n]
             real = theta.dtype
@@ -228,6 +291,7 @@ def compile_closed_loop(loop: ClosedLoop):
             u, u_stage = np.empty(nu, dtype=real), np.empty(nu, dtype=real)
             ddq = np.empty(nq, dtype=real)
             cost = np.empty(nc, dtype=real)
+            work = np.zeros(nw, dtype=real)
             for c in range(nc):
                 costs[n, c] = 0.0
             for j in range(nu):
@@ -238,11 +302,16 @@ def compile_closed_loop(loop: ClosedLoop):
             for p in range(theta.size):
                 if not np.isfinite(theta[p]):
                     code = INVALID_DESIGN
+            if code == COMPLETED:
+                prepare(theta, work)  # once per design
             done = 0
             i = 0
             while code == COMPLETED and i <= n_steps:
                 t = i * dt
-                code = derivative(theta, t, x, dx, r, dr, ref_t, y, dy, Jy, e, de, u, ddq)
+                if not fetch_reference(theta, t, sub * i, r, dr, ref_t, tab_r, tab_dr, tab_ok):
+                    code = REFERENCE_FAILED
+                    break
+                code = derivative(theta, work, x, dx, r, dr, y, dy, Jy, e, de, u, ddq)
                 if code != COMPLETED:
                     break
                 for j in range(nu):
@@ -277,7 +346,11 @@ def compile_closed_loop(loop: ClosedLoop):
                         x_stage[k] = x[k] + 0.5 * dt * dx[k]
                     for stage in range(3):
                         h = 0.5 * dt if stage < 2 else dt
-                        code = derivative(theta, t + h, x_stage, dx, r, dr, ref_t, y, dy, Jy, e, de, u_stage, ddq)
+                        row = sub * i + 1 if stage < 2 else sub * (i + 1)
+                        if not fetch_reference(theta, t + h, row, r, dr, ref_t, tab_r, tab_dr, tab_ok):
+                            code = REFERENCE_FAILED
+                            break
+                        code = derivative(theta, work, x_stage, dx, r, dr, y, dy, Jy, e, de, u_stage, ddq)
                         if code != COMPLETED:
                             break
                         w = 2.0 if stage < 2 else 1.0
@@ -303,11 +376,18 @@ def compile_closed_loop(loop: ClosedLoop):
     return kernel
 
 
+@numba.njit(cache=True, inline="always")
+def copy_parameters(theta, work):
+    """The default ``prepare``: ``work = theta`` (n_parameters,)."""
+    for p in range(theta.size):
+        work[p] = theta[p]
+
+
 # -- the kernel cache on disk ----------------------------------------------------------------
 CACHE_ENV = "MECHATRON_CACHE_DIR"
 """Environment variable naming the kernel cache directory (``none``: no disk cache)."""
 
-_KERNEL_BEGIN = '    @numba.njit(inline="always")\n    def derivative('
+_KERNEL_BEGIN = '    @numba.njit(inline="always", fastmath=fastmath)\n    def fetch_reference('
 _KERNEL_END = "    _KERNELS[key] = kernel\n    return kernel\n"
 
 
@@ -357,24 +437,28 @@ def _kernel_module_source(loop: ClosedLoop) -> tuple[str, str] | None:
     """``(digest, source)`` of the generated kernel module of ``loop``, or None if a part cannot be
     imported by name. The digest covers the kernel's source, the files of the parts (and of what
     they call), the dimensions and the numba version."""
-    roles = ("reference", "output", "control", "dynamics", "running_cost")
-    names = {role: _import_name(getattr(loop, role)) for role in roles}
+    roles = ("reference", "output", "control", "dynamics", "running_cost", "prepare")
+    parts = {role: getattr(loop, role) for role in roles}
+    parts["prepare"] = parts["prepare"] if parts["prepare"] is not None else copy_parameters
+    names = {role: _import_name(part) for role, part in parts.items()}
     if any(v is None for v in names.values()):
         return None
     text = inspect.getsource(compile_closed_loop)
     body = text[text.index(_KERNEL_BEGIN): text.index(_KERNEL_END)]
-    body = textwrap.dedent(body).replace('@numba.njit(inline="always")', '@numba.njit(inline="always", cache=True)')
-    body = body.replace("@numba.njit(parallel=True)", "@numba.njit(parallel=True, cache=True)")
+    body = textwrap.dedent(body).replace('@numba.njit(inline="always"', '@numba.njit(cache=True, inline="always"')
+    body = body.replace("@numba.njit(parallel=True", "@numba.njit(cache=True, parallel=True")
     header = ["# Generated by mechatron.simulation.compile_closed_loop; numba caches it (cache=True).",
               "import numba", "import numpy as np", "",
               "from mechatron.simulation import (COMPLETED, DIVERGED, DYNAMICS_FAILED, INVALID_DESIGN, "
               "OUTPUT_FAILED, REFERENCE_FAILED)"]
     header += [f"from {module} import {name} as {role}" for role, (module, name) in names.items()]
     nq, ny, nu, nc = loop.n_joints, loop.n_outputs, loop.n_inputs, loop.n_costs
-    header += ["", f"nq, ny, nu, nc, nx = {nq}, {ny}, {nu}, {nc}, {2 * nq + ny}", "", ""]
+    header += ["", f"nq, ny, nu, nc, nx = {nq}, {ny}, {nu}, {nc}, {2 * nq + ny}",
+               f"time_only, nw = {bool(loop.reference_is_time_only)}, {loop.work_size}",
+               f"fastmath = {sorted(loop.fastmath) or False}".replace("[", "{").replace("]", "}"), "", ""]
     source = "\n".join(header) + body
     digest = hashlib.sha256()
-    for path in [os.path.abspath(__file__)] + _source_files([getattr(loop, r) for r in roles]):
+    for path in [os.path.abspath(__file__)] + _source_files(list(parts.values())):
         digest.update(path.encode() + b"\0" + Path(path).read_bytes() + b"\0")
     digest.update(f"{numba.__version__}\0{source}".encode())
     return digest.hexdigest()[:20], source
@@ -467,7 +551,8 @@ def simulate_reference(loop: ClosedLoop, theta, settings: SimulationSettings, in
     (n_states,; default ``settings.initial_state``).
 
     ``loop``'s parts may be any Python callables with the part signatures (the clear
-    numpy versions, or the numba ones called from Python). Returns a dict with
+    numpy versions, or the numba ones called from Python); ``prepare``, if any, runs once
+    and ``output``/``dynamics`` receive its work vector, as in the kernel. Returns a dict with
     ``status, costs, peak_input, input_excess, samples`` and the recorded
     ``output, reference, input, state`` (samples, ...) arrays.
     """
@@ -476,6 +561,10 @@ def simulate_reference(loop: ClosedLoop, theta, settings: SimulationSettings, in
     u_max = np.asarray(settings.input_limit, dtype=float)
     nq, ny, nu = loop.n_joints, loop.n_outputs, loop.n_inputs
     dt, n_steps = settings.dt, settings.n_steps
+    work = theta.copy()
+    if loop.prepare is not None:
+        work = np.zeros(loop.n_work)
+        loop.prepare(theta, work)
 
     def evaluate(t, state):
         """Closed-loop derivative at (t, state): returns (code, dx, e, u, y, r)."""
@@ -484,13 +573,13 @@ def simulate_reference(loop: ClosedLoop, theta, settings: SimulationSettings, in
         Jy, u, ddq = np.zeros((ny, nq)), np.zeros(nu), np.zeros(nq)
         if not loop.reference(theta, t, r, dr):
             return REFERENCE_FAILED, None, None, None, None, None
-        if not loop.output(theta, q, dq, y, dy, Jy):
+        if not loop.output(work, q, dq, y, dy, Jy):
             return OUTPUT_FAILED, None, None, None, None, None
         e, de = r - y, dr - dy
         loop.control(theta, e, de, ie, Jy, u)
         if not np.all(np.isfinite(u)):
             return DIVERGED, None, None, None, None, None
-        if not loop.dynamics(theta, q, dq, u, ddq):
+        if not loop.dynamics(work, q, dq, u, ddq):
             return DYNAMICS_FAILED, None, None, None, None, None
         return COMPLETED, np.concatenate([dq, ddq, e]), e, u, y, r
 

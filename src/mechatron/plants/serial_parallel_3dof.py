@@ -25,8 +25,12 @@ Two implementations live here:
   :func:`gravity_vector`, :func:`forward_kinematics`, :func:`jacobian`): numpy, built
   from the body table above by the generic rotating-vector formulas; it is the
   reference the tests hold the fast kernel against (and the SymPy derivation holds it);
-- the *fast* one (:func:`dynamics_kernel`, :func:`output_kernel`): numba, closed forms
-  with trigonometric identities, six ``sin``/``cos`` per call, used by the simulator.
+- the *fast* ones, numba closed forms with trigonometric identities: v1
+  (:func:`dynamics_kernel`, :func:`output_kernel`: strict IEEE arithmetic, six
+  ``sin``/``cos`` in each per call; kept so earlier results reproduce bit for bit) and
+  v2, the default (:func:`prepare_kernel` once per design, then :func:`output_kernel_v2`
+  and :func:`dynamics_kernel_v2`: six ``sin``/``cos`` per state in all, relaxed float
+  flags :data:`FASTMATH` that keep NaN and inf).
 
 The printed mass matrix, Coriolis matrix and Jacobian contain errors; see
 ``docs/printed-equations.md``.
@@ -297,4 +301,150 @@ def output_kernel(theta, q, dq, y, dy, Jy):
     Jy[2, 2] = 1.0
     for i in range(3):
         dy[i] = Jy[i, 0] * dq[0] + Jy[i, 1] * dq[1] + Jy[i, 2] * dq[2]
+    return True
+
+
+# --------------------------------------------------------------------------------------
+# Fast implementation, v2 (the default): per-design constants once, six sin/cos per state.
+# --------------------------------------------------------------------------------------
+
+FASTMATH = {"contract", "reassoc", "arcp", "nsz", "afn"}
+"""Relaxed float flags of the v2 kernels: no ``nnan``/``ninf``, so NaN and inf stay detectable."""
+
+# Layout of the v2 work vector written by :func:`prepare_kernel` (see ClosedLoop.prepare).
+(W_M11, W_M22, W_M33, W_K6, W_K7, W_A12C, W_A12S, W_P1C, W_P1S, W_P2C, W_P2S, W_G3, W_CG5, W_SG5,
+ W_L1, W_L4, W_L5) = range(17)
+W_TRIG = 17  # scratch: sin, cos of q1, q2, q3 at the state the output was last evaluated at
+N_WORK = W_TRIG + 6
+
+
+# fdlibm's argument reduction (pi/2 in three parts) and its sin/cos kernels on [-pi/4, pi/4].
+_TWO_OVER_PI = 6.36619772367581382433e-01
+_PIO2_1, _PIO2_2, _PIO2_3 = 1.57079632673412561417e+00, 6.07710050630396597660e-11, 2.02226624871116645580e-21
+_S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
+_S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
+_C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
+_C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
+_SINCOS_RANGE = 1e5  # |x| (rad) below which the three-part reduction is exact to ~1e-16 absolute
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def sincos(x):
+    """``(sin x, cos x)`` of a real angle ``x`` (rad) with one argument reduction, within about
+    1 ulp of ``np.sin``/``np.cos``; ``np.sin``/``np.cos`` themselves for |x| >= 1e5, NaN and inf.
+
+    Strict arithmetic on purpose (reassociation would undo the reduction's error compensation).
+    """
+    if not abs(x) < _SINCOS_RANGE:
+        return np.sin(x), np.cos(x)
+    k = np.floor(x * _TWO_OVER_PI + 0.5)
+    r = ((x - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_3
+    z = r * r
+    s = r + r * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
+    c = 1.0 - 0.5 * z + z * z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
+    quadrant = int(k) & 3
+    if quadrant == 0:
+        return s, c
+    if quadrant == 1:
+        return c, -s
+    if quadrant == 2:
+        return -s, -c
+    return -c, s
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def prepare_kernel(theta, work):
+    """Per-design constants of :func:`dynamics_kernel_v2` (mass-matrix constants, gravity and
+    Coriolis coefficients with the link angles folded in by angle addition) into ``work`` (N_WORK,)."""
+    m1, m2, m3, m4, m5 = theta[0], theta[1], theta[2], theta[3], theta[4]
+    lc1, lc2, lc3, lc4, lc5 = theta[5], theta[6], theta[7], theta[8], theta[9]
+    I1, I2, I3, I4, I5 = theta[15], theta[16], theta[17], theta[18], theta[19]
+    l1, l2, l4, l5 = theta[20], theta[21], theta[23], theta[24]
+    cg1, cg2, cg3, cg4, cg5 = theta[25], theta[26], theta[27], theta[28], theta[29]
+    sg1, sg2, sg3, sg4, sg5 = theta[30], theta[31], theta[32], theta[33], theta[34]
+    k3, k4, k5 = m3 * l2 * lc3, m4 * l1 * lc4, m5 * l1 * l4
+    M33 = m5 * lc5 * lc5 + I5
+    work[W_M11] = m1 * lc1 * lc1 + I1 + m3 * lc3 * lc3 + I3 + (m4 + m5) * l1 * l1
+    work[W_M22] = m2 * lc2 * lc2 + I2 + m3 * l2 * l2 + m4 * lc4 * lc4 + I4 + m5 * l4 * l4 + M33
+    work[W_M33] = M33
+    work[W_K6] = m5 * l1 * lc5
+    work[W_K7] = m5 * l4 * lc5
+    work[W_A12C] = k3 * cg3 - k4 * cg4 - k5  # M12 = A12C cos(q1 - q2) - A12S sin(q1 - q2) - k6 cos(q1 - q2 - q3 - g5)
+    work[W_A12S] = k3 * sg3 + k4 * sg4
+    work[W_P1C] = GRAVITY * (m1 * lc1 * cg1 + m3 * lc3 * cg3 + (m4 + m5) * l1)  # G1 = P1C c1 - P1S s1
+    work[W_P1S] = GRAVITY * (m1 * lc1 * sg1 + m3 * lc3 * sg3)
+    work[W_P2C] = GRAVITY * (m2 * lc2 * cg2 + m3 * l2 - m5 * l4 - m4 * lc4 * cg4)  # G2 = P2C c2 - P2S s2 + G3
+    work[W_P2S] = GRAVITY * (m2 * lc2 * sg2 - m4 * lc4 * sg4)
+    work[W_G3] = GRAVITY * m5 * lc5
+    work[W_CG5], work[W_SG5] = cg5, sg5
+    work[W_L1], work[W_L4], work[W_L5] = l1, l4, l5
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def output_kernel_v2(work, q, dq, y, dy, Jy):
+    """:func:`output_kernel` on the work vector; leaves sin, cos of q1..q3 in ``work[W_TRIG:]``."""
+    l1, l4, l5 = work[W_L1], work[W_L4], work[W_L5]
+    s1, c1 = sincos(q[0])
+    s2, c2 = sincos(q[1])
+    s3, c3 = sincos(q[2])
+    work[W_TRIG], work[W_TRIG + 1], work[W_TRIG + 2] = s1, c1, s2
+    work[W_TRIG + 3], work[W_TRIG + 4], work[W_TRIG + 5] = c2, s3, c3
+    s23, c23 = s2 * c3 + c2 * s3, c2 * c3 - s2 * s3
+    y[0] = l1 * c1 - l4 * c2 - l5 * c23
+    y[1] = l1 * s1 - l4 * s2 - l5 * s23
+    y[2] = q[1] + q[2] - np.pi
+    Jy[0, 0] = -l1 * s1
+    Jy[0, 1] = l4 * s2 + l5 * s23
+    Jy[0, 2] = l5 * s23
+    Jy[1, 0] = l1 * c1
+    Jy[1, 1] = -l4 * c2 - l5 * c23
+    Jy[1, 2] = -l5 * c23
+    Jy[2, 0] = 0.0
+    Jy[2, 1] = 1.0
+    Jy[2, 2] = 1.0
+    for i in range(3):
+        dy[i] = Jy[i, 0] * dq[0] + Jy[i, 1] * dq[1] + Jy[i, 2] * dq[2]
+    return True
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def dynamics_kernel_v2(work, q, dq, u, ddq):
+    """:func:`dynamics_kernel` on the work vector, no transcendental call: reads sin, cos of
+    q1..q3 that :func:`output_kernel_v2` left at this state (the simulator calls it first)."""
+    s1, c1, s2 = work[W_TRIG], work[W_TRIG + 1], work[W_TRIG + 2]
+    c2, s3, c3 = work[W_TRIG + 3], work[W_TRIG + 4], work[W_TRIG + 5]
+    cg5, sg5, k6, k7 = work[W_CG5], work[W_SG5], work[W_K6], work[W_K7]
+    w1, w2, w23 = dq[0], dq[1], dq[1] + dq[2]
+    c12, s12 = c1 * c2 + s1 * s2, s1 * c2 - c1 * s2  # q1 - q2
+    c35, s35 = c3 * cg5 - s3 * sg5, s3 * cg5 + c3 * sg5  # q3 + g5
+    cC, sC = c12 * c35 + s12 * s35, s12 * c35 - c12 * s35  # q1 - q2 - q3 - g5
+    M11, M33 = work[W_M11], work[W_M33]
+    M23 = M33 + k7 * c35
+    M22 = work[W_M22] + 2.0 * k7 * c35
+    M13 = -k6 * cC
+    M12 = work[W_A12C] * c12 - work[W_A12S] * s12 + M13
+    S = work[W_A12C] * s12 + work[W_A12S] * c12  # k3 sin(q1-q2+g3) - k4 sin(q1-q2-g4) - k5 sin(q1-q2)
+    a1, a2, a23 = w1 * w1, w2 * w2, w23 * w23
+    k6sC, k7s35 = k6 * sC, k7 * s35
+    h1 = S * a2 - k6sC * a23
+    h2 = (k6sC - S) * a1 + k7s35 * (a2 - a23)
+    h3 = k6sC * a1 + k7s35 * a2
+    G3 = -work[W_G3] * (c2 * c35 - s2 * s35)  # cos(q2 + q3 + g5)
+    G1 = work[W_P1C] * c1 - work[W_P1S] * s1
+    G2 = work[W_P2C] * c2 - work[W_P2S] * s2 + G3
+    r1, r2, r3 = u[0] - h1 - G1, u[1] - h2 - G2, u[2] - h3 - G3
+    # Cramer's rule on the symmetric 3 x 3 system.
+    A11 = M22 * M33 - M23 * M23
+    A12 = M13 * M23 - M12 * M33
+    A13 = M12 * M23 - M13 * M22
+    det = M11 * A11 + M12 * A12 + M13 * A13
+    if not (det.real > 1e-300) or not np.isfinite(det):
+        return False
+    A22 = M11 * M33 - M13 * M13
+    A23 = M12 * M13 - M11 * M23
+    A33 = M11 * M22 - M12 * M12
+    inv = 1.0 / det
+    ddq[0] = (A11 * r1 + A12 * r2 + A13 * r3) * inv
+    ddq[1] = (A12 * r1 + A22 * r2 + A23 * r3) * inv
+    ddq[2] = (A13 * r1 + A23 * r2 + A33 * r3) * inv
     return True

@@ -16,6 +16,7 @@ Two variants (SPEC section 4):
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Callable
 
 import numpy as np
@@ -92,7 +93,7 @@ def _fields(X: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
-CLOSED_LOOP = ClosedLoop(
+CLOSED_LOOP_V1 = ClosedLoop(
     reference=hypocycloid_reference,
     output=plant.output_kernel,
     control=operational_space_pid,
@@ -104,6 +105,17 @@ CLOSED_LOOP = ClosedLoop(
     n_costs=2,
     n_parameters=plant.N_THETA,
 )
+"""The v1 loop: strict arithmetic, the reference evaluated per design; bit-identical to earlier results."""
+
+CLOSED_LOOP = dataclasses.replace(
+    CLOSED_LOOP_V1, output=plant.output_kernel_v2, dynamics=plant.dynamics_kernel_v2,
+    reference_is_time_only=True, prepare=plant.prepare_kernel, n_work=plant.N_WORK, fastmath=plant.FASTMATH)
+"""The default (v2) loop: the reference tabulated per batch, per-design constants, six sin/cos per state."""
+
+CLEAR_LOOP = dataclasses.replace(CLOSED_LOOP_V1, output=plant.output_reference, dynamics=plant.dynamics_reference)
+"""The clear numpy plant in the same loop, for :func:`mechatron.simulation.simulate_reference` (the oracle)."""
+
+KERNELS = {"v2": CLOSED_LOOP, "v1": CLOSED_LOOP_V1}
 
 
 class SerialParallel3DOF(CoDesignProblem):
@@ -118,13 +130,17 @@ class SerialParallel3DOF(CoDesignProblem):
         seed 000 gives no shaft data)
     initial_state : (9,) ``[q, dq, int e]``; torque_limit : N m
     executor : None or a ``distributed.Client``
+    kernel : "v2" (default, the fast loop) or "v1" (the earlier loop, bit for bit: earlier results)
     """
 
     def __init__(self, variant: str = "corrected", *, integrator: str = "euler", dt: float = 0.005,
                  final_time: float = 10.0, density: float = ALUMINIUM_DENSITY,
                  lumped: Callable | None = None, initial_state=INITIAL_STATE,
-                 torque_limit: float = TORQUE_LIMIT, executor=None):
+                 torque_limit: float = TORQUE_LIMIT, executor=None, kernel: str = "v2"):
         xl, xu = bounds(variant)
+        if kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {tuple(KERNELS)}, got {kernel!r}")
+        self.kernel = kernel
         if not (np.isfinite(density) and density > 0):
             raise ValueError(f"density must be a positive number (kg/m^3), got {density!r}")
         if not (np.isfinite(torque_limit) and torque_limit > 0):
@@ -139,7 +155,7 @@ class SerialParallel3DOF(CoDesignProblem):
             objective_labels=OBJECTIVE_LABELS,
             static_constraint_names=names,
             static_constraint_scale=np.concatenate([(xu - xl)[35:55]]),
-            closed_loop=CLOSED_LOOP,
+            closed_loop=KERNELS[kernel],
             settings=SimulationSettings(initial_state=tuple(initial_state), input_limit=(torque_limit,) * 3,
                                         dt=dt, final_time=final_time, integrator=integrator),
             executor=executor,
@@ -208,6 +224,7 @@ class SerialParallel3DOF(CoDesignProblem):
             "initial_state": list(self.settings.initial_state),
             "torque_limit": self.settings.input_limit[0],
             "density": self.density,
+            "kernel": self.kernel,
             "lumped_masses": getattr(self.lumped, "__name__", None) if self.lumped else None,
             "corrections": [] if self.variant == "as-printed" else
             [dict(bound=w, printed=a, corrected=b, reason=r) for w, a, b, r in CORRECTIONS],
