@@ -239,8 +239,12 @@ def compile_closed_loop(loop: ClosedLoop):
         return True
 
     @numba.njit(inline="always", fastmath=fastmath)
-    def derivative(theta, work, x, dx, r, dr, y, dy, Jy, e, de, u, ddq):
-        q, dq, ie = x[:nq], x[nq : 2 * nq], x[2 * nq :]
+    def derivative(theta, work, x, q, dq, ie, dx, r, dr, y, dy, Jy, e, de, u, ddq):
+        for i in range(nq):  # the parts get whole arrays, not views of x (no view per call)
+            q[i] = x[i]
+            dq[i] = x[nq + i]
+        for i in range(ny):
+            ie[i] = x[2 * nq + i]
         if not output(work, q, dq, y, dy, Jy):
             return OUTPUT_FAILED
         for i in range(ny):
@@ -292,6 +296,7 @@ def compile_closed_loop(loop: ClosedLoop):
             ddq = np.empty(nq, dtype=real)
             cost = np.empty(nc, dtype=real)
             work = np.zeros(nw, dtype=real)
+            q, dq, ie = np.empty(nq, dtype=real), np.empty(nq, dtype=real), np.empty(ny, dtype=real)
             for c in range(nc):
                 costs[n, c] = 0.0
             for j in range(nu):
@@ -311,7 +316,7 @@ def compile_closed_loop(loop: ClosedLoop):
                 if not fetch_reference(theta, t, sub * i, r, dr, ref_t, tab_r, tab_dr, tab_ok):
                     code = REFERENCE_FAILED
                     break
-                code = derivative(theta, work, x, dx, r, dr, y, dy, Jy, e, de, u, ddq)
+                code = derivative(theta, work, x, q, dq, ie, dx, r, dr, y, dy, Jy, e, de, u, ddq)
                 if code != COMPLETED:
                     break
                 for j in range(nu):
@@ -332,7 +337,7 @@ def compile_closed_loop(loop: ClosedLoop):
                 done = i + 1
                 if i == n_steps:
                     break
-                running_cost(theta, t, x[:nq], x[nq : 2 * nq], e, u, cost)
+                running_cost(theta, t, q, dq, e, u, cost)  # q, dq still hold x (stage 1 at t_i)
                 for c in range(nc):
                     costs[n, c] += cost[c] * dt
                     if not np.isfinite(costs[n, c]):
@@ -350,7 +355,7 @@ def compile_closed_loop(loop: ClosedLoop):
                         if not fetch_reference(theta, t + h, row, r, dr, ref_t, tab_r, tab_dr, tab_ok):
                             code = REFERENCE_FAILED
                             break
-                        code = derivative(theta, work, x_stage, dx, r, dr, y, dy, Jy, e, de, u_stage, ddq)
+                        code = derivative(theta, work, x_stage, q, dq, ie, dx, r, dr, y, dy, Jy, e, de, u_stage, ddq)
                         if code != COMPLETED:
                             break
                         w = 2.0 if stage < 2 else 1.0
