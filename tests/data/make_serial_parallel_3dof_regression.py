@@ -1,4 +1,4 @@
-"""Generate the 3-DOF regression fixture (run on the code before a base change)."""
+"""Generate the 3-DOF regression fixture (run on the code before a base change); the v1 kernel (the fixture predates v2)."""
 import hashlib, json, sys
 from importlib.resources import files
 import numpy as np
@@ -6,7 +6,7 @@ from mechatron.io import physical_arguments, replicate_design
 from mechatron.problems import get_problem
 out = {}
 for integ in ("euler", "rk4"):
-    p = get_problem("serial-parallel-3dof", integrator=integ)
+    p = get_problem("serial-parallel-3dof", integrator=integ, kernel="v1")
     rng = np.random.default_rng(2026)
     X = rng.uniform(p.xl, p.xu, (32, p.n_var))
     results = {"random": p.simulate(X)}

@@ -1,0 +1,148 @@
+"""The default (v2) 3-DOF kernel against the clear reference and the v1 kernel.
+
+v2 tabulates the time-only reference per batch, computes the per-design constants once
+(``prepare``), takes six sin/cos per state (:func:`plant.sincos`) and runs under relaxed
+float flags without ``nnan``/``ninf``. Its results cannot be bit-identical to v1 (that is
+``tests/test_regression_3dof.py``'s job, on ``kernel="v1"``); they must agree within
+1e-10 relative, and every failure must still be caught at the same sample.
+"""
+
+import dataclasses
+
+import numba
+import numpy as np
+import pytest
+from pymoo.optimize import minimize
+
+from mechatron.algorithms import MOEED
+from mechatron.plants import serial_parallel_3dof as plant
+from mechatron.problems import get_problem
+from mechatron.problems.serial_parallel_3dof import CLEAR_LOOP, CLOSED_LOOP, CLOSED_LOOP_V1
+from mechatron.simulation import COMPLETED, DIVERGED, DYNAMICS_FAILED, ClosedLoop, simulate_batch, simulate_reference
+
+RTOL = 1e-10
+
+
+def _tm(tm_design):
+    return plant.pack_theta(tm_design["mass"], tm_design["com_distance"], tm_design["com_angle"],
+                            tm_design["inertia"], tm_design["length"], tm_design["gains"])
+
+
+def _designs(problem, tm_design):
+    """Rows 0-5: TM with +-1% gains (complete); 6-9: random designs of the box; 10-13: TM with gains x5..x30 (diverge)."""
+    rng = np.random.default_rng(12)
+    tm = np.repeat(_tm(tm_design), 6, axis=0)
+    tm[:, plant.GAINS] *= rng.uniform(0.99, 1.01, (6, 9))
+    box = problem.design_map(rng.uniform(problem.xl, problem.xu, (4, problem.n_var)))
+    wild = np.repeat(_tm(tm_design), 4, axis=0)
+    wild[:, plant.GAINS] *= rng.uniform(5.0, 30.0, (4, 9))
+    return np.concatenate([tm, box, wild])
+
+
+def _close(a, b):
+    return np.all(np.abs(a - b) <= RTOL * np.abs(b))
+
+
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+def test_v2_equals_clear_reference_and_v1(problem, tm_design, integrator):
+    settings = dataclasses.replace(problem.settings, integrator=integrator, final_time=0.5)
+    thetas = _designs(problem, tm_design)
+    new = simulate_batch(CLOSED_LOOP, thetas, settings, record=True)
+    old = simulate_batch(CLOSED_LOOP_V1, thetas, settings, record=True)
+    np.testing.assert_array_equal(new.status, old.status)
+    np.testing.assert_array_equal(new.samples, old.samples)
+    assert np.sum(new.status == COMPLETED) >= 6 and np.sum(new.status == DIVERGED) >= 4
+    for n, theta in enumerate(thetas):
+        slow = simulate_reference(CLEAR_LOOP, theta, settings)
+        assert new.status[n] == slow["status"] or (new.status[n] == old.status[n] == DIVERGED), n
+        assert new.samples[n] == slow["samples"], n
+        if new.status[n] == COMPLETED:
+            for fast in (new, old):
+                assert _close(fast.costs[n], slow["costs"]), (n, fast.costs[n], slow["costs"])  # J1, J2
+                assert _close(fast.peak_input[n], slow["peak_input"]), n  # peak torques
+        elif slow["samples"] > 0:
+            # a diverging run amplifies rounding without bound near its end: compare the torques,
+            # the states and the peak torque where the clear run's state is still below 10 (rad, rad/s)
+            calm = np.max(np.abs(slow["state"]), axis=1) < 10.0
+            assert calm[0], n
+            for fast in (new, old):
+                k = np.nonzero(calm)[0]
+                assert _close(fast.input[n, k], slow["input"][k]), n
+                assert _close(fast.state[n, k], slow["state"][k]), n
+                assert _close(np.max(np.abs(fast.input[n, k]), axis=0), np.max(np.abs(slow["input"][k]), axis=0)), n
+
+
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+def test_relaxed_flags_still_catch_nan_inf_and_divergence(problem, tm_design, integrator):
+    """Gains that overflow the torque to inf, make it NaN (inf - inf), or blow the state up:
+    all failures (diverged; with RK4 a stage state of inf can also make the mass matrix NaN,
+    dynamics-singular), at the same sample as the strict v1 kernel (with its outcome, but for
+    RK4's overflowing torques, where an inf or a 1e300 stage state names either failure)."""
+    settings = dataclasses.replace(problem.settings, integrator=integrator, final_time=0.5)
+    thetas = np.repeat(_tm(tm_design), 4, axis=0)
+    g = plant.GAINS.start
+    thetas[0, g] = 1e308  # kp1 e1 overflows: u = inf
+    thetas[1, g], thetas[1, g + 2] = 1e308, -1e308  # kp1 e1 + kd1 de1 = inf - inf: NaN
+    thetas[2, plant.GAINS] *= 40.0  # the state grows past 1e100 (or to inf / NaN)
+    new, old = simulate_batch(CLOSED_LOOP, thetas, settings), simulate_batch(CLOSED_LOOP_V1, thetas, settings)
+    assert new.status[3] == COMPLETED and new.status[2] == DIVERGED
+    assert set(new.status[:2]) <= ({DIVERGED} if integrator == "euler" else {DIVERGED, DYNAMICS_FAILED})
+    np.testing.assert_array_equal(new.status[2:] if integrator == "rk4" else new.status,
+                                  old.status[2:] if integrator == "rk4" else old.status)
+    assert np.all(old.status[:2] != COMPLETED)  # (RK4's overflow path may name the failure differently)
+    np.testing.assert_array_equal(new.samples, old.samples)
+    assert max(new.samples[0], new.samples[1]) <= 2 and 0 < new.samples[2] < settings.n_steps + 1
+    assert np.all(np.isfinite(new.costs[3]))
+
+
+def test_time_only_table_equals_per_design_reference(problem, tm_design):
+    """The tabulated reference gives the evaluated one's results: bit for bit with Euler (same
+    sample times), within 1e-12 with RK4 (the last stage at t_(i+1) rather than t_i + dt)."""
+    thetas = _designs(problem, tm_design)[:8]
+    evaluated = dataclasses.replace(CLOSED_LOOP, reference_is_time_only=False)
+    for integrator, rtol in (("euler", 0.0), ("rk4", 1e-12)):
+        settings = dataclasses.replace(problem.settings, integrator=integrator, final_time=0.5)
+        a, b = simulate_batch(CLOSED_LOOP, thetas, settings), simulate_batch(evaluated, thetas, settings)
+        np.testing.assert_array_equal(a.status, b.status)
+        np.testing.assert_allclose(a.costs, b.costs, rtol=rtol, atol=0)
+
+
+def test_sincos_within_an_ulp_of_numpy():
+    x = np.concatenate([np.linspace(-50.0, 50.0, 100_001), [0.0, -0.0, np.pi / 4, 3 * np.pi / 4, 99_999.0, 2e5]])
+    s, c = np.array([plant.sincos(v) for v in x]).T
+    np.testing.assert_array_less(np.abs(s - np.sin(x)), 1.01 * np.spacing(np.abs(np.sin(x))) + 1e-300)
+    np.testing.assert_array_less(np.abs(c - np.cos(x)), 1.01 * np.spacing(np.abs(np.cos(x))) + 1e-300)
+    for bad in (np.nan, np.inf, -np.inf):
+        assert np.all(np.isnan(plant.sincos(bad)))
+
+
+def test_closed_loop_refuses_flags_that_hide_failures():
+    with pytest.raises(ValueError, match="fastmath.*nnan"):
+        dataclasses.replace(CLOSED_LOOP, fastmath={"contract", "nnan"})
+    with pytest.raises(ValueError, match="n_work"):
+        dataclasses.replace(CLOSED_LOOP, n_work=0)
+    with pytest.raises(ValueError, match="kernel must be one of"):
+        get_problem("serial-parallel-3dof", kernel="v3")
+    assert isinstance(CLOSED_LOOP, ClosedLoop) and get_problem("serial-parallel-3dof").describe()["kernel"] == "v2"
+
+
+def test_same_seed_same_front_with_one_and_two_threads():
+    """A short MOEED run: the same final population, objectives, ranking keys and archive
+    (its front) with 1 and 2 numba threads (each design's simulation is independent of the
+    chunking; the random box is mostly statically infeasible, so the population carries the test)."""
+    problem = get_problem("serial-parallel-3dof", final_time=0.25)
+    states = []
+    before = numba.get_num_threads()
+    try:
+        for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+            numba.set_num_threads(threads)
+            result = minimize(problem, MOEED(pop_size=16, second_pop_size=24, max_generations=4), seed=5)
+            states.append(result.algorithm.state)
+    finally:
+        numba.set_num_threads(before)
+    a, b = states
+    assert a.n_evaluations == b.n_evaluations > 16 and a.n_failed == b.n_failed
+    np.testing.assert_array_equal(a.X, b.X)
+    for key in ("F", "violation_count", "constraint_distance", "tier"):
+        np.testing.assert_array_equal(getattr(a.evaluation, key), getattr(b.evaluation, key))
+    assert np.isfinite(a.evaluation.F).any()  # simulated designs among them
