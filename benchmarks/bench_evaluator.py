@@ -2,7 +2,8 @@
 
     python benchmarks/bench_evaluator.py [--population 2000] [--repeats 5] [--integrator euler]
 
-Population: seed 000's Table 6 triangle-marker design (lengths of our choice) with
+The problem's default kernel (v2; ``--kernel v1`` for the earlier one; ``bench_kernels.py``
+compares the two in one process). Population: seed 000's Table 6 triangle-marker design (lengths of our choice) with
 +-0.1% perturbations of its gains, so every design runs the full 2000 Euler steps.
 Also times the geometric path (``problem.simulate`` on 64-variable vectors) and the
 slow plain-Python reference simulator on a few designs, and prints the ratio.
@@ -11,7 +12,6 @@ slow plain-Python reference simulator on a few designs, and prints the ratio.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 
 import numba
@@ -20,7 +20,7 @@ import numpy as np
 from mechatron.io import example_design_path, load_design, physical_arguments
 from mechatron.plants import serial_parallel_3dof as plant
 from mechatron.problems import get_problem
-from mechatron.problems.serial_parallel_3dof import CLOSED_LOOP
+from mechatron.problems.serial_parallel_3dof import CLEAR_LOOP
 from mechatron.simulation import simulate_reference
 
 def main() -> None:
@@ -29,9 +29,10 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--integrator", choices=["euler", "rk4"], default="euler")
     parser.add_argument("--reference-designs", type=int, default=3)
+    parser.add_argument("--kernel", choices=["v2", "v1"], default="v2")
     args = parser.parse_args()
 
-    problem = get_problem("serial-parallel-3dof", integrator=args.integrator)
+    problem = get_problem("serial-parallel-3dof", integrator=args.integrator, kernel=args.kernel)
     rng = np.random.default_rng(0)
     tm = physical_arguments(load_design(example_design_path("tm")))
     theta = np.repeat(plant.pack_theta(**tm), args.population, axis=0)
@@ -46,7 +47,8 @@ def main() -> None:
         times.append(time.perf_counter() - start)
     full = np.mean(result.samples == n_samples)
     best, median = min(times), float(np.median(times))
-    print(f"threads: {numba.get_num_threads()}  integrator: {args.integrator}  steps: {problem.settings.n_steps}")
+    print(f"threads: {numba.get_num_threads()}  integrator: {args.integrator}  steps: {problem.settings.n_steps}  "
+          f"kernel: {args.kernel}")
     print(f"physical path: {args.population} designs, {full:.1%} ran all {n_samples} samples")
     print(f"  best {best:.3f} s  median {median:.3f} s  ->  {args.population / best:,.0f} evaluations/s (best), "
           f"{args.population / median:,.0f} (median)")
@@ -63,7 +65,7 @@ def main() -> None:
           f"-> {args.population / t_geo:,.0f} evaluations/s")
 
     # the slow reference: plain Python with the clear numpy dynamics
-    clear = dataclasses.replace(CLOSED_LOOP, dynamics=plant.dynamics_reference, output=plant.output_reference)
+    clear = CLEAR_LOOP
     start = time.perf_counter()
     for n in range(args.reference_designs):
         simulate_reference(clear, theta[n], problem.settings)

@@ -1,8 +1,8 @@
 """The default (v2) 3-DOF kernel against the clear reference and the v1 kernel.
 
 v2 tabulates the time-only reference per batch, computes the per-design constants once
-(``prepare``), takes six sin/cos per state (:func:`plant.sincos`) and runs under relaxed
-float flags without ``nnan``/``ninf``. Its results cannot be bit-identical to v1 (that is
+(``prepare``), takes the sines and cosines of q1..q3 once per state (:func:`plant.sincos`)
+and runs under relaxed float flags without ``nnan``/``ninf``/``reassoc``. Its results cannot be bit-identical to v1 (that is
 ``tests/test_regression_3dof.py``'s job, on ``kernel="v1"``); they must agree within
 1e-10 relative, and every failure must still be caught at the same sample.
 """
@@ -117,8 +117,9 @@ def test_sincos_within_an_ulp_of_numpy():
 
 
 def test_closed_loop_refuses_flags_that_hide_failures():
-    with pytest.raises(ValueError, match="fastmath.*nnan"):
-        dataclasses.replace(CLOSED_LOOP, fastmath={"contract", "nnan"})
+    for flag in ("nnan", "ninf", "reassoc", "fast"):
+        with pytest.raises(ValueError, match="fastmath flags must be among"):
+            dataclasses.replace(CLOSED_LOOP, fastmath={"contract", flag})
     with pytest.raises(ValueError, match="n_work"):
         dataclasses.replace(CLOSED_LOOP, n_work=0)
     with pytest.raises(ValueError, match="kernel must be one of"):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mechatron.plants import serial_parallel_3dof as plant
-from mechatron.problems.serial_parallel_3dof import CLOSED_LOOP
+from mechatron.problems.serial_parallel_3dof import CLEAR_LOOP, CLOSED_LOOP
 from mechatron.simulation import (
     COMPLETED,
     DIVERGED,
@@ -16,7 +16,6 @@ from mechatron.simulation import (
     simulate_reference,
 )
 
-CLEAR_LOOP = dataclasses.replace(CLOSED_LOOP, dynamics=plant.dynamics_reference, output=plant.output_reference)
 
 
 def _theta(d):
@@ -95,6 +94,13 @@ def test_dynamics_kernel_matches_clear_version_at_random_states():
         y2, dy2, J2 = np.empty(3), np.empty(3), np.empty((3, 3))
         plant.output_kernel(theta, q, dq, y, dy, J)
         plant.output_reference(theta, q, dq, y2, dy2, J2)
+        np.testing.assert_allclose(np.concatenate([y, dy, J.ravel()]), np.concatenate([y2, dy2, J2.ravel()]),
+                                   rtol=1e-12, atol=1e-14)
+        # v2: constants once per design, then the output (which leaves the state's sin/cos) and the dynamics
+        work, fast2 = np.zeros(plant.N_WORK), np.empty(3)
+        plant.prepare_kernel(theta, work)
+        assert plant.output_kernel_v2(work, q, dq, y, dy, J) and plant.dynamics_kernel_v2(work, q, dq, u, fast2)
+        np.testing.assert_allclose(fast2, slow, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(np.concatenate([y, dy, J.ravel()]), np.concatenate([y2, dy2, J2.ravel()]),
                                    rtol=1e-12, atol=1e-14)
 

@@ -82,7 +82,8 @@ class ClosedLoop:
     ``prepare``: optional ``prepare(theta, work) -> None`` writing ``work`` (n_work,), which
     ``output`` and ``dynamics`` then receive in place of ``theta``.
     ``fastmath``: numba float flags of the kernel and of the parts it inlines (empty: strict
-    IEEE); ``nnan`` and ``ninf`` are refused, as they would hide NaN and inf from the checks.
+    IEEE); ``nnan`` and ``ninf`` are refused, as they would hide NaN and inf from the checks,
+    and ``reassoc``, which can fold an overflowing product into a finite one.
     """
 
     reference: Callable
@@ -101,10 +102,11 @@ class ClosedLoop:
     fastmath: frozenset = frozenset()
 
     def __post_init__(self) -> None:
-        allowed = {"contract", "reassoc", "arcp", "nsz", "afn"}
+        allowed = {"contract", "arcp", "nsz", "afn"}
         if not set(self.fastmath) <= allowed:
             raise ValueError(f"fastmath flags must be among {sorted(allowed)} (no nnan/ninf: they would hide "
-                             f"NaN and inf from the failure checks), got {sorted(self.fastmath)}")
+                             f"NaN and inf from the failure checks; no reassoc: it can fold away an overflow), "
+                             f"got {sorted(self.fastmath)}")
         object.__setattr__(self, "fastmath", frozenset(self.fastmath))
         if self.prepare is None and self.n_work != 0:
             raise ValueError(f"n_work must be 0 without a prepare part, got {self.n_work!r}")

@@ -29,8 +29,8 @@ Two implementations live here:
   (:func:`dynamics_kernel`, :func:`output_kernel`: strict IEEE arithmetic, six
   ``sin``/``cos`` in each per call; kept so earlier results reproduce bit for bit) and
   v2, the default (:func:`prepare_kernel` once per design, then :func:`output_kernel_v2`
-  and :func:`dynamics_kernel_v2`: six ``sin``/``cos`` per state in all, relaxed float
-  flags :data:`FASTMATH` that keep NaN and inf).
+  and :func:`dynamics_kernel_v2`: sines and cosines of q1, q2, q3 once per state by
+  :func:`sincos`, relaxed float flags :data:`FASTMATH` that keep NaN, inf and overflow).
 
 The printed mass matrix, Coriolis matrix and Jacobian contain errors; see
 ``docs/printed-equations.md``.
@@ -308,8 +308,10 @@ def output_kernel(theta, q, dq, y, dy, Jy):
 # Fast implementation, v2 (the default): per-design constants once, six sin/cos per state.
 # --------------------------------------------------------------------------------------
 
-FASTMATH = {"contract", "reassoc", "arcp", "nsz", "afn"}
-"""Relaxed float flags of the v2 kernels: no ``nnan``/``ninf``, so NaN and inf stay detectable."""
+FASTMATH = {"contract", "arcp", "nsz", "afn"}
+"""Relaxed float flags of the v2 loop: no ``nnan``/``ninf``, so NaN and inf stay detectable, and no
+``reassoc``: reassociation may fold a product that overflows into one that does not (an inf
+running cost became a finite 1e306, ``tests/test_simulation.py::test_cost_overflow_is_a_divergence``)."""
 
 # Layout of the v2 work vector written by :func:`prepare_kernel` (see ClosedLoop.prepare).
 (W_M11, W_M22, W_M33, W_K6, W_K7, W_A12C, W_A12S, W_P1C, W_P1S, W_P2C, W_P2S, W_G3, W_CG5, W_SG5,
@@ -333,7 +335,8 @@ def sincos(x):
     """``(sin x, cos x)`` of a real angle ``x`` (rad) with one argument reduction, within about
     1 ulp of ``np.sin``/``np.cos``; ``np.sin``/``np.cos`` themselves for |x| >= 1e5, NaN and inf.
 
-    Strict arithmetic on purpose (reassociation would undo the reduction's error compensation).
+    Inlined into its caller, whose flags must not include ``reassoc`` (it would undo the
+    reduction's error compensation); ``contract`` (fused multiply-adds) only sharpens it.
     """
     if not abs(x) < _SINCOS_RANGE:
         return np.sin(x), np.cos(x)
