@@ -17,6 +17,7 @@ import textwrap
 import time
 from dataclasses import replace
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -597,3 +598,37 @@ def test_improved_preset_resumes_identically_and_the_cli_takes_it(tmp_path):
                               "--out", str(tmp_path / "bad"), "--preset", "best"])
     assert bad.exit_code == 2 and "preset must be one of 'paper', 'improved'" in bad.output
     assert not (tmp_path / "bad").exists()
+
+
+def test_a_run_recorded_before_the_v2_kernel_resumes_on_v1(tmp_path, monkeypatch):
+    """A 3-DOF run whose run.json predates the ``kernel`` option ran the v1 loop; resumed, it
+    continues on v1 and ends exactly as an uninterrupted v1 run (and not as a v2 one)."""
+    from mechatron.experiments.runner import RUN_JSON
+    from mechatron.io import write_json_atomic
+    from mechatron.problems.serial_parallel_3dof import SerialParallel3DOF
+
+    options = {"final_time": 1.0}
+    config = RunConfig(problem="serial-parallel-3dof", problem_options=options, evaluations=600, seed=4,
+                       algorithm_options={"pop_size": 20, "second_pop_size": 40})
+    v1 = replace(config, problem_options={**options, "kernel": "v1"})
+    def final(run):  # the last population's objectives and constraint distances
+        ev = load_checkpoint(run / "checkpoint.pkl")["state"].evaluation
+        return np.concatenate([ev.F.ravel(), ev.constraint_distance.ravel()]).tobytes()
+
+    start_run(v1, tmp_path / "v1")
+    start_run(config, tmp_path / "v2")
+    assert final(tmp_path / "v2") != final(tmp_path / "v1")  # the kernels' runs part ways
+
+    old = tmp_path / "old"
+    monkeypatch.setattr(SerialParallel3DOF.__init__, "__kwdefaults__",
+                        {**SerialParallel3DOF.__init__.__kwdefaults__, "kernel": "v1"})  # the code before v2
+    with pytest.raises(_Stop):
+        start_run(config, old, progress=_stop_after(5))
+    monkeypatch.undo()
+    info = read_run_info(old)
+    del info["problem"]["kernel"]  # as written before the option existed
+    write_json_atomic(old / RUN_JSON, info)
+    resume_run(old)
+    assert final(old) == final(tmp_path / "v1")
+    assert (old / "pareto.csv").read_bytes() == (tmp_path / "v1" / "pareto.csv").read_bytes()
+    assert "kernel" not in read_run_info(old)["problem"]

@@ -73,7 +73,7 @@ import os
 import pickle
 import platform
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -915,6 +915,18 @@ def _completed_summary(out: Path, info: dict) -> RunSummary | None:
                       budget=(info.get("config") or {}).get("evaluations"), best=summary.get("best"))
 
 
+def _problem_as_recorded(config: RunConfig, info: dict | None):
+    """The problem a resumed run continues on: the one its ``run.json`` describes. A run recorded
+    before its problem had a ``kernel`` option ran the earlier loop, so it resumes on ``kernel="v1"``
+    (bit for bit) unless its options name a kernel."""
+    problem = config.build_problem()
+    recorded = (info or {}).get("problem")
+    if getattr(problem, "kernel", None) not in (None, "v1") and "kernel" not in config.problem_options \
+            and isinstance(recorded, dict) and recorded and "kernel" not in recorded:
+        problem = replace(config, problem_options={**config.problem_options, "kernel": "v1"}).build_problem()
+    return problem
+
+
 def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | None = None) -> RunSummary:
     """Continue the run in ``out_dir`` from its last checkpoint (or from the start if it was
     killed before its first checkpoint) to completion.
@@ -954,7 +966,7 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
             state, history, elapsed = None, [], float(info.get("timings", {}).get("elapsed_seconds", 0.0))
         else:
             raise RunError(f"{out} holds no {RUN_JSON} or {CHECKPOINT} to resume from")
-        problem = config.build_problem()
+        problem = _problem_as_recorded(config, info)
         engine_cfg = config.engine_config()
         fresh = _initial_info(config, engine_cfg, problem)
         if info is None:
