@@ -49,7 +49,8 @@ def test_reasonable_design_tracks(arm):
     # the static constraint w <= L/5 and a non-physical design
     bad = problem.simulate([[0.2, 0.05, 80.0, 50.0, 0.8], [-0.3, 0.03, 80.0, 50.0, 0.8]])
     assert list(bad.status) == ["infeasible", "failed"]
-    assert bad.G[0, 2] == pytest.approx(0.05 - 0.2 / 5)
+    assert bad.constraint_values[0, 2] == pytest.approx(0.05 - 0.2 / 5)
+    assert 1 <= bad.G[0, 2] < 2 and bad.violation_count[0] == 1  # pymoo's G: the count (plus the distance share)
     assert bad.failure[1] == "dynamics-singular"
 
 

@@ -122,7 +122,8 @@ def test_gradients_against_central_differences(problem, designs):
     """Complex-step dF and the torque constraints' dG at the published optimum: norm-wise relative
     error against central differences at most 1e-5 (measured ~2e-7: the differences' own error)."""
     x = designs["synergetic"]
-    out = problem.evaluate(x[None], return_values_of=["F", "dF", "G", "dG"], return_as_dictionary=True)
+    out = problem.evaluate(x[None], return_values_of=["F", "dF", "G", "dG", "constraint_values",
+                                                      "dconstraint_values"], return_as_dictionary=True)
     assert out["dF"].shape == (1, 1, 51) and out["dG"].shape == (1, problem.n_ieq_constr, 51)
     assert out["simulations"][0] > 1
     steps = 1e-6 * np.maximum(np.abs(x), 1e-2)
@@ -130,14 +131,18 @@ def test_gradients_against_central_differences(problem, designs):
     minus = x[None] - np.diag(steps)
     rp, rm = problem.simulate(plus), problem.simulate(minus)
     fd_F = (rp.objectives[:, 0] - rm.objectives[:, 0]) / (2 * steps)
-    fd_G = ((rp.G[:, :2] - rm.G[:, :2]) / (2 * steps)[:, None]).T
-    dF, dG = out["dF"][0, 0], out["dG"][0, :2]
+    fd_G = ((rp.constraint_values[:, :2] - rm.constraint_values[:, :2]) / (2 * steps)[:, None]).T
+    dF, dG = out["dF"][0, 0], out["dconstraint_values"][0, :2]
     assert np.linalg.norm(dF - fd_F) / np.linalg.norm(fd_F) < 1e-5
     assert np.linalg.norm(dG - fd_G) / np.linalg.norm(fd_G) < 1e-5
     # the static columns are linear: exact
     static = slice(3, 3 + len(problem.static_constraint_names))
-    fd_S = ((rp.G[:, static] - rm.G[:, static]) / (2 * steps)[:, None]).T
-    np.testing.assert_allclose(out["dG"][0, static], fd_S, atol=1e-6)
+    fd_S = ((rp.constraint_values[:, static] - rm.constraint_values[:, static]) / (2 * steps)[:, None]).T
+    np.testing.assert_allclose(out["dconstraint_values"][0, static], fd_S, atol=1e-6)
+    # pymoo's dG is the derivative of its G: the smooth one where satisfied, 0 where G is a count
+    violated = out["G"][0] > 0
+    np.testing.assert_array_equal(out["dG"][0][~violated], out["dconstraint_values"][0][~violated])
+    assert np.all(out["dG"][0][violated] == 0)
 
 
 def test_bad_input_is_an_outcome(problem, designs):

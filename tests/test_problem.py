@@ -109,11 +109,21 @@ def test_constraint_distance_exact_values(moderate_design):
     over_limit = (r.max_abs_torque > 10.0).sum(axis=1)
     np.testing.assert_array_equal(over_limit, [0, 0, 0, 1, 1])
     np.testing.assert_array_equal(r.violation_count, [0, 2, 2, 1, 1 + 1 + 2])
-    # pymoo's G: relative peak torque - 1, summed box violation, raw static values, no failure
-    np.testing.assert_allclose(r.G[:, :3], r.max_abs_torque / 10.0 - 1.0, rtol=1e-15)
-    np.testing.assert_allclose(r.G[:, 3], [0.0, 0.35, 0.0, 0.0, 0.1], rtol=1e-12, atol=1e-15)
-    np.testing.assert_allclose(r.G[2, 4:24][[0, 5]], [0.05, 0.05], rtol=1e-12)  # h1 and i1 rows
-    assert np.all(r.G[:, -1] == 0.0)
+    # the smooth values: relative peak torque - 1, summed box violation, raw static values, no failure
+    v = r.constraint_values
+    np.testing.assert_allclose(v[:, :3], r.max_abs_torque / 10.0 - 1.0, rtol=1e-15)
+    np.testing.assert_allclose(v[:, 3], [0.0, 0.35, 0.0, 0.0, 0.1], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(v[2, 4:24][[0, 5]], [0.05, 0.05], rtol=1e-12)  # h1 and i1 rows
+    assert np.all(v[:, -1] == 0.0)
+    # pymoo's G: a satisfied column keeps its value; a violated one reads its count, the first
+    # violated one plus the share s(zeta) = 1 - 1 / (1 + log1p(zeta)) on a 2**-40 grid
+    share = np.floor((1 - 1 / (1 + np.log1p(r.constraint_distance))) * 2.0 ** 40) / 2.0 ** 40
+    assert np.all(r.G[0] == v[0])
+    np.testing.assert_array_equal(r.G[1, 3], 2 + share[1])  # two variables outside the box
+    np.testing.assert_array_equal(r.G[2, 4:24][[0, 5]], [1 + share[2], 1])
+    torque = np.argmax(r.max_abs_torque[3] > 10.0)
+    np.testing.assert_array_equal(r.G[3, torque], 1 + share[3])
+    np.testing.assert_array_equal(np.maximum(r.G, 0).sum(axis=1), r.violation_count + share)
 
 
 # Regression pins for seed 000 Table 6's designs (physical form, bundled lengths, 10 s, 5 ms),

@@ -4,7 +4,10 @@
 ``tests/data/make_serial_parallel_3dof_regression.py`` on the code before the simulator
 became generic in its scalar type (complex step, for the 5R robot's gradients): 32 random
 designs and 16 jittered copies each of the bundled TM and SM designs, Euler and RK4. Every
-array must come out identical, bit for bit.
+array must come out identical, bit for bit, except ``G``: the fixture holds the smooth
+constraint values that pymoo saw before issue 8, and today's ``G`` is their ranking code
+(:mod:`mechatron.problems.base`); :func:`encode` restates that transformation from the
+fixture's own arrays and the result must match bit for bit.
 """
 
 import subprocess
@@ -14,7 +17,31 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mechatron.problems.base import FAILED_CONSTRAINT
+
 DATA = Path(__file__).parent / "data"
+N_INPUTS = 3
+
+
+def encode(values, count, distance, status):
+    """pymoo's G from the pre-issue-8 values (N, 25): a violated column reads 1 (the box column:
+    never violated here), a non-physical design is charged its 3 torque columns and the failure
+    column, and the first violated column of an infeasible design carries the distance share."""
+    assert np.all(values[:, N_INPUTS] == 0)  # every design of the fixture lies in the box
+    G = values.copy()
+    violated = values > 0
+    violated[:, -1] = False
+    failed = status == "failed"
+    charged = ~failed & (count == violated.sum(axis=1) + N_INPUTS + 1)
+    assert np.all(failed | charged | (count == violated.sum(axis=1)))
+    violated[charged, :N_INPUTS] = True
+    violated[charged, -1] = True
+    G[violated] = 1.0
+    for i in np.flatnonzero(violated.any(axis=1) & ~failed):
+        share = np.floor((1.0 - 1.0 / (1.0 + np.log1p(distance[i]))) * 2.0 ** 40) * 2.0 ** -40
+        G[i, np.argmax(violated[i])] += share
+    G[failed, -1] = FAILED_CONSTRAINT
+    return G
 
 
 @pytest.mark.slow
@@ -25,4 +52,11 @@ def test_serial_parallel_3dof_bit_identical(tmp_path):
     old, new = np.load(DATA / "serial_parallel_3dof_regression.npz"), np.load(out)
     assert sorted(old.files) == sorted(new.files)
     for key in old.files:
-        assert old[key].tobytes() == new[key].tobytes(), key
+        if key.endswith("_G"):
+            stem = key[:-2]
+            expected = encode(old[key], old[f"{stem}_violation_count"], old[f"{stem}_constraint_distance"],
+                              old[f"{stem}_status"])
+            assert expected.tobytes() == new[key].tobytes(), key
+            assert not np.array_equal(old[key], new[key]) or not np.any(old[key] > 0), key
+        else:
+            assert old[key].tobytes() == new[key].tobytes(), key

@@ -156,16 +156,17 @@ def evaluate_with_gradients(problem, X, gradients: bool = True) -> Derivatives:
 
     X = np.atleast_2d(np.asarray(X, dtype=float))
     n_ieq, n_eq = int(getattr(problem, "n_ieq_constr", 0)), int(getattr(problem, "n_eq_constr", 0))
-    keys = ["F"] + (["G"] if n_ieq else []) + (["H"] if n_eq else [])
-    if gradients:
-        keys += ["dF"] + (["dG"] if n_ieq else []) + (["dH"] if n_eq else []) + ["simulations"]
     ranked = isinstance(problem, CoDesignProblem)
+    g, dg = ("constraint_values", "dconstraint_values") if ranked else ("G", "dG")  # a co-design G is a ranking code
+    keys = ["F"] + ([g] if n_ieq else []) + (["H"] if n_eq else [])
+    if gradients:
+        keys += ["dF"] + ([dg] if n_ieq else []) + (["dH"] if n_eq else []) + ["simulations"]
     if ranked:
         keys += ["violation_count", "constraint_distance", "tier"]
     out = problem.evaluate(X, return_values_of=keys, return_as_dictionary=True)
     n = len(X)
     F = np.asarray(out["F"], dtype=float).reshape(n, -1)
-    G = np.asarray(out.get("G", np.zeros((n, 0))), dtype=float).reshape(n, n_ieq)
+    G = np.asarray(out.get(g, np.zeros((n, 0))), dtype=float).reshape(n, n_ieq)
     H = np.asarray(out.get("H", np.zeros((n, 0))), dtype=float).reshape(n, n_eq)
     if ranked:
         evaluation = Evaluation(F, np.asarray(out["violation_count"]).astype(int),
@@ -178,7 +179,10 @@ def evaluate_with_gradients(problem, X, gradients: bool = True) -> Derivatives:
     provided = None
     if gradients:
         dF = np.asarray(out["dF"], dtype=float).reshape(n, F.shape[1], X.shape[1])
-        dG = np.asarray(out.get("dG", np.zeros((n, 0, X.shape[1]))), dtype=float).reshape(n, n_ieq, X.shape[1])
+        dG = np.asarray(out.get(dg, np.zeros((n, 0, X.shape[1]))), dtype=float)
+        if dG.size != n * n_ieq * X.shape[1]:  # not provided (pymoo fills only its own keys, with inf)
+            dG = np.full((n, n_ieq, X.shape[1]), np.inf)
+        dG = dG.reshape(n, n_ieq, X.shape[1])
         dH = np.asarray(out.get("dH", np.zeros((n, 0, X.shape[1]))), dtype=float).reshape(n, n_eq, X.shape[1])
         completed = evaluation.tier != FAILED
         if completed.any():  # pymoo fills what the problem did not set with inf

@@ -27,12 +27,30 @@ Outcome tiers and constraint measures (SPEC section 2), for every design:
   with every input limit and one more counted violated, and objectives
   ``FAILED_OBJECTIVE``; "failed" if it violates neither.
 
-pymoo sees ``F`` (objectives) and ``G``: ``[peak |u_j| / u_max_j - 1 (n_inputs),
-box violation (1), static constraints (n_static), failure (1)]``. Every value is finite:
-completed objectives and constraint values are clipped at ``CLIP``, a failed design has
-objectives ``FAILED_OBJECTIVE`` and failure column ``FAILED_CONSTRAINT``, which is larger
-than any sum of the other columns, so pymoo's constraint violation ranks failed designs
-below every infeasible one.
+pymoo sees ``F`` (objectives) and ``G``, one column per constraint of
+``constraint_names``: ``[input limits (n_inputs), box bounds (1), static constraints
+(n_static), simulation failed (1)]``, encoded so that pymoo's constraint violation
+``CV = sum max(0, G)`` orders designs as our constrained dominance does (tier, then
+``violation_count``, then ``constraint_distance``):
+
+- a satisfied column keeps its value (``peak |u_j| / u_max_j - 1``, 0, the static value,
+  0), ``<= 0``; a feasible design has ``CV = 0``;
+- a violated column reads its share of ``violation_count``: 1 (an input limit, a static
+  constraint), the number of variables outside the box (the box column), 1 in the failure
+  column of a non-physical design, whose input-limit columns all read 1 too (it is charged
+  every dynamic constraint plus one); so one large torque overshoot counts 1, as in our ranking;
+- the first violated column also carries ``s = 1 - 1 / (1 + log1p(zeta))`` in ``[0, 1)``
+  (``zeta`` = ``constraint_distance``), floored to a multiple of ``2**-40`` so that every sum
+  is exact: an infeasible design has ``CV = violation_count + s``, and a smaller distance
+  never gives a larger CV at an equal count;
+- a failed design's failure column reads ``FAILED_CONSTRAINT``, larger than the CV of any
+  infeasible design (at most ``n_inputs + n_var + n_static + 2``).
+
+The smooth constraint values (violated columns too: ``peak / u_max - 1``, the summed box
+violation, the static value, 0 or ``FAILED_CONSTRAINT``) are ``constraint_values`` (and the
+evaluation output ``"constraint_values"``), for gradient methods (the hybrid's SQP) and for
+reading. Every value is finite: completed objectives and constraint values are clipped at
+``CLIP``, a failed design has objectives ``FAILED_OBJECTIVE``.
 """
 
 from __future__ import annotations
@@ -56,6 +74,7 @@ from mechatron.simulation import (
 CLIP = 1e200
 FAILED_OBJECTIVE = 1e300
 FAILED_CONSTRAINT = 1e250
+SHARE_QUANTUM = 2.0 ** -40  # the distance share in G is a multiple of this (exact sums, module docstring)
 STATUSES = ("feasible", "infeasible", "failed")
 
 
@@ -71,7 +90,8 @@ class SimulationResult:
     violation_count : (N,) int
     constraint_distance : (N,) float, finite
     max_abs_torque : (N, n_inputs) peak |u_j| over the completed samples (N m)
-    G : (N, n_ieq_constr) pymoo inequality constraints (<= 0 feasible), finite
+    G : (N, n_ieq_constr) pymoo inequality constraints (<= 0 feasible), finite, encoded so that
+        pymoo's CV orders designs as our ranking does (module docstring)
     samples : (N,) samples simulated before stopping
     time : (T,) s, with ``record=True``; path, reference : (N, T, n_outputs);
     torque : (N, T, n_inputs); state : (N, T, n_states) — NaN after a failure.
@@ -90,6 +110,7 @@ class SimulationResult:
     reference: np.ndarray | None = None
     torque: np.ndarray | None = None
     state: np.ndarray | None = None
+    constraint_values: np.ndarray | None = None  # (N, n_ieq_constr) the smooth values behind G
 
     @property
     def tier(self) -> np.ndarray:
@@ -275,9 +296,11 @@ class CoDesignProblem(Problem):
         violation_count = violation_count + nonphysical * (self.closed_loop.n_inputs + 1)
         failed &= ~nonphysical
         status = np.where(failed, "failed", np.where(violation_count > 0, "infeasible", "feasible"))
-        G = np.concatenate(
+        values = np.concatenate(
             [input_g, np.minimum(box.sum(axis=1, keepdims=True), CLIP), np.clip(static, -CLIP, CLIP),
              np.where(failed, FAILED_CONSTRAINT, 0.0)[:, None]], axis=1)
+        G = self._pymoo_constraints(values, input_g > 0, (box > 0).sum(axis=1), static > 0, nonphysical, failed,
+                                    distance)
         result = SimulationResult(
             status=status,
             failure=np.array([self.failure_names[int(c)] for c in code], dtype=object).astype(str),
@@ -287,6 +310,7 @@ class CoDesignProblem(Problem):
             max_abs_torque=raw.peak_input,
             G=G,
             samples=raw.samples,
+            constraint_values=values,
         )
         if record:
             result.time = self.settings.time
@@ -294,10 +318,31 @@ class CoDesignProblem(Problem):
             result.torque, result.state = raw.input, raw.state
         return result
 
+    @staticmethod
+    def _pymoo_constraints(values, input_violated, box_violated, static_violated, charged, failed, distance):
+        """G (N, n_ieq) from the smooth ``values`` and what is violated (module docstring).
+
+        input_violated (N, n_inputs) bool; box_violated (N,) int, variables outside the box;
+        static_violated (N, n_static) bool; charged (N,) bool, non-physical designs charged every
+        dynamic constraint; failed (N,) bool; distance (N,) constraint distance zeta.
+        """
+        counts = np.concatenate([np.where(charged[:, None], 1, input_violated), box_violated[:, None],
+                                 static_violated, charged[:, None]], axis=1).astype(float)
+        counted = counts > 0
+        G = np.where(counted, counts, values)
+        G[:, -1] = np.where(failed, FAILED_CONSTRAINT, G[:, -1])
+        # the distance share in [0, 1), on a 2**-40 grid: count + share is exact and monotone
+        share = 1.0 - 1.0 / (1.0 + np.log1p(np.clip(distance, 0.0, CLIP)))
+        share = np.floor(share / SHARE_QUANTUM) * SHARE_QUANTUM
+        rows = np.flatnonzero(counted.any(axis=1) & ~failed)
+        G[rows, counted[rows].argmax(axis=1)] += share[rows]
+        return G
+
     def _evaluate(self, X, out, *args, **kwargs):
         result = self.simulate(X)
         out["F"] = result.objectives
         out["G"] = result.G
+        out["constraint_values"] = result.constraint_values  # smooth, for gradient methods
         # ranking keys for algorithms that use them (mechatron.algorithms); pymoo ignores them
         out["violation_count"] = result.violation_count
         out["constraint_distance"] = result.constraint_distance

@@ -266,7 +266,8 @@ class FiveBar(CoDesignProblem):
     def gradients(self, X) -> dict[str, np.ndarray]:
         """Exact derivatives by the complex step, for designs ``X`` (N, 51).
 
-        Returns ``F`` (N, n_obj), ``G`` (N, n_ieq), ``dF`` (N, n_obj, 51), ``dG`` (N, n_ieq, 51),
+        Returns ``F`` (N, n_obj), ``G`` (N, n_ieq) the smooth ``constraint_values`` (not pymoo's
+        ranking code, see :mod:`mechatron.problems.base`), ``dF`` (N, n_obj, 51), ``dG`` (N, n_ieq, 51),
         ``simulations`` (N,) closed-loop simulations spent per design (1 + directions).
         The kernel is run once per design along each kernel parameter that the design map
         moves (the lengths, inertial parameters and gains: about 30 directions, not 51), and
@@ -311,7 +312,7 @@ class FiveBar(CoDesignProblem):
         dF[bad] = 0.0
         dG[bad, : self.closed_loop.n_inputs] = 0.0
         dG = np.nan_to_num(dG, nan=0.0, posinf=0.0, neginf=0.0)
-        return dict(F=result.objectives, G=result.G, dF=dF, dG=dG,
+        return dict(F=result.objectives, G=result.constraint_values, dF=dF, dG=dG,
                     simulations=np.where(ok, 1 + k, 1), result=result)
 
     def _objective_jacobian(self, dcost_dx):
@@ -326,8 +327,11 @@ class FiveBar(CoDesignProblem):
         if out.get("dF", 0) is None or out.get("dG", 0) is None:  # gradients requested
             g = self.gradients(X)
             result = g["result"]
-            out["dF"], out["dG"], out["simulations"] = g["dF"], g["dG"], g["simulations"]
+            out["dF"], out["simulations"] = g["dF"], g["simulations"]
             out["F"], out["G"] = result.objectives, result.G
+            # pymoo's G is a ranking code: a violated column (G > 0) is piecewise constant in X
+            out["dG"] = np.where((result.G > 0)[:, :, None], 0.0, g["dG"])
+            out["constraint_values"], out["dconstraint_values"] = result.constraint_values, g["dG"]
             out["violation_count"] = result.violation_count
             out["constraint_distance"] = result.constraint_distance
             out["tier"] = result.tier
