@@ -130,6 +130,37 @@ def _check_plot(plot: Path | None) -> None:
             raise _fail(str(error)) from None
 
 
+_SCHEDULER_HELP = "Dask scheduler address (tcp://HOST:8786) or scheduler file (*.json); see docs/cluster.md."
+_LOCAL_CLUSTER_HELP = "Start a local Dask cluster of N worker processes for this command (testing)."
+
+
+def _cluster(scheduler: Optional[str], local_cluster: Optional[int]):
+    """The ``with`` context of ``--scheduler``/``--local-cluster`` (a client, or None); usage errors exit 2."""
+    import contextlib
+
+    from mechatron.executors import dask_client
+
+    @contextlib.contextmanager
+    def opened():
+        try:
+            manager = dask_client(scheduler, local_cluster)
+            client = manager.__enter__()
+        except ValueError as error:
+            raise _fail(str(error)) from None
+        try:
+            if client is not None:
+                console.print(f"dask cluster: {escape(str(client.scheduler.address))}, "
+                              f"{len(client.nthreads())} worker(s)")
+            yield client
+        except BaseException as error:
+            if not manager.__exit__(type(error), error, error.__traceback__):
+                raise
+        else:
+            manager.__exit__(None, None, None)
+
+    return opened()
+
+
 def _check_new_run(out: Path) -> None:
     """Exit 2 before the banner if ``out`` cannot take a new run (holds one, in use, a file)."""
     from mechatron.experiments import RunError, check_new_run_dir
@@ -545,7 +576,8 @@ def _write_front(out: Path, plot: Path) -> None:
 def optimize(
     problem_name: str = typer.Option("serial-parallel-3dof", "--problem",
                                      help=f"Problem: {', '.join(problem_names())}, or pymoo:NAME (e.g. pymoo:zdt1)."),
-    algorithm: str = typer.Option("moeed", "--algorithm", help="moeed, mode (MOEED with eef = 1), or for one "
+    algorithm: str = typer.Option("moeed", "--algorithm", help="moeed, mode (MOEED with eef = 1), pymoo's nsga2, "
+                                                               "gde3, spea2, smsemoa, agemoea, or for one "
                                                                "objective hybrid (DE then SQP) or de (DE alone)."),
     evaluations: Optional[int] = typer.Option(None, "--evaluations", "-n",
                                               help="Evaluation budget (e.g. 960000); hybrid: of the DE phase "
@@ -586,8 +618,13 @@ def optimize(
     max_failure_share: float = typer.Option(0.0, "--max-failure-share",
                                             help="With --robust: share of scenarios a design may fail in "
                                                  "(a constraint; default 0)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP),
+    local_cluster: Optional[int] = typer.Option(None, "--local-cluster", metavar="N", help=_LOCAL_CLUSTER_HELP),
 ) -> None:
-    """Run MOEED, MODE, hybrid or DE in a resumable run directory.
+    """Run MOEED, MODE, hybrid or DE (or pymoo's nsga2, gde3, spea2, smsemoa, agemoea) in a resumable run directory.
+
+    With --scheduler or --local-cluster, a mechatron problem's evaluations of each generation go to the
+    cluster's workers (a pymoo test problem's whole run goes to one worker); the results are the same.
 
     It spends the evaluation budget given (hybrid: the DE phase); the hybrid (DE + SQP) and DE take
     one objective. The directory gets run.json, checkpoint.pkl, history.csv, pareto.csv (best.json for hybrid and
@@ -649,7 +686,13 @@ def optimize(
         budget += f" x {k} scenarios ({config.evaluations * k:,} simulations)"
     console.print(f"[bold]{config.algorithm}[/bold] on {escape(config.problem)} · {budget} "
                   f"· seed {seed} · {escape(str(out))}")
-    summary = _drive(lambda update: start_run(config, out, progress=update), total, config.algorithm, out)
+    with _cluster(scheduler, local_cluster) as client:
+        if client is not None and config.problem.startswith("pymoo:"):
+            summary = _drive(lambda update: client.submit(start_run, config, out, pure=False).result(), None,
+                             config.algorithm, out)
+        else:
+            summary = _drive(lambda update: start_run(config, out, progress=update, executor=client), total,
+                             config.algorithm, out)
     _print_summary(summary)
     if plot is not None:
         _write_front(out, plot)
@@ -736,6 +779,8 @@ def reproduce(
     table2_gmax: str = typer.Option("all", "--table2-gmax",
                                     help="paper2: the paper's G_max values to run, e.g. 100,500,1600; all; none."),
     table2_pop_size: int = typer.Option(100, "--table2-pop-size", help="paper2: NP of the hybrid and DE (paper: 100)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP),
+    local_cluster: Optional[int] = typer.Option(None, "--local-cluster", metavar="N", help=_LOCAL_CLUSTER_HELP),
 ) -> None:
     """Reproduce a paper's results (paper1: seed 000 section 4; paper2: seed 001), claim by claim.
 
@@ -745,20 +790,53 @@ def reproduce(
     confirmed, not confirmed, or inconclusive and why.
 
     Every run is a resumable run directory under OUT/expK/runR: rerunning the command continues an
-    interrupted reproduction and skips the finished runs."""
-    import sys
-
+    interrupted reproduction and skips the finished runs. With --scheduler or --local-cluster each run is
+    a task on the cluster's workers (paper1: all at once; paper2: one after another, as each budget
+    depends on the runs before), with the same results; OUT must be on a file system the workers share."""
     from mechatron.experiments import paper1
-    from mechatron.plotting import plot_fronts, plot_link_shapes, plot_tracking
 
-    if paper == "paper2":
-        return _reproduce_paper2(out, scale, runs, table2_scale, table2_runs, table2_gmax, table2_pop_size)
-    if paper != "paper1":
+    if paper not in ("paper1", "paper2"):
         raise _fail(f"unknown paper {paper!r}; valid: paper1, paper2")
+    with _cluster(scheduler, local_cluster) as client:
+        if paper == "paper2":
+            return _reproduce_paper2(out, scale, runs, table2_scale, table2_runs, table2_gmax, table2_pop_size,
+                                     client=client)
+        try:
+            plan = list(paper1.planned_runs(out, scale, runs))
+        except ValueError as error:
+            raise _fail(str(error)) from None
+        if client is not None:
+            _run_on_cluster(client, plan, f"mechatron reproduce paper1 --scale {scale} --runs {runs} --out {out}")
+        else:
+            _reproduce_paper1_runs(plan, scale, runs, out)
+    _finish_paper1(out, scale, runs)
+
+
+def _run_on_cluster(client, plan, hint: str) -> None:
+    """Every ``(name, config, run_dir)`` of ``plan`` as one task (:func:`paper1.run_one`), reported as each ends."""
+    from distributed import as_completed
+
+    from mechatron.experiments import RunError, paper1
+
+    futures = client.map(paper1.run_one, [c for _, c, _ in plan], [d for *_, d in plan], pure=False)
+    names = {f.key: (name, c) for f, (name, c, _) in zip(futures, plan)}
     try:
-        plan = list(paper1.planned_runs(out, scale, runs))
-    except ValueError as error:
+        for future in as_completed(futures):
+            summary = future.result()
+            name, config = names[future.key]
+            console.print(f"[bold]{name}[/bold] run {config.seed}: {summary.status}, archive {summary.archive_size}, "
+                          f"{summary.elapsed_seconds:,.0f} s")
+            _warn(summary)
+    except (ValueError, RunError) as error:
         raise _fail(str(error)) from None
+    except KeyboardInterrupt:
+        err_console.print(f"[yellow]interrupted[/yellow]; continue with: {escape(hint)}")
+        raise typer.Exit(130) from None
+
+
+def _reproduce_paper1_runs(plan, scale: float, runs: int, out: Path) -> None:
+    from mechatron.experiments import paper1
+
     for k, (name, config, run_dir) in enumerate(plan, start=1):
         console.print(f"[bold]{name}[/bold] run {config.seed} ({k}/{len(plan)}) · {config.algorithm} "
                       f"{config.algorithm_options} · {config.evaluations:,} evaluations")
@@ -767,6 +845,14 @@ def reproduce(
                          resume_hint=f"mechatron reproduce paper1 --scale {scale} --runs {runs} --out {out}")
         console.print(f"  {summary.status}: archive {summary.archive_size}, {summary.elapsed_seconds:,.0f} s")
         _warn(summary)
+
+
+def _finish_paper1(out: Path, scale: float, runs: int) -> None:
+    import sys
+
+    from mechatron.experiments import paper1
+    from mechatron.plotting import plot_fronts, plot_link_shapes, plot_tracking
+
     console.print("analysing ...")
     results = paper1.analyse(out, scale, runs)
     figures = {}
@@ -871,7 +957,8 @@ def study(
 
 
 def _reproduce_paper2(out: Path, scale: float, runs: int, table2_scale: float | None = None,
-                      table2_runs: int | None = None, table2_gmax: str = "all", table2_pop_size: int = 100) -> None:
+                      table2_runs: int | None = None, table2_gmax: str = "all", table2_pop_size: int = 100,
+                      client=None) -> None:
     """``mechatron reproduce paper2``: see :mod:`mechatron.experiments.paper2`."""
     import sys
 
@@ -888,8 +975,12 @@ def _reproduce_paper2(out: Path, scale: float, runs: int, table2_scale: float | 
         for label, config, run_dir in plan:  # a generator: DE budgets come from the runs before them
             console.print(f"[bold]table2/{label}[/bold] · {config.algorithm} {config.algorithm_options} · "
                           f"{config.evaluations:,} evaluations")
-            summary = _drive(lambda update: paper1.run_one(config, run_dir, progress=update), config.evaluations,
-                             label, run_dir, resume_hint=hint)
+            if client is not None:  # one task at a time: the next budget depends on this run
+                summary = _drive(lambda update: client.submit(paper1.run_one, config, run_dir, pure=False).result(),
+                                 None, label, run_dir, resume_hint=hint)
+            else:
+                summary = _drive(lambda update: paper1.run_one(config, run_dir, progress=update), config.evaluations,
+                                 label, run_dir, resume_hint=hint)
             console.print(f"  {summary.status}: best {summary.best}, {summary.elapsed_seconds:,.0f} s")
     except ValueError as error:
         raise _fail(str(error)) from None
@@ -1003,6 +1094,74 @@ def _start_demo_in_background(out: Path) -> None:
     threading.Thread(target=work, daemon=True, name="mechatron-demo-run").start()
     console.print(f"demo run started in {escape(str(out))} ({DEMO_EVALUATIONS:,} evaluations, about 3 min); "
                   f"if stopped early, finish it with `mechatron resume {escape(str(out))}`")
+
+
+@app.command()
+def compare(
+    problem_name: str = typer.Option("serial-parallel-3dof", "--problem",
+                                     help=f"Problem: {', '.join(problem_names())}, or pymoo:NAME (e.g. pymoo:zdt1)."),
+    algorithms: str = typer.Option("moeed,mode,nsga2,gde3", "--algorithms",
+                                   help="Comma-separated algorithms, each with options as name:key=value:... "
+                                        "(e.g. moeed:eef=0.5,mode,nsga2:pop_size=50,gde3)."),
+    seeds: int = typer.Option(3, "--seeds", help="Runs per algorithm (seeds 1..N)."),
+    evaluations: int = typer.Option(..., "--evaluations", "-n", help="Evaluation budget of every run."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output folder (a run directory per algorithm and seed, tables, "
+                                                      "figures); rerun to resume."),
+    variant: Optional[Variant] = typer.Option(None, "--variant", metavar="VARIANT",
+                                              help="serial-parallel-3dof bounds variant: corrected (default) or "
+                                                   "as-printed."),
+    integrator: Optional[Integrator] = typer.Option(None, "--integrator",
+                                                    help="serial-parallel-3dof integrator (default euler)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP),
+    local_cluster: Optional[int] = typer.Option(None, "--local-cluster", metavar="N", help=_LOCAL_CLUSTER_HELP),
+) -> None:
+    """Compare algorithms on one problem: the same budget and seeds for all.
+
+    Each (algorithm, seed) is a resumable run directory OUT/ALGORITHM/seed-S (open it with explore or
+    resume). Writes OUT/compare.md and compare.csv (hypervolume on a common normalisation, IGD where the
+    problem has a reference front, evaluations to the first feasible design, front size, wall time),
+    compare.json, fronts.png and hypervolume.png. With --scheduler or --local-cluster each run is a task on
+    the cluster's workers (OUT on a file system they share); the table is the same."""
+    from mechatron.experiments import RunError
+    from mechatron.experiments.compare import compare as run_compare, parse_algorithms, run_configs
+
+    problem_options = {k: v.value for k, v in (("variant", variant), ("integrator", integrator)) if v is not None}
+    if problem_options and problem_name.startswith("pymoo:"):
+        raise _fail(f"--{' and --'.join(problem_options)} apply to mechatron problems "
+                    f"({', '.join(problem_names())}), not to {problem_name}")
+    try:
+        specs = parse_algorithms(algorithms)
+        configs = run_configs(problem_name, specs, seeds, evaluations, problem_options)
+        next(iter(configs.values())).build_problem()
+    except ValueError as error:
+        raise _fail(str(error)) from None
+    console.print(f"[bold]compare[/bold] on {escape(problem_name)} · {', '.join(s.label for s in specs)} · "
+                  f"{seeds} seed(s) · {evaluations:,} evaluations each · {escape(str(out))}")
+
+    def report(label, seed, summary):
+        console.print(f"  {escape(label)} seed {seed}: {summary.status}, front {summary.archive_size}, "
+                      f"{summary.evaluations:,} evaluations, {summary.elapsed_seconds:,.1f} s")
+
+    try:
+        with _cluster(scheduler, local_cluster) as client:
+            result = run_compare(problem_name, specs, seeds, evaluations, out, problem_options=problem_options,
+                                 client=client, progress=report)
+    except (ValueError, RunError) as error:
+        raise _fail(str(error)) from None
+    except OSError as error:
+        raise _fail(f"cannot use {out}: {error}") from None
+    except KeyboardInterrupt:
+        err_console.print(f"[yellow]interrupted[/yellow]; continue with the same command")
+        raise typer.Exit(130) from None
+    table = Table("algorithm", "feasible runs", "hypervolume", "IGD", "first feasible", "front size", "wall (s)")
+    for row in result.summary:
+        def pm(key, digits=4):
+            mean, std = row[f"{key}_mean"], row[f"{key}_std"]
+            return "-" if mean is None else f"{mean:.{digits}g}" + ("" if std is None else f" ± {std:.2g}")
+        table.add_row(row["algorithm"], f"{row['runs_with_feasible']}/{row['runs']}", pm("hypervolume"), pm("igd"),
+                      pm("first_feasible_evaluations", 6), pm("front_size"), pm("wall_seconds", 3))
+    console.print(table)
+    console.print(f"tables written to {escape(str(result.paths['markdown']))} and {escape(str(result.paths['csv']))}")
 
 
 if __name__ == "__main__":  # pragma: no cover

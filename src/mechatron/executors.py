@@ -3,11 +3,13 @@
 :func:`simulate_distributed` splits a population into one chunk per worker thread, runs
 :func:`mechatron.simulation.simulate_batch` on each worker and stitches the chunks back in
 order, so the result is identical to an in-process evaluation (every design's
-simulation is independent and deterministic).
+simulation is independent and deterministic). :func:`dask_client` opens the client the
+command line's ``--scheduler ADDRESS`` / ``--local-cluster N`` ask for (see docs/cluster.md).
 """
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import fields
 
 import numpy as np
@@ -37,3 +39,38 @@ def simulate_distributed(client, loop: ClosedLoop, theta, settings: SimulationSe
         values = [getattr(r, name) for r in results]
         merged[name] = None if values[0] is None else np.concatenate(values, axis=0)
     return RawSimulation(**merged)
+
+
+@contextlib.contextmanager
+def dask_client(scheduler: str | None = None, local_cluster: int | None = None):
+    """A ``distributed.Client`` for ``with``: to the scheduler at ``scheduler`` (e.g.
+    ``tcp://10.0.0.5:8786``, or a scheduler file ``*.json``), or to a new ``LocalCluster`` of
+    ``local_cluster`` worker processes (one thread each) that is closed afterwards; None (no
+    cluster) when neither is given. ValueError naming the option for bad values or both at once.
+    """
+    if scheduler is not None and local_cluster is not None:
+        raise ValueError("give --scheduler ADDRESS or --local-cluster N, not both")
+    if local_cluster is not None and (isinstance(local_cluster, bool) or not isinstance(local_cluster, int)
+                                      or local_cluster < 1):
+        raise ValueError(f"local_cluster must be a positive integer (workers), got {local_cluster!r}")
+    if scheduler is not None and (not isinstance(scheduler, str) or not scheduler.strip()):
+        raise ValueError(f"scheduler must be a scheduler address such as tcp://HOST:8786, got {scheduler!r}")
+    if scheduler is None and local_cluster is None:
+        yield None
+        return
+    from distributed import Client, LocalCluster
+
+    if local_cluster is not None:
+        with LocalCluster(n_workers=local_cluster, threads_per_worker=1, processes=True,
+                          dashboard_address=None) as cluster, Client(cluster) as client:
+            yield client
+        return
+    try:
+        if scheduler.endswith(".json"):
+            client = Client(scheduler_file=scheduler, timeout="30s")
+        else:
+            client = Client(scheduler, timeout="30s")
+    except (OSError, TimeoutError) as error:
+        raise ValueError(f"scheduler: cannot reach {scheduler!r}: {error}") from None
+    with client:
+        yield client

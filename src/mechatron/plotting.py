@@ -423,3 +423,30 @@ def plot_shares(shares: dict, path=None, ylabel: str = "share", title: str | Non
     fig.tight_layout()
     _save(fig, path)
     return fig
+
+
+def plot_indicator(curves: dict, path=None, ylabel: str = "hypervolume", title: str | None = None) -> Figure:
+    """An indicator against evaluations: ``{label: [(evaluations (K,), values (K,)), ...]}`` (one
+    pair per seed). Each seed is a thin line, the mean over seeds (on the first seed's
+    evaluations, each seed's value being its latest snapshot at or before) a thick one.
+    Returns the figure; writes it to ``path`` if given."""
+    fig = Figure(figsize=(6.0, 4.0))
+    ax = fig.add_subplot(1, 1, 1)
+    for k, (label, runs) in enumerate(curves.items()):
+        colour = f"C{k % 10}"
+        for evaluations, values in runs:
+            ax.plot(evaluations, values, color=colour, lw=0.6, alpha=0.4)
+        grid = np.asarray(runs[0][0], dtype=float)
+        at = [np.asarray(v, dtype=float)[np.clip(np.searchsorted(e, grid, side="right") - 1, 0, len(e) - 1)]
+              for e, v in runs]
+        ax.plot(grid, np.mean(at, axis=0), color=colour, lw=1.8, label=f"{label} ({len(runs)} seeds)")
+    ax.set_xlabel("evaluations")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+    if curves:
+        ax.legend(fontsize=8, loc="best", frameon=False)
+    if title:
+        ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    _save(fig, path)
+    return fig

@@ -2,7 +2,9 @@
 
 A run is a :class:`RunConfig` (problem, algorithm, budget, seed) driven through the
 ask/tell :class:`~mechatron.algorithms.MOEEDEngine` (``moeed``, ``mode``) or
-:class:`~mechatron.algorithms.HybridEngine` (``hybrid``, ``de``: single-objective) in a run
+:class:`~mechatron.algorithms.HybridEngine` (``hybrid``, ``de``: single-objective) or
+:class:`~mechatron.algorithms.pymoo_engine.PymooEngine` (pymoo's ``nsga2``, ``gde3``, ``spea2``,
+``smsemoa``, ``agemoea``; their front is the feasible non-dominated part of pymoo's ``opt``) in a run
 directory::
 
     from mechatron.experiments import RunConfig, start_run, resume_run
@@ -41,6 +43,9 @@ Files in the run directory:
   ``pareto.parquet`` holds the same table when ``pyarrow`` is importable. For ``hybrid``
   and ``de`` it has one row: the best design (Mezura-Coello: best feasible J, else least
   violation).
+- ``fronts.npz`` (at completion, multi-objective engines): ``evaluations`` (K,) and ``F_0 .. F_{K-1}``,
+  the front's objectives each time another ``1 / FRONT_SNAPSHOTS`` of the budget was spent
+  (and at the end), for indicator-against-evaluations plots; checkpointed with the history.
 - ``best.json`` (at completion, ``hybrid`` and ``de``): the best design ``x``, its
   objective ``F``, ``status`` (feasible, infeasible, failed), violation count and constraint
   distance, the phase that found it, the fine search's outcome (``sqp``) and, for problems
@@ -84,6 +89,7 @@ from mechatron.algorithms.dominance import evaluate
 from mechatron.algorithms.hybrid import HybridConfig, HybridEngine, HybridState
 from mechatron.algorithms.moeed import EngineState, MOEEDConfig, MOEEDEngine, check_moeed_eef
 from mechatron.algorithms import ALGORITHMS as _ALGORITHM_CLASSES, SINGLE_OBJECTIVE
+from mechatron.algorithms.pymoo_engine import PYMOO_ALGORITHMS, PymooConfig, PymooEngine, PymooState
 from mechatron.io import write_bytes_atomic, write_json_atomic
 from mechatron.problems import get_problem, problem_names
 
@@ -106,8 +112,8 @@ __all__ = [
     "start_run",
 ]
 
-ALGORITHMS = tuple(_ALGORITHM_CLASSES)
-"""Algorithm names accepted by :class:`RunConfig`."""
+ALGORITHMS = tuple(_ALGORITHM_CLASSES) + tuple(PYMOO_ALGORITHMS)
+"""Algorithm names accepted by :class:`RunConfig`: ours, then pymoo's (:mod:`mechatron.algorithms.pymoo_engine`)."""
 
 PYMOO_PREFIX = "pymoo:"
 CHECKPOINT_FORMAT = "mechatron.run-checkpoint"
@@ -115,8 +121,9 @@ CHECKPOINT_VERSION = 1
 
 RUN_JSON, CHECKPOINT, HISTORY, PARETO, PARETO_PARQUET, LOCK = (
     "run.json", "checkpoint.pkl", "history.csv", "pareto.csv", "pareto.parquet", ".lock")
-BEST = "best.json"
-_RUN_FILES = (RUN_JSON, CHECKPOINT, HISTORY, PARETO, PARETO_PARQUET, BEST)
+BEST, FRONTS = "best.json", "fronts.npz"
+FRONT_SNAPSHOTS = 40  # fronts.npz: the front each time another 1/40 of the budget is spent
+_RUN_FILES = (RUN_JSON, CHECKPOINT, HISTORY, PARETO, PARETO_PARQUET, BEST, FRONTS)
 _ENGINE_FIELDS = tuple(f.name for f in fields(MOEEDConfig))
 _OPTION_FIELDS = tuple(n for n in _ENGINE_FIELDS if n not in ("max_generations", "max_evaluations"))  # the budget's
 _HYBRID_OPTIONS = tuple(f.name for f in fields(HybridConfig) if f.name != "switch_generation")  # derived from the budget
@@ -198,7 +205,8 @@ class RunConfig:
         the budget), e.g. ``eef``, ``pop_size``, ``second_pop_size``; ``mode`` takes no ``eef``;
         ``hybrid``: :class:`~mechatron.algorithms.HybridConfig` fields except
         ``switch_generation`` (derived from the budget), e.g. ``pop_size``, ``sqp_max_iter``;
-        ``de``: ``pop_size``, ``F``, ``CR``, ``bound_handling``
+        ``de``: ``pop_size``, ``F``, ``CR``, ``bound_handling``; pymoo's ``nsga2``, ``gde3``,
+        ``spea2``, ``smsemoa``, ``agemoea``: :data:`~mechatron.algorithms.pymoo_engine.PYMOO_ALGORITHM_OPTIONS`
     evaluations : budget; the engine runs ``MOEEDConfig.for_budget(evaluations, **options)``
         until the budget is spent (at most one generation more); at least the initial
         population plus one generation (200 with the defaults); for ``hybrid`` the budget of
@@ -248,6 +256,11 @@ class RunConfig:
         if not isinstance(self.algorithm_options, dict):
             raise ValueError(f"algorithm_options must be a dict, got {type(self.algorithm_options).__name__}")
         options = _json_canonical("algorithm_options", self.algorithm_options)
+        if self.algorithm in PYMOO_ALGORITHMS:
+            object.__setattr__(self, "algorithm_options", options)
+            self._check_budget_and_checkpoints()
+            self.engine_config()  # PymooConfig checks the options
+            return
         valid = [n for n in _OPTION_FIELDS if not (self.algorithm == "mode" and n == "eef")]
         derived = ("max_generations", "max_evaluations")
         if self.algorithm in SINGLE_OBJECTIVE:
@@ -271,8 +284,10 @@ class RunConfig:
                     raise ValueError(f"pop_size: population too small for rand/1 (needs >= 4), got {options[name]}")
                 raise ValueError(f"{name} must be an integer >= 1, got {options[name]}")
         object.__setattr__(self, "algorithm_options", options)
+        self._check_budget_and_checkpoints()
+        self.engine_config()  # option values (F, CR, bound_handling, ...) checked by MOEEDConfig
 
-        # budget, seed, checkpoints
+    def _check_budget_and_checkpoints(self) -> None:
         if not _is_int(self.evaluations) or self.evaluations <= 0:
             raise ValueError(f"evaluations must be a positive integer (the budget), got {self.evaluations!r}")
         object.__setattr__(self, "evaluations", int(self.evaluations))
@@ -294,12 +309,12 @@ class RunConfig:
         if self.robust is not None:
             object.__setattr__(self, "robust", _check_robust(self.robust, self.problem))
 
-        self.engine_config()  # option values (F, CR, bound_handling, ...) checked by MOEEDConfig
-
-    def engine_config(self) -> MOEEDConfig | HybridConfig:
+    def engine_config(self) -> MOEEDConfig | HybridConfig | PymooConfig:
         """The resolved engine configuration: ``MOEEDConfig.for_budget(evaluations, ...)`` (or
         ``HybridConfig.for_budget``, with ``sqp_max_iter = 0`` for ``de``)."""
         options = dict(self.algorithm_options)
+        if self.algorithm in PYMOO_ALGORITHMS:
+            return PymooConfig(self.algorithm, options, self.evaluations)
         if self.algorithm in SINGLE_OBJECTIVE:
             if self.algorithm == "de":
                 options["sqp_max_iter"] = 0
@@ -510,9 +525,11 @@ class _EnvelopeUnpickler(pickle.Unpickler):
         raise pickle.UnpicklingError(f"unexpected object {module}.{name} in the checkpoint envelope")
 
 
-def _checkpoint_bytes(config: RunConfig, state: EngineState | HybridState, history: list, elapsed: float) -> bytes:
+def _checkpoint_bytes(config: RunConfig, state: EngineState | HybridState | PymooState, history: list,
+                      elapsed: float, fronts: list | None = None) -> bytes:
     payload = pickle.dumps({"config": config.to_dict(), "state": state, "history": history,
-                            "elapsed_seconds": float(elapsed), "mechatron_version": __version__},
+                            "elapsed_seconds": float(elapsed), "mechatron_version": __version__,
+                            "fronts": fronts or []},
                            protocol=pickle.HIGHEST_PROTOCOL)
     envelope = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
                 "sha256": hashlib.sha256(payload).hexdigest(), "payload": payload}
@@ -663,8 +680,10 @@ def _versions() -> dict:
             "platform": platform.platform()}
 
 
-def _engine_dict(cfg: MOEEDConfig | HybridConfig) -> dict:
+def _engine_dict(cfg: MOEEDConfig | HybridConfig | PymooConfig) -> dict:
     out = json.loads(json.dumps(asdict(cfg)))
+    if isinstance(cfg, PymooConfig):
+        return out
     if isinstance(cfg, HybridConfig):
         out["de_evaluations"] = cfg.evaluations()  # the SQP's come on top
         return out
@@ -673,7 +692,9 @@ def _engine_dict(cfg: MOEEDConfig | HybridConfig) -> dict:
     return out
 
 
-def _engine(cfg: MOEEDConfig | HybridConfig):
+def _engine(cfg: MOEEDConfig | HybridConfig | PymooConfig):
+    if isinstance(cfg, PymooConfig):
+        return PymooEngine(cfg)
     return HybridEngine(cfg) if isinstance(cfg, HybridConfig) else MOEEDEngine(cfg)
 
 
@@ -743,12 +764,18 @@ def _paths(out_dir: Path, parquet: bool, best: bool = False) -> dict:
 class _Driver:
     """The generation loop of one process on one run directory (the lock is held)."""
 
-    def __init__(self, out_dir: Path, config: RunConfig, problem, engine_cfg: MOEEDConfig | HybridConfig,
-                 info: dict, state: EngineState | HybridState | None, history: list, elapsed: float, progress):
+    def __init__(self, out_dir: Path, config: RunConfig, problem, engine_cfg: MOEEDConfig | HybridConfig | PymooConfig,
+                 info: dict, state: EngineState | HybridState | PymooState | None, history: list, elapsed: float,
+                 progress, fronts: list | None = None):
         self.out, self.config, self.problem, self.info = out_dir, config, problem, info
         self.engine = _engine(engine_cfg)
-        self.state = state if state is not None else self.engine.start(
-            problem.xl, problem.xu, np.random.default_rng(config.seed))
+        if state is not None:
+            self.state = state
+        elif isinstance(self.engine, PymooEngine):
+            self.state = self.engine.start(problem, config.seed)  # pymoo seeds default_rng(seed) itself
+        else:
+            self.state = self.engine.start(problem.xl, problem.xu, np.random.default_rng(config.seed))
+        self.fronts = list(fronts or [])  # (evaluations, archive F) snapshots, for indicator-vs-evaluations
         self.history, self.elapsed_before, self.progress = history, float(elapsed), progress
         self.started = time.perf_counter()
         self.saved_rows = len(history) if state is not None else -1  # rows in the checkpoint on disk
@@ -758,7 +785,7 @@ class _Driver:
 
     def checkpoint(self) -> None:
         write_bytes_atomic(self.out / CHECKPOINT,
-                            _checkpoint_bytes(self.config, self.state, self.history, self.elapsed()))
+                            _checkpoint_bytes(self.config, self.state, self.history, self.elapsed(), self.fronts))
         self.saved_rows = len(self.history)
         self.write_history()
 
@@ -780,11 +807,12 @@ class _Driver:
         try:
             while not engine.finished(state):
                 consistent = False
-                if isinstance(engine, HybridEngine):
-                    engine.step(state, self.problem)  # a DE generation or the whole fine search
+                if isinstance(engine, (HybridEngine, PymooEngine)):
+                    engine.step(state, self.problem)  # a generation (hybrid: or the whole fine search)
                 else:
                     X = engine.ask(state)
                     engine.tell(state, X, evaluate(self.problem, X))
+                self.snapshot()
                 row = engine.history_row(state)
                 row["elapsed_seconds"] = self.elapsed()
                 self.history.append(row)
@@ -810,6 +838,23 @@ class _Driver:
             raise
         return self.finish()
 
+    def snapshot(self) -> None:
+        """Keep the front's objectives each time another ``1 / FRONT_SNAPSHOTS`` of the budget is spent."""
+        if isinstance(self.engine, HybridEngine):
+            return
+        step = self.config.evaluations / FRONT_SNAPSHOTS
+        done = self.fronts[-1][0] if self.fronts else 0
+        n = int(self.state.n_evaluations)
+        if not self.fronts or n >= self.config.evaluations or math.floor(n / step) > math.floor(done / step):
+            self.fronts.append((n, np.array(self.state.archive.F, dtype=float)))
+
+    def write_fronts(self) -> None:
+        arrays = {"evaluations": np.array([n for n, _ in self.fronts], dtype=np.int64)}
+        arrays.update({f"F_{k}": F for k, (_, F) in enumerate(self.fronts)})
+        buffer = io.BytesIO()
+        np.savez(buffer, **arrays)
+        write_bytes_atomic(self.out / FRONTS, buffer.getvalue())
+
     def finish(self) -> RunSummary:
         state, out = self.state, self.out
         if self.saved_rows != len(self.history):
@@ -828,8 +873,12 @@ class _Driver:
         header, columns = _pareto_table(self.problem, front_X, front_F)
         write_bytes_atomic(out / PARETO, _csv_bytes(header, zip(*columns) if len(front_X) else []))
         parquet = _write_parquet(out / PARETO_PARQUET, header, columns)
+        if not hybrid:
+            self.write_fronts()
         elapsed = self.elapsed()
         paths = _paths(out, parquet, best=hybrid)
+        if not hybrid:
+            paths["fronts"] = out / FRONTS
         summary = {"generations": int(state.generation), "evaluations": int(state.n_evaluations),
                    "failed_evaluations": int(state.n_failed), "archive_size": len(front_X),
                    "elapsed_seconds": elapsed}
@@ -877,11 +926,25 @@ def check_new_run_dir(out_dir: str | os.PathLike) -> None:
         _refuse_existing(out)
 
 
+def _with_executor(problem, executor):
+    """``problem`` evaluating on ``executor`` (a ``distributed.Client``); results are unchanged."""
+    if executor is None:
+        return problem
+    from mechatron.problems.base import CoDesignProblem
+
+    if not isinstance(problem, CoDesignProblem):
+        raise ValueError(f"evaluations on a cluster need a mechatron problem ({', '.join(problem_names())}); "
+                         f"run the whole run as a task instead")
+    problem.executor = executor
+    return problem
+
+
 def start_run(config: RunConfig, out_dir: str | os.PathLike,
-              progress: Callable[[dict], Any] | None = None) -> RunSummary:
+              progress: Callable[[dict], Any] | None = None, executor=None) -> RunSummary:
     """Run ``config`` to completion in a new run directory ``out_dir`` (created if needed).
 
-    ``progress(row)`` is called after each generation with its history row. Raises
+    ``progress(row)`` is called after each generation with its history row; ``executor`` (a
+    ``distributed.Client``) evaluates each generation on a cluster, with the same results. Raises
     ValueError for a problem that cannot be built, :class:`RunExistsError` if ``out_dir``
     already holds a run (nothing is touched: use :func:`resume_run` or another directory),
     :class:`RunInUseError` if another process runs in it.
@@ -890,7 +953,7 @@ def start_run(config: RunConfig, out_dir: str | os.PathLike,
         raise TypeError(f"config must be a RunConfig, got {type(config).__name__}")
     out = Path(out_dir)
     check_new_run_dir(out)
-    problem = config.build_problem()  # before touching anything
+    problem = _with_executor(config.build_problem(), executor)  # before touching anything
     engine_cfg = config.engine_config()
     out.mkdir(parents=True, exist_ok=True)
     with _RunLock(out):
@@ -915,7 +978,8 @@ def _completed_summary(out: Path, info: dict) -> RunSummary | None:
                       budget=(info.get("config") or {}).get("evaluations"), best=summary.get("best"))
 
 
-def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | None = None) -> RunSummary:
+def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | None = None,
+               executor=None) -> RunSummary:
     """Continue the run in ``out_dir`` from its last checkpoint (or from the start if it was
     killed before its first checkpoint) to completion.
 
@@ -946,15 +1010,17 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
                 raise CheckpointError(f"{out / RUN_JSON} and {out / CHECKPOINT} describe different runs; "
                                       "nothing was changed")
             state, history, elapsed = data["state"], data["history"], float(data.get("elapsed_seconds", 0.0))
+            fronts = data.get("fronts", [])
         elif info is not None:  # killed before the first checkpoint: start again (same seed, same run)
             try:
                 config = RunConfig.from_dict(info["config"])
             except ValueError as error:
                 raise CheckpointError(f"{out / RUN_JSON} holds an invalid configuration: {error}") from None
             state, history, elapsed = None, [], float(info.get("timings", {}).get("elapsed_seconds", 0.0))
+            fronts = []
         else:
             raise RunError(f"{out} holds no {RUN_JSON} or {CHECKPOINT} to resume from")
-        problem = config.build_problem()
+        problem = _with_executor(config.build_problem(), executor)
         engine_cfg = config.engine_config()
         fresh = _initial_info(config, engine_cfg, problem)
         if info is None:
@@ -967,7 +1033,7 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
             timings.update(last_started=_now(), finished=None, elapsed_seconds=elapsed,
                            sessions=int(timings.get("sessions", 1)) + 1)
         _remove_stale_temporaries(out)
-        driver = _Driver(out, config, problem, engine_cfg, info, state, history, elapsed, progress)
+        driver = _Driver(out, config, problem, engine_cfg, info, state, history, elapsed, progress, fronts)
         driver.write_info()
         if state is not None:
             driver.write_history()  # history.csv matches the checkpoint we continue from
