@@ -159,7 +159,7 @@ class PymooEngine:
         state.n_feasible += int(feasible.sum())
         state.generation = int(algorithm.n_gen) - 1
         opt = algorithm.opt
-        keep = np.asarray(opt.get("feasible"), dtype=bool).reshape(-1) if opt is not None else np.zeros(0, bool)
+        keep = (np.asarray(opt.get("CV"), dtype=float).reshape(-1) <= 0) if opt is not None else np.zeros(0, bool)
         n_var, n_obj = int(problem.n_var), int(problem.n_obj)
         if opt is None or not keep.any():
             state.archive = _Front(np.zeros((0, n_var)), np.zeros((0, n_obj)))

@@ -568,7 +568,7 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
         raise CheckpointError(f"the checkpoint {path} cannot be loaded ({type(error).__name__}: {error}); "
                               f"{hint}") from None
     if not (isinstance(data, dict) and isinstance(data.get("config"), dict)
-            and isinstance(data.get("state"), (EngineState, HybridState)) and isinstance(data.get("history"), list)):
+            and isinstance(data.get("state"), (EngineState, HybridState, PymooState)) and isinstance(data.get("history"), list)):
         raise CheckpointError(f"the checkpoint {path} does not hold a run (config, engine state, history); {hint}")
     return data
 

@@ -1,0 +1,115 @@
+"""``mechatron compare``, pymoo's algorithms as run engines, and runs on a Dask cluster (issue 8)."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from mechatron.cli import app
+from mechatron.executors import dask_client
+from mechatron.experiments.compare import AlgorithmSpec, compare, parse_algorithms, run_configs
+from mechatron.experiments.runner import RunConfig, resume_run, start_run
+
+
+def test_parse_algorithms_with_options():
+    specs = parse_algorithms("moeed:preset=improved:eef=0.5, mode,nsga2:pop_size=50,gde3:F=[0.3,0.9]")
+    assert specs == [AlgorithmSpec("moeed", {"preset": "improved", "eef": 0.5}), AlgorithmSpec("mode"),
+                     AlgorithmSpec("nsga2", {"pop_size": 50}), AlgorithmSpec("gde3", {"F": [0.3, 0.9]})]
+    assert specs[0].label == "moeed-eef=0.5-preset=improved"
+    for bad, words in (("", "at least one"), ("moeed,,mode", "empty entry"), ("moeed:eef", "key=value"),
+                       ("moeed:eef=0.5:eef=0.6", "twice"), ("mode,mode", "twice")):
+        with pytest.raises(ValueError, match=words):
+            parse_algorithms(bad)
+
+
+def test_unknown_options_are_refused_naming_the_valid_ones():
+    with pytest.raises(ValueError, match="unknown option.*'pop_sise'.*valid options: pop_size, n_offsprings"):
+        run_configs("pymoo:zdt1", parse_algorithms("nsga2:pop_sise=20"), 1, 400)
+    with pytest.raises(ValueError, match="unknown option.*'archive_sze'"):
+        run_configs("pymoo:zdt1", parse_algorithms("mode:archive_sze=3"), 1, 400)
+    with pytest.raises(ValueError, match="unknown algorithm 'nsga9'.*nsga2, gde3"):
+        run_configs("pymoo:zdt1", parse_algorithms("nsga9"), 1, 400)
+    with pytest.raises(ValueError, match="seeds must be a positive integer"):
+        run_configs("pymoo:zdt1", parse_algorithms("nsga2"), 0, 400)
+    with pytest.raises(ValueError, match="GDE3|variant"):
+        RunConfig(problem="pymoo:zdt1", algorithm="gde3", algorithm_options={"variant": "DE/nonsense"},
+                  evaluations=400, seed=1)
+
+
+@pytest.mark.parametrize("algorithm", ["nsga2", "gde3"])
+def test_pymoo_run_interrupted_and_resumed_is_identical(tmp_path, algorithm):
+    config = RunConfig(problem="pymoo:zdt2", algorithm=algorithm, algorithm_options={"pop_size": 20},
+                       evaluations=600, seed=5, checkpoint_seconds=None, checkpoint_generations=4)
+    start_run(config, tmp_path / "whole")
+
+    def stop(row):
+        if row["generation"] == 9:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        start_run(config, tmp_path / "cut", progress=stop)
+    assert json.loads((tmp_path / "cut" / "run.json").read_text())["status"] == "interrupted"
+    summary = resume_run(tmp_path / "cut")
+    assert summary.evaluations == 600 and summary.archive_size > 0
+    for name in ("pareto.csv", "fronts.npz"):
+        assert (tmp_path / "whole" / name).read_bytes() == (tmp_path / "cut" / name).read_bytes(), name
+    with np.load(tmp_path / "whole" / "fronts.npz") as fronts:
+        assert fronts["evaluations"][-1] == 600 and len(fronts["evaluations"]) >= 20
+
+
+def _table(out):
+    with open(out / "compare.csv", newline="") as handle:
+        return [{k: v for k, v in row.items() if k != "wall_seconds"} for row in csv.DictReader(handle)]
+
+
+@pytest.mark.slow
+def test_compare_on_a_local_cluster_equals_serial(tmp_path):
+    """Four algorithms x three seeds on ZDT3, serially and as tasks on two worker processes."""
+    specs = parse_algorithms("moeed:pop_size=20:second_pop_size=20,mode:pop_size=20,nsga2:pop_size=20,"
+                             "gde3:pop_size=20")
+    serial = compare("pymoo:zdt3", specs, 3, 400, tmp_path / "serial", plots=False)
+    with dask_client(local_cluster=2) as client:
+        assert len(client.nthreads()) == 2
+        cluster = compare("pymoo:zdt3", specs, 3, 400, tmp_path / "cluster", plots=False, client=client)
+    assert len(serial.rows) == 12
+    assert _table(tmp_path / "serial") == _table(tmp_path / "cluster")
+    for row in serial.rows:
+        a, b = (tmp_path / side / row["run_dir"] for side in ("serial", "cluster"))
+        assert (a / "pareto.csv").read_bytes() == (b / "pareto.csv").read_bytes(), row["run_dir"]
+    # the indicators: IGD against ZDT3's true front, hypervolume on its normalisation
+    assert all(r["igd"] is not None and r["igd"] > 0 and 0 <= r["hypervolume"] < 1.1 ** 2 for r in serial.rows)
+    assert serial.setup["normalisation"]["from"] == "reference front"
+
+
+def test_compare_command_writes_tables_and_plots_and_resumes(tmp_path):
+    out = tmp_path / "cmp"
+    args = ["compare", "--problem", "pymoo:zdt1", "--algorithms", "nsga2:pop_size=10,mode:pop_size=10",
+            "--seeds", "2", "--evaluations", "200", "--out", str(out)]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    for name in ("compare.md", "compare.csv", "compare.json", "fronts.png", "hypervolume.png"):
+        assert (out / name).exists(), name
+    table = (out / "compare.md").read_text()
+    assert "| nsga2-pop_size=10 | 2/2 |" in table and "| mode-pop_size=10 | 2/2 |" in table
+    assert (out / "nsga2-pop_size=10" / "seed-2" / "run.json").exists()
+    first = _table(out)
+    again = CliRunner().invoke(app, args)  # complete runs are reused, the table is the same
+    assert again.exit_code == 0, again.output
+    assert _table(out) == first
+    bad = CliRunner().invoke(app, args[:4] + ["nsga2:pop_sise=10"] + args[5:])
+    assert bad.exit_code == 2 and "pop_sise" in bad.output and "valid options" in bad.output
+    other = CliRunner().invoke(app, args[:-3] + ["300", "--out", str(out)])  # another budget into the same OUT
+    assert other.exit_code == 2 and "another configuration" in other.output
+
+
+def test_cluster_options_are_checked():
+    with pytest.raises(ValueError, match="not both"):
+        with dask_client("tcp://127.0.0.1:1", 2):
+            pass
+    with pytest.raises(ValueError, match="local_cluster must be a positive integer"):
+        with dask_client(local_cluster=0):
+            pass
+    with dask_client() as client:
+        assert client is None
