@@ -113,3 +113,23 @@ def test_cluster_options_are_checked():
             pass
     with dask_client() as client:
         assert client is None
+
+
+@pytest.mark.slow
+def test_optimize_on_a_local_cluster_equals_serial(tmp_path):
+    """Each generation's evaluations on two worker processes: the same run, byte for byte."""
+    common = ["optimize", "--problem", "serial-parallel-3dof", "--algorithm", "moeed", "--evaluations", "300",
+              "--pop-size", "20", "--second-pop-size", "20", "--eef", "0.5", "--seed", "4"]
+    serial = CliRunner().invoke(app, common + ["--out", str(tmp_path / "serial")])
+    assert serial.exit_code == 0, serial.output
+    cluster = CliRunner().invoke(app, common + ["--out", str(tmp_path / "cluster"), "--local-cluster", "2"])
+    assert cluster.exit_code == 0, cluster.output
+    assert "dask cluster" in cluster.output
+    for name in ("pareto.csv", "fronts.npz"):
+        assert (tmp_path / "serial" / name).read_bytes() == (tmp_path / "cluster" / name).read_bytes(), name
+    with open(tmp_path / "serial" / "history.csv") as a, open(tmp_path / "cluster" / "history.csv") as b:
+        strip = lambda rows: [{k: v for k, v in r.items() if k != "elapsed_seconds"} for r in csv.DictReader(rows)]
+        assert strip(a) == strip(b)
+    both = CliRunner().invoke(app, common + ["--out", str(tmp_path / "x"), "--local-cluster", "2",
+                                             "--scheduler", "tcp://127.0.0.1:1"])
+    assert both.exit_code == 2 and "not both" in both.output

@@ -16,6 +16,23 @@ import numpy as np
 
 from mechatron.simulation import ClosedLoop, RawSimulation, SimulationSettings, simulate_batch
 
+_SCATTERED: dict = {}  # (client id, id(loop), id(settings)) -> (loop, settings, their futures on the workers)
+
+
+def _scattered(client, loop: ClosedLoop, settings: SimulationSettings):
+    """``loop`` and ``settings`` sent to every worker once per client (futures), not with every chunk:
+    unpickling a closed loop (its compiled kernel) on a worker costs far more than a generation's
+    scheduling."""
+    key = (client.id, id(loop), id(settings))
+    entry = _SCATTERED.get(key)
+    if entry is None or entry[0] is not loop or entry[1] is not settings:
+        if len(_SCATTERED) > 16:
+            _SCATTERED.clear()
+        futures = client.scatter([loop, settings], broadcast=True, hash=False)
+        entry = _SCATTERED[key] = (loop, settings, *futures)
+    return entry[2], entry[3]
+
+
 def simulate_distributed(client, loop: ClosedLoop, theta, settings: SimulationSettings,
                          record: bool = False, chunks: int | None = None, initial_states=None) -> RawSimulation:
     """Evaluate ``theta`` (N, n_theta) on a ``distributed.Client``; same result as in-process.
@@ -31,7 +48,8 @@ def simulate_distributed(client, loop: ClosedLoop, theta, settings: SimulationSe
     bounds = np.array_split(np.arange(len(theta)), min(chunks, len(theta)))
     parts = [theta[b] for b in bounds if len(b)]
     starts = [None if initial_states is None else np.asarray(initial_states)[b] for b in bounds if len(b)]
-    futures = client.map(simulate_batch, [loop] * len(parts), parts, [settings] * len(parts),
+    loop_on_workers, settings_on_workers = _scattered(client, loop, settings)
+    futures = client.map(simulate_batch, [loop_on_workers] * len(parts), parts, [settings_on_workers] * len(parts),
                          [record] * len(parts), starts, pure=False)
     results = client.gather(futures)
     merged = {}
