@@ -133,3 +133,9 @@ def test_optimize_on_a_local_cluster_equals_serial(tmp_path):
     both = CliRunner().invoke(app, common + ["--out", str(tmp_path / "x"), "--local-cluster", "2",
                                              "--scheduler", "tcp://127.0.0.1:1"])
     assert both.exit_code == 2 and "not both" in both.output
+
+
+def test_compare_help_is_not_cut():
+    result = CliRunner().invoke(app, ["compare", "--help"], terminal_width=80, env={"COLUMNS": "80"})
+    assert result.exit_code == 0 and "…" not in result.output
+    assert "--local-cluster" in result.output and "--scheduler" in result.output

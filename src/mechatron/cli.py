@@ -621,9 +621,9 @@ def optimize(
     scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP),
     local_cluster: Optional[int] = typer.Option(None, "--local-cluster", metavar="N", help=_LOCAL_CLUSTER_HELP),
 ) -> None:
-    """Run MOEED, MODE, hybrid or DE (or pymoo's nsga2, gde3, spea2, smsemoa, agemoea) in a resumable run directory.
+    """Run MOEED, MODE, hybrid or DE in a resumable run directory.
 
-    With --scheduler or --local-cluster, a mechatron problem's evaluations of each generation go to the
+    pymoo's nsga2, gde3, spea2, smsemoa and agemoea run the same way. With --scheduler or --local-cluster, a mechatron problem's evaluations of each generation go to the
     cluster's workers (a pymoo test problem's whole run goes to one worker); the results are the same.
 
     It spends the evaluation budget given (hybrid: the DE phase); the hybrid (DE + SQP) and DE take
