@@ -1102,7 +1102,7 @@ def compare(
                                      help=f"Problem: {', '.join(problem_names())}, or pymoo:NAME (e.g. pymoo:zdt1)."),
     algorithms: str = typer.Option("moeed,mode,nsga2,gde3", "--algorithms",
                                    help="Comma-separated algorithms, each with options as name:key=value:... "
-                                        "(e.g. moeed:eef=0.5,mode,nsga2:pop_size=50,gde3)."),
+                                        "(e.g. moeed:eef=0.5 or nsga2:pop_size=50)."),
     seeds: int = typer.Option(3, "--seeds", help="Runs per algorithm (seeds 1..N)."),
     evaluations: int = typer.Option(..., "--evaluations", "-n", help="Evaluation budget of every run."),
     out: Path = typer.Option(..., "--out", "-o", help="Output folder (a run directory per algorithm and seed, tables, "
