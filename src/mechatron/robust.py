@@ -22,7 +22,8 @@ N K rows (row ``n K + k``: design n in scenario k). Per design, over its K scena
   ``FAILED_OBJECTIVE`` if every scenario failed;
 - ``failure_share``: share of failed scenarios; ``G``: every column the largest over the
   scenarios, except the failure column, which becomes ``(failure_share - max_failure_share)
-  * FAILED_CONSTRAINT`` (so a design failing in fewer scenarios ranks better, and one failing
+  * FAILED_CONSTRAINT`` (plus, for a design that survives, its survivors' largest non-physical
+  charge, see :mod:`mechatron.problems.base`) (so a design failing in fewer scenarios ranks better, and one failing
   beyond the allowance ranks below every surviving design);
 - ``status``: "failed" if every scenario failed (the values of all scenarios then aggregated
   as above); else "infeasible" if a surviving scenario violates a constraint or the failure
@@ -463,7 +464,12 @@ class RobustProblem(CoDesignProblem):
 
         objectives = scenario_statistic(per.objectives, survive, self.statistic)
         G = largest(per.G)
-        G[:, self._failure_column] = (share - self.max_failure_share) * FAILED_CONSTRAINT
+        failure_term = (share - self.max_failure_share) * FAILED_CONSTRAINT
+        # a surviving design keeps its scenarios' largest charge for not being simulable (non-physical, 1)
+        G[:, self._failure_column] = np.where(alive, np.maximum(0.0, G[:, self._failure_column]), 0.0) + failure_term
+        values = None if per.constraint_values is None else largest(per.constraint_values)
+        if values is not None:  # the smooth values behind G (problems.base), aggregated the same way
+            values[:, self._failure_column] = failure_term
         violation_count = largest(per.violation_count) + excess_count
         distance = largest(per.constraint_distance) + excess_share
         status = np.where(~alive, "failed", np.where(violation_count > 0, "infeasible", "feasible"))
@@ -474,7 +480,7 @@ class RobustProblem(CoDesignProblem):
                             max_abs_torque=largest(per.max_abs_torque), G=G,
                             samples=np.where(keep, per.samples, np.iinfo(np.int64).max).min(axis=1),
                             time=self.settings.time if record else None,
-                            failure_share=share, per_scenario=per)
+                            failure_share=share, per_scenario=per, constraint_values=values)
 
     def simulate_theta(self, theta, record: bool = False) -> RobustResult:
         """Kernel parameter vectors (N, n_theta) over the scenarios (box and static terms not evaluated)."""
