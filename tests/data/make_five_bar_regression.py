@@ -1,0 +1,31 @@
+"""Generate the 5R regression fixture (written on the code before the v2 kernel; uses kernel="v1" where
+the problem offers the choice): 16 random box designs, the two Table 3 designs with 8 gain-jittered copies
+each, one diverging copy (kd1 = 5.5), Euler and RK4, 0.5 s."""
+import inspect, sys
+import numpy as np
+from mechatron.problems import get_problem
+from mechatron.problems.five_bar import FiveBar
+opts = {"kernel": "v1"} if "kernel" in inspect.signature(FiveBar).parameters else {}
+out = {}
+for integ in ("euler", "rk4"):
+    p = get_problem("five-bar", integrator=integ, final_time=0.5, **opts)
+    rng = np.random.default_rng(2026)
+    ref = p.reference_designs()
+    X = [rng.uniform(p.xl, p.xu, (16, p.n_var))]
+    for name in ("synergetic", "sequential"):
+        batch = np.repeat(ref[name][None], 8, axis=0)
+        batch[:, 45:51] *= rng.uniform(0.95, 1.05, (8, 6))
+        X.append(batch)
+    wild = ref["synergetic"].copy()
+    wild[47] = 5.5
+    X = np.concatenate(X + [wild[None]])
+    r = p.simulate(X)
+    for k in ("objectives", "G", "constraint_distance", "max_abs_torque", "samples", "violation_count"):
+        out[f"{integ}_{k}"] = np.asarray(getattr(r, k))
+    for k, v in r.indices.items():
+        out[f"{integ}_{k}"] = np.asarray(v)
+    out[f"{integ}_status"] = np.asarray(r.status).astype("U10")
+    out[f"{integ}_failure"] = np.asarray(r.failure).astype("U30")
+np.savez_compressed(sys.argv[1], **out)
+import collections
+print({k: collections.Counter(v) for k, v in out.items() if k.endswith(("status", "failure"))})
