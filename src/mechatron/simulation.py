@@ -19,10 +19,11 @@ its value where two evaluations fall at the same time (RK4's two mid-step stages
 end and the next step's start). A loop declaring ``reference_is_time_only`` (a reference
 that ignores ``theta``) has it tabulated once per batch at every sample time (and, for
 RK4, every mid-step time) and shared by all rows. An optional ``prepare(theta, work)``
-part writes a per-design work vector (n_work,) once, before the first step; ``output``
-and ``dynamics`` then receive ``work`` in place of ``theta`` (state-independent terms
-computed once per design; ``output`` may leave state-dependent terms there for
-``dynamics``, which the simulator always calls next at the same state). Without
+part writes a per-design work vector (n_work,) once, before the first step; ``output``,
+``dynamics`` and ``running_cost`` then receive ``work`` in place of ``theta``
+(state-independent terms computed once per design; ``output`` may leave state-dependent
+terms there for ``dynamics``, which the simulator always calls next at the same state, and
+both for ``running_cost``, which it calls at ``t_i`` right after them at ``x(t_i)``). Without
 ``prepare`` they receive a copy of ``theta``. A part returning False stops that design's
 simulation (a *failed* evaluation). The
 state is ``x = [q, dq, int e]`` (n_joints, n_joints, n_outputs). At each of the
@@ -80,7 +81,7 @@ class ClosedLoop:
     the controller's gains last); the simulator refuses other widths.
     ``reference_is_time_only``: the reference ignores ``theta`` (tabulated once per batch).
     ``prepare``: optional ``prepare(theta, work) -> None`` writing ``work`` (n_work,), which
-    ``output`` and ``dynamics`` then receive in place of ``theta``.
+    ``output``, ``dynamics`` and ``running_cost`` then receive in place of ``theta``.
     ``fastmath``: numba float flags of the kernel and of the parts it inlines (empty: strict
     IEEE); ``nnan`` and ``ninf`` are refused, as they would hide NaN and inf from the checks,
     and ``reassoc``, which can fold an overflowing product into a finite one.
@@ -339,7 +340,7 @@ def compile_closed_loop(loop: ClosedLoop):
                 done = i + 1
                 if i == n_steps:
                     break
-                running_cost(theta, t, q, dq, e, u, cost)  # q, dq still hold x (stage 1 at t_i)
+                running_cost(work, t, q, dq, e, u, cost)  # q, dq still hold x (stage 1 at t_i)
                 for c in range(nc):
                     costs[n, c] += cost[c] * dt
                     if not np.isfinite(costs[n, c]):
@@ -559,7 +560,7 @@ def simulate_reference(loop: ClosedLoop, theta, settings: SimulationSettings, in
 
     ``loop``'s parts may be any Python callables with the part signatures (the clear
     numpy versions, or the numba ones called from Python); ``prepare``, if any, runs once
-    and ``output``/``dynamics`` receive its work vector, as in the kernel. Returns a dict with
+    and ``output``/``dynamics``/``running_cost`` receive its work vector, as in the kernel. Returns a dict with
     ``status, costs, peak_input, input_excess, samples`` and the recorded
     ``output, reference, input, state`` (samples, ...) arrays.
     """
@@ -610,7 +611,7 @@ def simulate_reference(loop: ClosedLoop, theta, settings: SimulationSettings, in
         if i == n_steps:
             break
         cost = np.zeros(loop.n_costs)
-        loop.running_cost(theta, t, x[:nq], x[nq : 2 * nq], e, u, cost)
+        loop.running_cost(work, t, x[:nq], x[nq : 2 * nq], e, u, cost)
         result["costs"] = result["costs"] + cost * dt
         if not np.all(np.isfinite(result["costs"])):
             result["status"] = DIVERGED

@@ -125,8 +125,13 @@ def configuration(theta, q1, q2):
     assembly sign ``theta[ASSEMBLY_INDEX]`` (+1: the end effector left of ``A -> B``) picks
     the circle intersection.
     """
+    return closed_chain(theta, np.cos(q1), np.sin(q1), np.cos(q2), np.sin(q2))
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def closed_chain(theta, c1, s1, c2, s2):
+    """:func:`configuration` from the cosines and sines ``c1, s1, c2, s2`` of ``q1, q2`` (same returns)."""
     a1, a2, a3, a4, a5 = theta[0], theta[1], theta[2], theta[3], theta[4]
-    c1, s1, c2, s2 = np.cos(q1), np.sin(q1), np.cos(q2), np.sin(q2)
     ax, ay = a1 * c1, a1 * s1
     bx, by = a5 + a2 * c2, a2 * s2
     dx, dy = bx - ax, by - ay
@@ -318,6 +323,152 @@ def cost_kernel(theta, t, q, dq, e, u, cost):
     cost[0] = e[0] * e[0]
     cost[1] = e[1] * e[1]
     cost[2] = manipulability_kernel(theta, q[0], q[1])
+
+
+# -- v2 closed-loop parts: per-design constants once, one sincos per joint angle -------------
+FASTMATH_V2 = {"contract", "arcp", "nsz", "afn"}
+"""Relaxed float flags of the v2 loop: those of :data:`FASTMATH` without ``reassoc`` (which the
+simulator refuses: it may fold an overflow away, and it would undo :func:`sincos`'s reduction)."""
+
+# v2 work vector (ClosedLoop.prepare): theta itself (so the theta-reading helpers take it), then
+# the per-design constants of the dynamics, then the pose the dynamics leaves for the cost.
+(W_D11, W_D33, W_A3C, W_A3S, W_G1C, W_G1S, W_G3C, W_G3S,
+ W_D22, W_D44, W_A4C, W_A4S, W_G2C, W_G2S, W_G4C, W_G4S) = range(N_THETA, N_THETA + 16)
+W_POSE = N_THETA + 16  # scratch: c1, s1, c13, s13, r30, r31 at the state last given to the dynamics
+N_WORK = W_POSE + 6
+
+
+def _sincos(x):
+    return np.sin(x), np.cos(x)
+
+
+@overload(_sincos, inline="always")
+def _sincos_overload(x):
+    """``(sin x, cos x)`` by :func:`mechatron.plants.serial_parallel_3dof.sincos` (one reduction);
+    for complex ``x = a + i b`` (complex step), ``sin a cosh b + i cos a sinh b`` and its twin."""
+    from mechatron.plants.serial_parallel_3dof import sincos
+
+    if isinstance(x, types.Complex):
+        def impl(x):
+            s, c = sincos(x.real)
+            ch, sh = np.cosh(x.imag), np.sinh(x.imag)
+            return complex(s * ch, c * sh), complex(c * ch, -s * sh)
+        return impl
+    return lambda x: sincos(x)
+
+
+@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
+def prepare_kernel(theta, work):
+    """Work vector (N_WORK,) of one design: ``theta`` (N_THETA,), then the state-independent
+    inertia, Coriolis and gravity coefficients of :func:`dynamics_kernel` with the centre-of-mass
+    angles folded in by angle addition (``m3 a1 l3 cos(q3 + gamma3) = A3C c3 - A3S s3``, ...)."""
+    for p in range(N_THETA):
+        work[p] = theta[p]
+    a1, a2 = theta[0], theta[1]
+    m1, m2, m3, m4 = theta[5], theta[6], theta[7], theta[8]
+    l1, l2, l3, l4 = theta[9], theta[10], theta[11], theta[12]
+    cg1, cg2, cg3, cg4 = theta[13], theta[14], theta[15], theta[16]
+    sg1, sg2, sg3, sg4 = theta[17], theta[18], theta[19], theta[20]
+    i1, i2, i3, i4 = theta[21], theta[22], theta[23], theta[24]
+    g = theta[G_INDEX]
+    work[W_D11] = m1 * l1 * l1 + i1 + i3 + m3 * (a1 * a1 + l3 * l3)  # d11 = D11 + 2 (A3C c3 - A3S s3)
+    work[W_D33] = m3 * l3 * l3 + i3  # d33; d13 = D33 + (A3C c3 - A3S s3)
+    work[W_A3C], work[W_A3S] = m3 * a1 * l3 * cg3, m3 * a1 * l3 * sg3  # h1 = -(A3C s3 + A3S c3)
+    work[W_G1C], work[W_G1S] = g * (m1 * l1 * cg1 + m3 * a1), g * m1 * l1 * sg1  # g1 = G1C c1 - G1S s1 + g3
+    work[W_G3C], work[W_G3S] = g * m3 * l3 * cg3, g * m3 * l3 * sg3  # g3 = G3C c13 - G3S s13
+    work[W_D22] = m2 * l2 * l2 + i2 + i4 + m4 * (a2 * a2 + l4 * l4)
+    work[W_D44] = m4 * l4 * l4 + i4
+    work[W_A4C], work[W_A4S] = m4 * a2 * l4 * cg4, m4 * a2 * l4 * sg4
+    work[W_G2C], work[W_G2S] = g * (m2 * l2 * cg2 + m4 * a2), g * m2 * l2 * sg2
+    work[W_G4C], work[W_G4S] = g * m4 * l4 * cg4, g * m4 * l4 * sg4
+
+
+@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
+def output_kernel_v2(work, q, dq, y, dy, Jy):
+    """:func:`output_kernel`, inlined into the loop (the actuated angles)."""
+    for i in range(2):
+        y[i] = q[i]
+        dy[i] = dq[i]
+        for j in range(2):
+            Jy[i, j] = 1.0 if i == j else 0.0
+    return True
+
+
+@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
+def dynamics_kernel_v2(work, q, dq, u, ddq):
+    """:func:`dynamics_kernel` on the work vector of :func:`prepare_kernel`: one sincos per
+    actuated angle, two square roots; leaves ``c1, s1, c13, s13, r30, r31`` in ``work[W_POSE:]``
+    for :func:`cost_kernel_v2`."""
+    s1, c1 = _sincos(q[0])
+    s2, c2 = _sincos(q[1])
+    ok, c1, s1, c2, s2, c13, s13, c24, s24, c3, s3, c4, s4, S, px, py = closed_chain(work, c1, s1, c2, s2)
+    if not ok or not abs(S.real) >= work[TOL_INDEX].real:
+        return False
+    a1, a2, a3, a4 = work[0], work[1], work[2], work[3]
+    r30, r31, r40, r41 = passive_jacobian(work, c1, s1, c2, s2, c13, s13, c24, s24)
+    work[W_POSE], work[W_POSE + 1], work[W_POSE + 2] = c1, s1, c13
+    work[W_POSE + 3], work[W_POSE + 4], work[W_POSE + 5] = s13, r30, r31
+    dq1, dq2 = dq[0], dq[1]
+    dq3 = r30 * dq1 + r31 * dq2
+    dq4 = r40 * dq1 + r41 * dq2
+    w13, w24 = dq1 + dq3, dq2 + dq4
+    vx = -(-a1 * c1 * dq1 * dq1 - a3 * c13 * w13 * w13 + a2 * c2 * dq2 * dq2 + a4 * c24 * w24 * w24)
+    vy = -(-a1 * s1 * dq1 * dq1 - a3 * s13 * w13 * w13 + a2 * s2 * dq2 * dq2 + a4 * s24 * w24 * w24)
+    p11, p12, p21, p22 = -a3 * s13, a4 * s24, a3 * c13, -a4 * c24
+    det = p11 * p22 - p12 * p21
+    bias3 = (vx * p22 - p12 * vy) / det
+    bias4 = (p11 * vy - vx * p21) / det
+    k3c = work[W_A3C] * c3 - work[W_A3S] * s3  # m3 a1 l3 cos(q3 + gamma3)
+    k4c = work[W_A4C] * c4 - work[W_A4S] * s4
+    h1 = -(work[W_A3C] * s3 + work[W_A3S] * c3)  # -m3 a1 l3 sin(q3 + gamma3)
+    h2 = -(work[W_A4C] * s4 + work[W_A4S] * c4)
+    d33, d44 = work[W_D33], work[W_D44]
+    d11, d13 = work[W_D11] + 2.0 * k3c, d33 + k3c
+    d22, d24 = work[W_D22] + 2.0 * k4c, d44 + k4c
+    g3 = work[W_G3C] * c13 - work[W_G3S] * s13
+    g4 = work[W_G4C] * c24 - work[W_G4S] * s24
+    g1 = work[W_G1C] * c1 - work[W_G1S] * s1 + g3
+    g2 = work[W_G2C] * c2 - work[W_G2S] * s2 + g4
+    w1 = h1 * (2.0 * dq1 * dq3 + dq3 * dq3) + d13 * bias3 + g1
+    w3 = -h1 * dq1 * dq1 + d33 * bias3 + g3
+    w2 = h2 * (2.0 * dq2 * dq4 + dq4 * dq4) + d24 * bias4 + g2
+    w4 = -h2 * dq2 * dq2 + d44 * bias4 + g4
+    e10, e11 = d11 + d13 * r30, d13 * r31
+    e30, e31 = d13 + d33 * r30, d33 * r31
+    e20, e21 = d24 * r40, d22 + d24 * r41
+    e40, e41 = d44 * r40, d24 + d44 * r41
+    m00 = e10 + r30 * e30 + r40 * e40
+    m01 = e11 + r30 * e31 + r40 * e41
+    m10 = e20 + r31 * e30 + r41 * e40
+    m11 = e21 + r31 * e31 + r41 * e41
+    f0 = u[0] - (w1 + r30 * w3 + r40 * w4)
+    f1 = u[1] - (w2 + r31 * w3 + r41 * w4)
+    detm = m00 * m11 - m01 * m10
+    if not abs(detm.real) > 0:
+        return False
+    inv = 1.0 / detm
+    ddq[0] = (m11 * f0 - m01 * f1) * inv
+    ddq[1] = (m00 * f1 - m10 * f0) * inv
+    return True
+
+
+@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
+def reference_kernel_v2(theta, t, r, dr):
+    """:func:`reference_kernel`, with the inverse kinematics inlined into the loop."""
+    x, y, vx, vy = planar_path(theta[TASK.start], theta[TASK.start + 1], theta[TASK.start + 2],
+                               theta[TASK.start + 3], theta[TASK.start + 4], theta[TASK.start + 5], t)
+    return inverse_kinematics_kernel(theta, x, y, vx, vy, r, dr)
+
+
+@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
+def cost_kernel_v2(work, t, q, dq, e, u, cost):
+    """:func:`cost_kernel` from the pose :func:`dynamics_kernel_v2` left at this state (no trigonometry)."""
+    c1, s1, c13 = work[W_POSE], work[W_POSE + 1], work[W_POSE + 2]
+    s13, r30, r31 = work[W_POSE + 3], work[W_POSE + 4], work[W_POSE + 5]
+    j00, j01, j10, j11 = cartesian_jacobian(work, c1, s1, c13, s13, r30, r31)
+    cost[0] = e[0] * e[0]
+    cost[1] = e[1] * e[1]
+    cost[2] = _abs_real(j00 * j11 - j01 * j10) / (j00 * j00 + j01 * j01 + j10 * j10 + j11 * j11)
 
 
 # -- plain functions of one state ---------------------------------------------------------

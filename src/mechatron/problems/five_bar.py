@@ -28,6 +28,7 @@ unsatisfiable); ``"corrected"`` (default) applies :data:`CORRECTIONS`.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,7 +89,7 @@ def _fields(X: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
-CLOSED_LOOP = ClosedLoop(
+CLOSED_LOOP_V1 = ClosedLoop(
     reference=plant.reference_kernel,
     output=plant.output_kernel,
     control=joint_pid_dead_zone,
@@ -100,6 +101,20 @@ CLOSED_LOOP = ClosedLoop(
     n_costs=3,
     n_parameters=plant.N_THETA,
 )
+"""The v1 loop (parts called, not inlined; the pose computed by the dynamics and again by the cost);
+bit-identical to earlier results (paper 2's), ``tests/test_regression_five_bar.py``."""
+
+CLOSED_LOOP_V2 = dataclasses.replace(
+    CLOSED_LOOP_V1, reference=plant.reference_kernel_v2, output=plant.output_kernel_v2,
+    dynamics=plant.dynamics_kernel_v2, running_cost=plant.cost_kernel_v2, prepare=plant.prepare_kernel,
+    n_work=plant.N_WORK, fastmath=plant.FASTMATH_V2)
+"""The v2 loop: per-design constants once, one sincos per actuated angle per state, the pose shared
+by the dynamics and the cost, every part inlined."""
+
+KERNELS = {"v2": CLOSED_LOOP_V2, "v1": CLOSED_LOOP_V1}
+DEFAULT_KERNEL = "v2"
+CLOSED_LOOP = KERNELS[DEFAULT_KERNEL]
+"""The default loop (see ``docs/five-bar.md`` for the measured v1/v2 speeds)."""
 
 
 @dataclass
@@ -124,6 +139,7 @@ class FiveBar(CoDesignProblem):
     dead_zone : "none" (default), "uncompensated" or "compensated" (with the inverse, eq. 28);
     dead_zone_parameters : (b_r, b_l, m_r, m_l), default (0.01, 0.01, 0.4, 0.4)
     initial_state : (6,); torque_limit : N m; density : kg/m^3; executor : None or a Dask client
+    kernel : "v2" (default, the fast loop) or "v1" (the earlier loop, bit for bit: earlier results)
     """
 
     failure_names = {**FAILURE_NAMES, DYNAMICS_FAILED: "singular-or-unassembled"}
@@ -134,8 +150,11 @@ class FiveBar(CoDesignProblem):
                  ik_mode=(1, -1), assembly: int = 1, singularity_tolerance: float = plant.SINGULARITY_TOLERANCE,
                  dead_zone: str = "none", dead_zone_parameters=(0.01, 0.01, 0.4, 0.4),
                  initial_state=INITIAL_STATE, torque_limit: float = TORQUE_LIMIT,
-                 density: float = ALUMINIUM_DENSITY, executor=None):
+                 density: float = ALUMINIUM_DENSITY, executor=None, kernel: str = DEFAULT_KERNEL):
         xl, xu = bounds(variant)
+        if kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {tuple(KERNELS)}, got {kernel!r}")
+        self.kernel = kernel
         if form not in FORMS:
             raise ValueError(f"form must be one of {FORMS}, got {form!r}")
         if path not in plant.PATHS:
@@ -176,7 +195,7 @@ class FiveBar(CoDesignProblem):
         objective_names = ["J"] if form == "weighted-sum" else ["J1+J2", "J3"]
         super().__init__(
             xl=xl, xu=xu, variable_names=VARIABLE_NAMES, objective_names=objective_names,
-            static_constraint_names=names, static_constraint_scale=scale, closed_loop=CLOSED_LOOP,
+            static_constraint_names=names, static_constraint_scale=scale, closed_loop=KERNELS[kernel],
             settings=SimulationSettings(initial_state=tuple(initial_state), input_limit=(torque_limit,) * 2,
                                         dt=dt, final_time=final_time, integrator=integrator),
             executor=executor,
@@ -446,7 +465,7 @@ class FiveBar(CoDesignProblem):
         """Variant, form, task, actuator, settings and corrections, for result files."""
         s = self.settings
         return {"problem": "five-bar", "variant": self.variant, "form": self.form, "weights": self.weights.tolist(),
-                "integrator": s.integrator, "dt": s.dt, "final_time": s.final_time,
+                "kernel": self.kernel, "integrator": s.integrator, "dt": s.dt, "final_time": s.final_time,
                 "initial_state": list(s.initial_state), "torque_limit": s.input_limit[0], "density": self.density,
                 **self.options, "gain_bounds": list(GAIN_BOUNDS),
                 "corrections": [] if self.variant == "as-printed" else
