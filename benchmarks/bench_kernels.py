@@ -1,22 +1,26 @@
 """Old (v1) against new (v2) closed-loop kernels, in one process, on the same population.
 
     python benchmarks/bench_kernels.py [--population 1000] [--repeats 7] [--five-bar-population 200]
+    (--population 0 skips the 3-DOF, --five-bar-population 0 the five-bar)
 
 The host is shared and its speed drifts, so the variants run interleaved (A, B, A, B, ...)
 and each is summarised by its best and median time; the ratio is old / new.
 3-DOF: seed 000's TM design with +-0.1% gain perturbations (every design runs the full
-2000 steps), Euler and RK4. Five-bar: :func:`bench_five_bar.population`, v1 and v2 loops.
+2000 steps), Euler and RK4. Five-bar: the Table 3 synergetic design with +-0.1% gain
+perturbations (every design runs the full 1000 steps of 5 ms), Euler and RK4.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numba
 import numpy as np
 
 from mechatron.io import example_design_path, load_design, physical_arguments
+from mechatron.plants import five_bar as plant_five_bar
 from mechatron.plants import serial_parallel_3dof as plant
 from mechatron.problems.serial_parallel_3dof import CLOSED_LOOP, CLOSED_LOOP_V1, INITIAL_STATE, TORQUE_LIMIT
 from mechatron.simulation import SimulationSettings, simulate_batch
@@ -66,35 +70,36 @@ def three_dof(population: int, repeats: int) -> None:
 def five_bar(population: int, repeats: int) -> None:
     from mechatron.problems import five_bar as fb
 
-    if not hasattr(fb, "CLOSED_LOOP_V1"):
-        print("five-bar: no v1 loop to compare")
-        return
     problem = fb.FiveBar()
     rng = np.random.default_rng(0)
-    X = problem.reference_designs()
-    base = np.asarray(next(iter(X.values())), dtype=float)
+    base = problem.reference_designs()["synergetic"]
     theta = np.repeat(problem.design_map(base[None]), population, axis=0)
-    theta[:, -6:] *= rng.uniform(0.999, 1.001, (population, 6))
-    out = {}
-    runs = {name: (lambda loop=loop, name=name: out.__setitem__(name, simulate_batch(loop, theta, problem.settings)))
-            for name, loop in (("v1", fb.CLOSED_LOOP_V1), ("v2", fb.CLOSED_LOOP))}
-    times = interleaved(runs, repeats)
-    full = np.mean(out["v2"].samples == problem.settings.n_steps + 1)
-    print(f"five-bar, {problem.settings.n_steps} steps, {population} designs, {full:.0%} full length")
-    report("five-bar", population, times)
+    theta[:, plant_five_bar.GAINS] *= rng.uniform(0.999, 1.001, (population, 6))
+    for integrator in ("euler", "rk4"):
+        settings = dataclasses.replace(problem.settings, integrator=integrator)
+        out = {}
+        runs = {name: (lambda loop=loop, name=name: out.__setitem__(name, simulate_batch(loop, theta, settings)))
+                for name, loop in (("v1", fb.CLOSED_LOOP_V1), ("v2", fb.CLOSED_LOOP_V2))}
+        times = interleaved(runs, repeats)
+        full = np.mean(out["v2"].samples == settings.n_steps + 1)
+        rel = np.max(np.abs(out["v2"].costs - out["v1"].costs) / np.abs(out["v1"].costs))
+        print(f"five-bar {integrator}, {settings.n_steps} steps, {population} designs (synergetic, gains +-0.1%), "
+              f"{full:.0%} full length, max relative J difference v2-v1 {rel:.1e}")
+        report(f"five-bar {integrator}", population, times)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--population", type=int, default=1000)
     parser.add_argument("--repeats", type=int, default=7)
-    parser.add_argument("--five-bar-population", type=int, default=200)
+    parser.add_argument("--five-bar-population", type=int, default=200, help="0: skip the five-bar")
     parser.add_argument("--threads", type=int, default=None, help="numba threads (default: all)")
     args = parser.parse_args()
     if args.threads:
         numba.set_num_threads(args.threads)
     print(f"numba threads: {numba.get_num_threads()}")
-    three_dof(args.population, args.repeats)
+    if args.population > 0:
+        three_dof(args.population, args.repeats)
     if args.five_bar_population > 0:
         five_bar(args.five_bar_population, args.repeats)
 
