@@ -37,7 +37,8 @@ def _clear_dynamics(theta, q, dq, u, ddq):
         return False
     D = plant.mass_matrix(params, q, assembly)
     C = plant.coriolis_matrix(params, q, dq, assembly)
-    ddq[:] = np.linalg.solve(D, u - C @ dq - plant.gravity_vector(params, q, assembly))
+    with np.errstate(all="ignore"):  # a diverging run overflows: the simulator reports it
+        ddq[:] = np.linalg.solve(D, u - C @ dq - plant.gravity_vector(params, q, assembly))
     return True
 
 

@@ -354,7 +354,10 @@ def _sincos_overload(x):
             ch, sh = np.cosh(x.imag), np.sinh(x.imag)
             return complex(s * ch, c * sh), complex(c * ch, -s * sh)
         return impl
-    return lambda x: sincos(x)
+
+    def impl_real(x):
+        return sincos(x)
+    return impl_real
 
 
 @numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
