@@ -125,13 +125,8 @@ def configuration(theta, q1, q2):
     assembly sign ``theta[ASSEMBLY_INDEX]`` (+1: the end effector left of ``A -> B``) picks
     the circle intersection.
     """
-    return closed_chain(theta, np.cos(q1), np.sin(q1), np.cos(q2), np.sin(q2))
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
-def closed_chain(theta, c1, s1, c2, s2):
-    """:func:`configuration` from the cosines and sines ``c1, s1, c2, s2`` of ``q1, q2`` (same returns)."""
     a1, a2, a3, a4, a5 = theta[0], theta[1], theta[2], theta[3], theta[4]
+    c1, s1, c2, s2 = np.cos(q1), np.sin(q1), np.cos(q2), np.sin(q2)
     ax, ay = a1 * c1, a1 * s1
     bx, by = a5 + a2 * c2, a2 * s2
     dx, dy = bx - ax, by - ay
@@ -358,6 +353,39 @@ def _sincos_overload(x):
     def impl_real(x):
         return sincos(x)
     return impl_real
+
+
+@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
+def closed_chain(theta, c1, s1, c2, s2):
+    """:func:`configuration` from the cosines and sines ``c1, s1, c2, s2`` of ``q1, q2`` (same returns).
+
+    The same circle intersection as :func:`configuration`, kept apart from it: v1's compiled
+    code (under ``reassoc``) changes its last bits when :func:`configuration` is restructured, and
+    v1 must reproduce earlier results bit for bit (``tests/test_regression_five_bar.py``).
+    """
+    a1, a2, a3, a4, a5 = theta[0], theta[1], theta[2], theta[3], theta[4]
+    ax, ay = a1 * c1, a1 * s1
+    bx, by = a5 + a2 * c2, a2 * s2
+    dx, dy = bx - ax, by - ay
+    l2 = dx * dx + dy * dy
+    zero = 0.0 * c1
+    if not l2.real > 0:
+        return False, c1, s1, c2, s2, zero, zero, zero, zero, zero, zero, zero, zero, zero, zero, zero
+    length = np.sqrt(l2)
+    along = (a3 * a3 - a4 * a4 + l2) / (2.0 * length)
+    h2 = a3 * a3 - along * along
+    if not h2.real >= 0:
+        return False, c1, s1, c2, s2, zero, zero, zero, zero, zero, zero, zero, zero, zero, zero, zero
+    height = theta[ASSEMBLY_INDEX] * np.sqrt(h2)
+    ex, ey = dx / length, dy / length
+    px = ax + along * ex - height * ey
+    py = ay + along * ey + height * ex
+    c13, s13 = (px - ax) / a3, (py - ay) / a3
+    c24, s24 = (px - bx) / a4, (py - by) / a4
+    c3, s3 = c1 * c13 + s1 * s13, c1 * s13 - s1 * c13
+    c4, s4 = c2 * c24 + s2 * s24, c2 * s24 - s2 * c24
+    S = s13 * c24 - c13 * s24
+    return True, c1, s1, c2, s2, c13, s13, c24, s24, c3, s3, c4, s4, S, px, py
 
 
 @numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
