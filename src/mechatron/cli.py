@@ -440,8 +440,8 @@ def bench(
 
 # -- optimisation runs (mechatron.experiments) -------------------------------------------
 DEMO_EVALUATIONS = 960_000
-"""Default budget of ``mechatron demo``: measured 3 min 14 s wall time on a 2-core machine (the
-evaluator runs ~5,000-6,000 evaluations/s there on MOEED's designs, plus ~10 s of numba compilation)."""
+"""Default budget of ``mechatron demo``: measured 2 min 22 s wall time on a 2-core machine with the v2
+kernel (5 min 9 s with ``kernel="v1"`` on the same host, one after the other)."""
 
 
 def _run_progress(total: int | None, description: str):
@@ -747,10 +747,10 @@ def demo(
     out: Path = typer.Option(Path("runs/demo"), "--out", "-o", help="Run directory (must not hold a run yet)."),
     evaluations: int = typer.Option(DEMO_EVALUATIONS, "--evaluations", "-n", help="Evaluation budget."),
 ) -> None:
-    """A three-minute MOEED run on serial-parallel-3dof, writing the run files and front.png.
+    """A few-minute MOEED run on serial-parallel-3dof, writing the run files and front.png.
 
-    MOEED with eef 0.54, seed 1, BP 100, BP2 200. The default budget (960,000 evaluations, 6,575 generations) took 3 min 14 s
-    wall time on a 2-core machine, about 10 s of numba compilation included. An --out that already holds a run is an error (nothing is touched): choose another
+    MOEED with eef 0.54, seed 1, BP 100, BP2 200. The default budget (960,000 evaluations, 6,575 generations) took 2 min 22 s
+    wall time on a 2-core machine (v2 kernel, compiled kernels cached). An --out that already holds a run is an error (nothing is touched): choose another
     --out, or finish an interrupted demo with `mechatron resume DIR --plot DIR/front.png`."""
     from mechatron.experiments import RunConfig, start_run
 
