@@ -1,10 +1,11 @@
-"""Old (v1) against new (v2) closed-loop kernels, in one process, on the same population.
+"""Old (v1) against new (v2, v3) closed-loop kernels, in one process, on the same population.
 
     python benchmarks/bench_kernels.py [--population 1000] [--repeats 7] [--five-bar-population 200]
     (--population 0 skips the 3-DOF, --five-bar-population 0 the five-bar)
 
 The host is shared and its speed drifts, so the variants run interleaved (A, B, A, B, ...)
-and each is summarised by its best and median time; the ratio is old / new.
+and each is summarised by its best and median time; the ratio is old / new. The 3-DOF runs v1, v2
+and v3 (the default: v2's arithmetic on 16 designs at a time, the lane kernel); the five-bar v1, v2.
 3-DOF: seed 000's TM design with +-0.1% gain perturbations (every design runs the full
 2000 steps), Euler and RK4. Five-bar: the Table 3 synergetic design with +-0.1% gain
 perturbations (every design runs the full 1000 steps of 5 ms), Euler and RK4.
@@ -22,7 +23,8 @@ import numpy as np
 from mechatron.io import example_design_path, load_design, physical_arguments
 from mechatron.plants import five_bar as plant_five_bar
 from mechatron.plants import serial_parallel_3dof as plant
-from mechatron.problems.serial_parallel_3dof import CLOSED_LOOP, CLOSED_LOOP_V1, INITIAL_STATE, TORQUE_LIMIT
+from mechatron.problems.serial_parallel_3dof import (CLOSED_LOOP, CLOSED_LOOP_V1, CLOSED_LOOP_V2, INITIAL_STATE,
+                                                     TORQUE_LIMIT)
 from mechatron.simulation import SimulationSettings, simulate_batch
 
 
@@ -39,13 +41,15 @@ def interleaved(runs: dict, repeats: int) -> dict:
     return times
 
 
-def report(label: str, n: int, times: dict, old: str = "v1", new: str = "v2") -> None:
+def report(label: str, n: int, times: dict, old: str = "v1") -> None:
     for name, t in times.items():
         print(f"  {label} {name}: best {min(t):.3f} s  median {np.median(t):.3f} s  ->  "
               f"{n / min(t):,.0f} evaluations/s (best), {n / np.median(t):,.0f} (median)")
-    pairs = [a / b for a, b in zip(times[old], times[new])]
-    print(f"  {label} ratio {old}/{new}: best-to-best {min(times[old]) / min(times[new]):.2f}x, "
-          f"median of the paired rounds {np.median(pairs):.2f}x")
+    for new in times:
+        if new != old:
+            pairs = [a / b for a, b in zip(times[old], times[new])]
+            print(f"  {label} ratio {old}/{new}: best-to-best {min(times[old]) / min(times[new]):.2f}x, "
+                  f"median of the paired rounds {np.median(pairs):.2f}x")
 
 
 def three_dof(population: int, repeats: int) -> None:
@@ -58,12 +62,12 @@ def three_dof(population: int, repeats: int) -> None:
                                       integrator=integrator)
         out = {}
         runs = {name: (lambda loop=loop, name=name: out.__setitem__(name, simulate_batch(loop, theta, settings)))
-                for name, loop in (("v1", CLOSED_LOOP_V1), ("v2", CLOSED_LOOP))}
+                for name, loop in (("v1", CLOSED_LOOP_V1), ("v2", CLOSED_LOOP_V2), ("v3", CLOSED_LOOP))}
         times = interleaved(runs, repeats)
-        full = np.mean(out["v2"].samples == settings.n_steps + 1)
-        rel = np.max(np.abs(out["v2"].costs - out["v1"].costs) / np.abs(out["v1"].costs))
+        full = np.mean(out["v3"].samples == settings.n_steps + 1)
+        rel = {k: np.max(np.abs(out[k].costs - out["v1"].costs) / np.abs(out["v1"].costs)) for k in ("v2", "v3")}
         print(f"3-DOF {integrator}, {settings.n_steps} steps, {population} designs, {full:.0%} full length, "
-              f"max relative J difference v2-v1 {rel:.1e}")
+              f"max relative J difference v2-v1 {rel['v2']:.1e}, v3-v1 {rel['v3']:.1e}")
         report(f"3-DOF {integrator}", population, times)
 
 

@@ -1,10 +1,12 @@
-"""The default (v2) 3-DOF kernel against the clear reference and the v1 kernel.
+"""The v2 and the default v3 3-DOF kernels against the clear reference and the v1 kernel.
 
 v2 tabulates the time-only reference per batch, computes the per-design constants once
 (``prepare``), takes the sines and cosines of q1..q3 once per state (:func:`plant.sincos`)
 and runs under relaxed float flags without ``nnan``/``ninf``/``reassoc``. Its results cannot be bit-identical to v1 (that is
 ``tests/test_regression_3dof.py``'s job, on ``kernel="v1"``); they must agree within
-1e-10 relative, and every failure must still be caught at the same sample.
+1e-10 relative, and every failure must still be caught at the same sample. v3 is v2's arithmetic
+under strict IEEE flags, 16 designs at a time (``tests/test_kernel_lanes.py``); it is held to the
+same terms here.
 """
 
 import dataclasses
@@ -17,7 +19,7 @@ from pymoo.optimize import minimize
 from mechatron.algorithms import MOEED
 from mechatron.plants import serial_parallel_3dof as plant
 from mechatron.problems import get_problem
-from mechatron.problems.serial_parallel_3dof import CLEAR_LOOP, CLOSED_LOOP, CLOSED_LOOP_V1
+from mechatron.problems.serial_parallel_3dof import CLEAR_LOOP, CLOSED_LOOP, CLOSED_LOOP_V1, CLOSED_LOOP_V2
 from mechatron.simulation import COMPLETED, DIVERGED, DYNAMICS_FAILED, ClosedLoop, simulate_batch, simulate_reference
 
 RTOL = 1e-10
@@ -43,11 +45,19 @@ def _close(a, b):
     return np.all(np.abs(a - b) <= RTOL * np.abs(b))
 
 
+FAST = {"v2": CLOSED_LOOP_V2, "v3": CLOSED_LOOP}
+
+
+@pytest.mark.parametrize("kernel", ["v2", "v3"])
 @pytest.mark.parametrize("integrator", ["euler", "rk4"])
-def test_v2_equals_clear_reference_and_v1(problem, tm_design, integrator):
+def test_fast_kernels_equal_clear_reference_and_v1(problem, tm_design, integrator, kernel):
     settings = dataclasses.replace(problem.settings, integrator=integrator, final_time=0.5)
     thetas = _designs(problem, tm_design)
-    new = simulate_batch(CLOSED_LOOP, thetas, settings, record=True)
+    new = simulate_batch(FAST[kernel], thetas, settings)  # v3: the lane kernel (no record)
+    recorded = simulate_batch(FAST[kernel], thetas, settings, record=True)  # v3: the one-design kernel
+    for name in ("status", "samples", "costs", "peak_input"):
+        np.testing.assert_array_equal(getattr(new, name), getattr(recorded, name))
+    new.input, new.state = recorded.input, recorded.state
     old = simulate_batch(CLOSED_LOOP_V1, thetas, settings, record=True)
     np.testing.assert_array_equal(new.status, old.status)
     np.testing.assert_array_equal(new.samples, old.samples)
@@ -72,8 +82,9 @@ def test_v2_equals_clear_reference_and_v1(problem, tm_design, integrator):
                 assert _close(np.max(np.abs(fast.input[n, k]), axis=0), np.max(np.abs(slow["input"][k]), axis=0)), n
 
 
+@pytest.mark.parametrize("kernel", ["v2", "v3"])
 @pytest.mark.parametrize("integrator", ["euler", "rk4"])
-def test_relaxed_flags_still_catch_nan_inf_and_divergence(problem, tm_design, integrator):
+def test_relaxed_flags_still_catch_nan_inf_and_divergence(problem, tm_design, integrator, kernel):
     """Gains that overflow the torque to inf, make it NaN (inf - inf), or blow the state up:
     all failures (diverged; with RK4 a stage state of inf can also make the mass matrix NaN,
     dynamics-singular), at the same sample as the strict v1 kernel (with its outcome, but for
@@ -84,7 +95,7 @@ def test_relaxed_flags_still_catch_nan_inf_and_divergence(problem, tm_design, in
     thetas[0, g] = 1e308  # kp1 e1 overflows: u = inf
     thetas[1, g], thetas[1, g + 2] = 1e308, -1e308  # kp1 e1 + kd1 de1 = inf - inf: NaN
     thetas[2, plant.GAINS] *= 40.0  # the state grows past 1e100 (or to inf / NaN)
-    new, old = simulate_batch(CLOSED_LOOP, thetas, settings), simulate_batch(CLOSED_LOOP_V1, thetas, settings)
+    new, old = simulate_batch(FAST[kernel], thetas, settings), simulate_batch(CLOSED_LOOP_V1, thetas, settings)
     assert new.status[3] == COMPLETED and new.status[2] == DIVERGED
     assert set(new.status[:2]) <= ({DIVERGED} if integrator == "euler" else {DIVERGED, DYNAMICS_FAILED})
     np.testing.assert_array_equal(new.status[2:] if integrator == "rk4" else new.status,
@@ -99,10 +110,10 @@ def test_time_only_table_equals_per_design_reference(problem, tm_design):
     """The tabulated reference gives the evaluated one's results: bit for bit with Euler (same
     sample times), within 1e-12 with RK4 (the last stage at t_(i+1) rather than t_i + dt)."""
     thetas = _designs(problem, tm_design)[:8]
-    evaluated = dataclasses.replace(CLOSED_LOOP, reference_is_time_only=False)
+    evaluated = dataclasses.replace(CLOSED_LOOP_V2, reference_is_time_only=False)
     for integrator, rtol in (("euler", 0.0), ("rk4", 1e-12)):
         settings = dataclasses.replace(problem.settings, integrator=integrator, final_time=0.5)
-        a, b = simulate_batch(CLOSED_LOOP, thetas, settings), simulate_batch(evaluated, thetas, settings)
+        a, b = simulate_batch(CLOSED_LOOP_V2, thetas, settings), simulate_batch(evaluated, thetas, settings)
         np.testing.assert_array_equal(a.status, b.status)
         np.testing.assert_allclose(a.costs, b.costs, rtol=rtol, atol=0)
 
@@ -123,8 +134,8 @@ def test_closed_loop_refuses_flags_that_hide_failures():
     with pytest.raises(ValueError, match="n_work"):
         dataclasses.replace(CLOSED_LOOP, n_work=0)
     with pytest.raises(ValueError, match="kernel must be one of"):
-        get_problem("serial-parallel-3dof", kernel="v3")
-    assert isinstance(CLOSED_LOOP, ClosedLoop) and get_problem("serial-parallel-3dof").describe()["kernel"] == "v2"
+        get_problem("serial-parallel-3dof", kernel="v4")
+    assert isinstance(CLOSED_LOOP, ClosedLoop) and get_problem("serial-parallel-3dof").describe()["kernel"] == "v3"
 
 
 def test_same_seed_same_front_with_one_and_two_threads():

@@ -632,3 +632,25 @@ def test_a_run_recorded_before_the_v2_kernel_resumes_on_v1(tmp_path, monkeypatch
     assert final(old) == final(tmp_path / "v1")
     assert (old / "pareto.csv").read_bytes() == (tmp_path / "v1" / "pareto.csv").read_bytes()
     assert "kernel" not in read_run_info(old)["problem"]
+
+
+def test_a_run_recorded_on_the_v2_kernel_resumes_on_v2(tmp_path, monkeypatch):
+    """A 3-DOF run recorded with ``kernel: v2`` in its run.json (the default before v3) resumes on
+    v2, bit for bit, though the default is now v3."""
+    from mechatron.problems.serial_parallel_3dof import SerialParallel3DOF
+
+    options = {"final_time": 1.0}
+    config = RunConfig(problem="serial-parallel-3dof", problem_options=options, evaluations=600, seed=4,
+                       algorithm_options={"pop_size": 20, "second_pop_size": 40})
+    start_run(replace(config, problem_options={**options, "kernel": "v2"}), tmp_path / "v2")
+    old = tmp_path / "old"
+    monkeypatch.setattr(SerialParallel3DOF.__init__, "__kwdefaults__",
+                        {**SerialParallel3DOF.__init__.__kwdefaults__, "kernel": "v2"})  # the code before v3
+    with pytest.raises(_Stop):
+        start_run(config, old, progress=_stop_after(5))
+    monkeypatch.undo()
+    assert read_run_info(old)["problem"]["kernel"] == "v2" and "kernel" not in read_run_info(old)["config"]["problem_options"]
+    resume_run(old)
+    assert (old / "pareto.csv").read_bytes() == (tmp_path / "v2" / "pareto.csv").read_bytes()
+    assert load_checkpoint(old / "checkpoint.pkl")["state"].evaluation.F.tobytes() == \
+        load_checkpoint(tmp_path / "v2" / "checkpoint.pkl")["state"].evaluation.F.tobytes()

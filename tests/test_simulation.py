@@ -69,10 +69,21 @@ def _overflowing_cost(theta, t, q, dq, e, u, cost):
     cost[1] = 0.0
 
 
+@numba.njit
+def _overflowing_cost_lanes(S, at, t, l):
+    S[at.cost * at.lanes + l] = 1e308 * (2.0 + t)
+    S[(at.cost + 1) * at.lanes + l] = 0.0
+
+
+@pytest.mark.parametrize("lanes", [False, True])
 @pytest.mark.parametrize("integrator", ["euler", "rk4"])
-def test_cost_overflow_is_a_divergence(tm_design, integrator):
-    """A cost integral that overflows stops the simulation as diverged, with either integrator."""
-    loop = dataclasses.replace(CLOSED_LOOP, running_cost=_overflowing_cost)
+def test_cost_overflow_is_a_divergence(tm_design, integrator, lanes):
+    """A cost integral that overflows stops the simulation as diverged, with either integrator, in
+    the one-design kernel and in the lane kernel."""
+    loop = dataclasses.replace(CLOSED_LOOP, running_cost=_overflowing_cost, lanes=0, lane_parts=None)
+    if lanes:
+        loop = dataclasses.replace(CLOSED_LOOP, running_cost=_overflowing_cost, lane_parts=dataclasses.replace(
+            CLOSED_LOOP.lane_parts, running_cost=_overflowing_cost_lanes))
     settings = SimulationSettings(initial_state=(1.6, 2.76, 0.82, 0, 0, 0, 0, 0, 0), input_limit=(10.0,) * 3,
                                   final_time=0.1, integrator=integrator)
     fast = simulate_batch(loop, _theta(tm_design), settings)

@@ -46,6 +46,7 @@ import inspect
 import os
 import sys
 import textwrap
+from collections import namedtuple
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -71,6 +72,36 @@ FAILURE_NAMES = {
     NONPHYSICAL: "non-physical-geometry",
 }
 INTEGRATORS = ("euler", "rk4")
+_HANDED_OFF = -1  # lane kernel: the row left lane_limit and continues in the one-design kernel
+MAX_LANES = 64
+
+
+LaneLayout = namedtuple("LaneLayout", "theta work x q dq ie r dr y dy Jy e de u ddq cost "
+                                      "lanes n_parameters n_joints n_outputs n_inputs n_costs")
+"""Rows of the lane buffer the lane parts read and write, and the dimensions, all constants when
+compiled. The buffer ``S`` is flat, row after row: entry ``k`` of block ``b`` for lane ``l`` is
+``S[(at.b + k) * at.lanes + l]`` (``x``: the state the derivative is taken at; ``Jy``: entry
+``i * n_joints + j`` holds d y_i / d q_j). Flat, so that the compiler sees every access as a
+constant offset from one base and steps the lanes with vector instructions."""
+
+
+@dataclass(frozen=True)
+class LaneParts:
+    """A closed loop's output, control, dynamics and running cost on one lane of a block of designs
+    stepped together (structure of arrays), for the lane kernel (see :class:`ClosedLoop`).
+
+    Each reads and writes lane ``l`` of the flat lane buffer ``S``, laid out by the
+    :class:`LaneLayout` ``at``: ``output(S, at, l) -> bool`` (from q, dq, work: y, dy, Jy),
+    ``control(S, at, l)`` (from theta, e, de, ie, Jy: u), ``dynamics(S, at, l) -> bool`` (from
+    work, q, dq, u: ddq), ``running_cost(S, at, t, l)`` (into cost). Written with loops over the
+    layout's constant dimensions and without branches that call functions (a ``sin`` behind an
+    ``if``), the compiler steps the lanes with vector instructions.
+    """
+
+    output: Callable
+    control: Callable
+    dynamics: Callable
+    running_cost: Callable
 
 
 @dataclass(frozen=True)
@@ -85,6 +116,13 @@ class ClosedLoop:
     ``fastmath``: numba float flags of the kernel and of the parts it inlines (empty: strict
     IEEE); ``nnan`` and ``ninf`` are refused, as they would hide NaN and inf from the checks,
     and ``reassoc``, which can fold an overflowing product into a finite one.
+    ``lanes``: step that many designs together per thread, through ``lane_parts`` (0: one design
+    at a time); needs a time-only reference and a ``prepare`` part. The lane parts need only be
+    exact while every state component is below ``lane_limit`` in magnitude: a row whose state (or
+    an RK4 stage state) leaves it continues from there in the one-design kernel, with the scalar
+    parts. Recording and complex-step runs always take the one-design kernel. The lane parts must
+    compute what their scalar twins compute: replacing a part of a loop with lanes means replacing
+    its lane twin too (or ``lanes=0``).
     """
 
     reference: Callable
@@ -101,6 +139,9 @@ class ClosedLoop:
     prepare: Callable | None = None
     n_work: int = 0
     fastmath: frozenset = frozenset()
+    lanes: int = 0
+    lane_parts: LaneParts | None = None
+    lane_limit: float = np.inf
 
     def __post_init__(self) -> None:
         allowed = {"contract", "arcp", "nsz", "afn"}
@@ -113,6 +154,13 @@ class ClosedLoop:
             raise ValueError(f"n_work must be 0 without a prepare part, got {self.n_work!r}")
         if self.prepare is not None and not (isinstance(self.n_work, int) and self.n_work >= 1):
             raise ValueError(f"n_work must be an integer >= 1 with a prepare part, got {self.n_work!r}")
+        if not (isinstance(self.lanes, int) and 0 <= self.lanes <= MAX_LANES):
+            raise ValueError(f"lanes must be an integer in [0, {MAX_LANES}] (0: one design at a time), got {self.lanes!r}")
+        if self.lanes and (self.lane_parts is None or not self.reference_is_time_only or self.prepare is None):
+            raise ValueError("lanes > 0 needs lane_parts, a time-only reference (reference_is_time_only=True) "
+                             "and a prepare part")
+        if not self.lane_limit > 0:
+            raise ValueError(f"lane_limit must be > 0, got {self.lane_limit!r}")
 
     @property
     def work_size(self) -> int:
@@ -194,7 +242,7 @@ _KERNELS: dict = {}
 
 
 def compile_closed_loop(loop: ClosedLoop):
-    """The compiled, parallel kernel of ``loop`` (cached per loop).
+    """The compiled, parallel one-design-at-a-time kernel of ``loop`` (cached per loop).
 
     The kernel's signature is ``kernel(thetas, x0, dt, n_steps, use_rk4, u_max, tol,
     record, costs, status, peak, excess, samples, peak_u, rec_y, rec_r, rec_u, rec_x)``;
@@ -206,15 +254,46 @@ def compile_closed_loop(loop: ClosedLoop):
     carries ``h d/d theta_k`` of the costs and of the peak inputs in the imaginary parts
     (:func:`simulate_batch` with complex ``thetas``). Parts used that way must be
     complex-safe themselves (real parts in their comparisons).
+
+    ``start`` (N,) int64, the last argument, is the sample each row starts at (0: from ``x0`` with
+    zeroed accumulators; later: a row the lane kernel handed off, from its state and accumulators).
     """
+    return _compiled_kernels(loop)[0]
+
+
+def lane_layout(loop: ClosedLoop) -> tuple[LaneLayout, tuple]:
+    """The :class:`LaneLayout` of ``loop``'s lane buffer and the kernel's own rows after it
+    (xx, ks, dx, u0, acc, peak, peak_u, excess, ref_ok, time, first_code, handed, stage_code,
+    stage_left, and the lane's design row, sample and outcome code), with the number of rows last."""
+    nq, ny, nu, nc = loop.n_joints, loop.n_outputs, loop.n_inputs, loop.n_costs
+    nx = 2 * nq + ny
+    sizes = dict(theta=loop.n_parameters, work=loop.work_size, x=nx, q=nq, dq=nq, ie=ny, r=ny, dr=ny, y=ny, dy=ny,
+                 Jy=ny * nq, e=ny, de=ny, u=nu, ddq=nq, cost=nc,
+                 xx=nx, ks=nx, dx=nx, u0=nu, acc=nc, peak=nu, peak_u=nu, excess=nu, ref_ok=1, time=1,
+                 first_code=1, handed=1, stage_code=1, stage_left=1, row=1, step=1, code=1)
+    starts = np.concatenate([[0], np.cumsum(list(sizes.values()))]).tolist()
+    row = dict(zip(sizes, starts))
+    at = LaneLayout(*(row[name] for name in LaneLayout._fields[:16]), max(loop.lanes, 1), loop.n_parameters,
+                    nq, ny, nu, nc)
+    own = tuple(row[name] for name in list(sizes)[16:]) + (starts[-1],)
+    return at, own
+
+
+def _compiled_kernels(loop: ClosedLoop):
+    """``(kernel, lane_kernel)`` of ``loop``, compiled (see :func:`compile_closed_loop`)."""
     key = (loop.reference, loop.output, loop.control, loop.dynamics, loop.running_cost,
            loop.n_joints, loop.n_outputs, loop.n_inputs, loop.n_costs,
-           loop.reference_is_time_only, loop.prepare, loop.work_size, loop.fastmath)
+           loop.reference_is_time_only, loop.prepare, loop.work_size, loop.fastmath, loop.lanes, loop.lane_parts)
     if key in _KERNELS:
         return _KERNELS[key]
     reference, output, control = loop.reference, loop.output, loop.control
     dynamics, running_cost = loop.dynamics, loop.running_cost
     prepare = loop.prepare if loop.prepare is not None else copy_parameters
+    lane = loop.lane_parts if loop.lane_parts is not None else LaneParts(output, control, dynamics, running_cost)
+    lane_output, lane_control, lane_dynamics, lane_cost = lane.output, lane.control, lane.dynamics, lane.running_cost
+    n_lanes, n_theta = max(loop.lanes, 1), loop.n_parameters
+    at, (L_XX, L_KS, L_DX, L_U0, L_ACC, L_PEAK, L_PEAK_U, L_EXCESS, L_REF_OK, L_TIME, L_FIRST_CODE, L_HANDED,
+         L_STAGE_CODE, L_STAGE_LEFT, L_ROW, L_STEP, L_CODE, L_ROWS) = lane_layout(loop)
     time_only, nw = bool(loop.reference_is_time_only), loop.work_size
     fastmath = set(loop.fastmath) or False
     nq, ny, nu, nc = loop.n_joints, loop.n_outputs, loop.n_inputs, loop.n_costs
@@ -266,11 +345,9 @@ def compile_closed_loop(loop: ClosedLoop):
             dx[2 * nq + i] = e[i]
         return COMPLETED
 
-    @numba.njit(parallel=True, fastmath=fastmath)
-    def kernel(thetas, x0, dt, n_steps, use_rk4, u_max, tol, record,
-               costs, status, peak, excess, samples, peak_u, rec_y, rec_r, rec_u, rec_x):
+    @numba.njit(fastmath=fastmath)
+    def tabulate(thetas, dt, n_steps, sub):
         # a time-only reference, tabulated once for the batch: row sub*i at t_i, sub*i + 1 at t_i + dt/2
-        sub = 2 if use_rk4 else 1
         n_rows = sub * n_steps + 1 if time_only else 1
         tab_r = np.zeros((n_rows, ny), dtype=thetas.dtype)
         tab_dr = np.zeros((n_rows, ny), dtype=thetas.dtype)
@@ -283,6 +360,15 @@ def compile_closed_loop(loop: ClosedLoop):
                 for k in range(ny):
                     tab_r[row, k] = r0[k]
                     tab_dr[row, k] = dr0[k]
+        return tab_r, tab_dr, tab_ok
+
+    @numba.njit(parallel=True, fastmath=fastmath)
+    def kernel(thetas, x0, dt, n_steps, use_rk4, u_max, tol, record,
+               costs, status, peak, excess, samples, peak_u, rec_y, rec_r, rec_u, rec_x, start):
+        # start (N,): the sample each row starts at; a row starting later than 0 resumes one the
+        # lane kernel handed over, from x0[n] with its accumulators as given
+        sub = 2 if use_rk4 else 1
+        tab_r, tab_dr, tab_ok = tabulate(thetas, dt, n_steps, sub)
         for n in numba.prange(thetas.shape[0]):
             theta = thetas[n]
             real = theta.dtype
@@ -300,20 +386,22 @@ def compile_closed_loop(loop: ClosedLoop):
             cost = np.empty(nc, dtype=real)
             work = np.zeros(nw, dtype=real)
             q, dq, ie = np.empty(nq, dtype=real), np.empty(nq, dtype=real), np.empty(ny, dtype=real)
-            for c in range(nc):
-                costs[n, c] = 0.0
-            for j in range(nu):
-                peak[n, j] = 0.0
-                peak_u[n, j] = 0.0
-                excess[n, j] = 0.0
+            first = start[n]
+            if first == 0:
+                for c in range(nc):
+                    costs[n, c] = 0.0
+                for j in range(nu):
+                    peak[n, j] = 0.0
+                    peak_u[n, j] = 0.0
+                    excess[n, j] = 0.0
             code = COMPLETED
             for p in range(theta.size):
                 if not np.isfinite(theta[p]):
                     code = INVALID_DESIGN
             if code == COMPLETED:
                 prepare(theta, work)  # once per design
-            done = 0
-            i = 0
+            done = first
+            i = first
             while code == COMPLETED and i <= n_steps:
                 t = i * dt
                 if not fetch_reference(theta, t, sub * i, r, dr, ref_t, tab_r, tab_dr, tab_ok):
@@ -380,8 +468,218 @@ def compile_closed_loop(loop: ClosedLoop):
             status[n] = code
             samples[n] = done
 
-    _KERNELS[key] = kernel
-    return kernel
+    @numba.njit(inline="always", fastmath=fastmath, error_model="numpy")
+    def lane_derivative(S, l):
+        # the closed loop's derivative on lane l at its state x, into dx (no early exit, so that
+        # it vectorises): the first failure's code
+        for i in range(nq):
+            S[(at.q + i) * n_lanes + l] = S[(at.x + i) * n_lanes + l]
+            S[(at.dq + i) * n_lanes + l] = S[(at.x + nq + i) * n_lanes + l]
+        for i in range(ny):
+            S[(at.ie + i) * n_lanes + l] = S[(at.x + 2 * nq + i) * n_lanes + l]
+        ok_out = lane_output(S, at, l)
+        for i in range(ny):
+            S[(at.e + i) * n_lanes + l] = S[(at.r + i) * n_lanes + l] - S[(at.y + i) * n_lanes + l]
+            S[(at.de + i) * n_lanes + l] = S[(at.dr + i) * n_lanes + l] - S[(at.dy + i) * n_lanes + l]
+        lane_control(S, at, l)
+        finite = True
+        for j in range(nu):
+            finite = finite & (abs(S[(at.u + j) * n_lanes + l]) < np.inf)
+        ok_dyn = lane_dynamics(S, at, l)
+        for i in range(nq):
+            S[(L_DX + i) * n_lanes + l] = S[(at.dq + i) * n_lanes + l]
+            S[(L_DX + nq + i) * n_lanes + l] = S[(at.ddq + i) * n_lanes + l]
+        for i in range(ny):
+            S[(L_DX + 2 * nq + i) * n_lanes + l] = S[(at.e + i) * n_lanes + l]
+        code = COMPLETED if ok_dyn else DYNAMICS_FAILED
+        code = code if finite else DIVERGED
+        return code if ok_out else OUTPUT_FAILED
+
+    @numba.njit(inline="always", fastmath=fastmath, error_model="numpy")
+    def lane_stage(S, l, stage, use_rk4, dt, h, weight, limit):
+        # stage ``stage`` of lane l's sample (see lane_chunk); a function of its own, so that no
+        # value of the loop over the lanes lives past it (the loop would not vectorise)
+        if stage == 0:
+            for k in range(nx):
+                S[(at.x + k) * n_lanes + l] = S[(L_XX + k) * n_lanes + l]
+        inside = True
+        for k in range(nx):
+            inside = inside & (abs(S[(at.x + k) * n_lanes + l]) < limit)
+        code = lane_derivative(S, l)
+        code = code if S[(L_REF_OK) * n_lanes + l] > 0.5 else REFERENCE_FAILED
+        if stage == 0:
+            S[(L_FIRST_CODE) * n_lanes + l] = code
+            S[(L_HANDED) * n_lanes + l] = 0.0 if inside else 1.0
+            S[(L_STAGE_CODE) * n_lanes + l] = COMPLETED
+            S[(L_STAGE_LEFT) * n_lanes + l] = 0.0
+            for j in range(nu):
+                S[(L_U0 + j) * n_lanes + l] = S[(at.u + j) * n_lanes + l]
+            lane_cost(S, at, S[(L_TIME) * n_lanes + l], l)
+        elif S[(L_STAGE_CODE) * n_lanes + l] == COMPLETED:  # a stage's failure ends the step there
+            S[(L_STAGE_LEFT) * n_lanes + l] = S[(L_STAGE_LEFT) * n_lanes + l] if inside else 1.0
+            S[(L_STAGE_CODE) * n_lanes + l] = code
+        if not use_rk4:
+            for k in range(nx):
+                S[(at.x + k) * n_lanes + l] = S[(L_XX + k) * n_lanes + l] + dt * S[(L_DX + k) * n_lanes + l]
+        elif stage == 3:
+            for k in range(nx):
+                S[(at.x + k) * n_lanes + l] = S[(L_XX + k) * n_lanes + l] + dt / 6.0 * (S[(L_KS + k) * n_lanes + l] + S[(L_DX + k) * n_lanes + l])
+        else:
+            for k in range(nx):
+                S[(L_KS + k) * n_lanes + l] = (S[(L_KS + k) * n_lanes + l] if stage > 0 else 0.0) + weight * S[(L_DX + k) * n_lanes + l]
+                S[(at.x + k) * n_lanes + l] = S[(L_XX + k) * n_lanes + l] + h * S[(L_DX + k) * n_lanes + l]
+
+    @numba.njit(fastmath=fastmath, error_model="numpy")
+    def lane_stages(S, stage, use_rk4, dt, limit):
+        # stage ``stage`` of every lane's sample (Euler: stage 0 only): the derivative at x (stage 0:
+        # the sample's state xx; its torques and running cost kept), k summed into ks, the next
+        # stage's state (after the last: the next sample's) into x. A function of its own, compiled
+        # (and vectorised over the lanes) apart from lane_chunk's bookkeeping.
+        weight = 1.0 if stage == 0 or stage == 3 else 2.0
+        h = dt if stage == 2 else 0.5 * dt
+        for l in range(n_lanes):
+            lane_stage(S, l, stage, use_rk4, dt, h, weight, limit)
+
+    @numba.njit(fastmath=fastmath, error_model="numpy")
+    def lane_commit(S, dt, n_steps, u_max, tol):
+        # every lane's sample after its stages, in the one-design kernel's order of checks (peaks,
+        # samples, cost, stage failures, the next state), or handed off with nothing committed;
+        # without branches, so that it vectorises. Returns how many lanes ended.
+        ended = 0
+        for l in range(n_lanes):
+            live = S[L_ROW * n_lanes + l] >= 0.0
+            i = S[L_STEP * n_lanes + l]
+            code = S[L_FIRST_CODE * n_lanes + l]
+            last = i == n_steps
+            cost_ok = True
+            for c in range(nc):
+                cost_ok = cost_ok & (abs(S[(L_ACC + c) * n_lanes + l] + S[(at.cost + c) * n_lanes + l] * dt) < np.inf)
+            handed = live & ((S[L_HANDED * n_lanes + l] > 0.5)
+                             | ((code == COMPLETED) & (not last) & cost_ok & (S[L_STAGE_LEFT * n_lanes + l] > 0.5)))
+            ok = live & (not handed) & (code == COMPLETED)
+            for j in range(nu):
+                v = S[(L_U0 + j) * n_lanes + l]
+                a = abs(v)
+                higher = ok & (a > S[(L_PEAK + j) * n_lanes + l])
+                S[(L_PEAK + j) * n_lanes + l] = a if higher else S[(L_PEAK + j) * n_lanes + l]
+                S[(L_PEAK_U + j) * n_lanes + l] = v if higher else S[(L_PEAK_U + j) * n_lanes + l]
+                over = ok & (a > u_max[j])
+                S[(L_EXCESS + j) * n_lanes + l] += (a - u_max[j]) / u_max[j] if over else 0.0
+            going = ok & (not last)
+            for c in range(nc):
+                S[(L_ACC + c) * n_lanes + l] += S[(at.cost + c) * n_lanes + l] * dt if going else 0.0
+            stage_code = S[L_STAGE_CODE * n_lanes + l]
+            later = DIVERGED if not cost_ok else stage_code
+            move = going & (later == COMPLETED)
+            diverged = False
+            for k in range(nx):
+                x = S[(at.x + k) * n_lanes + l]
+                S[(L_XX + k) * n_lanes + l] = x if move else S[(L_XX + k) * n_lanes + l]
+                diverged = diverged | (not (abs(x) < tol))
+            later = DIVERGED if (move & diverged) else later
+            code = (COMPLETED if last else later) if ok else code
+            code = _HANDED_OFF if handed else code
+            S[L_STEP * n_lanes + l] = i + 1.0 if ok else i
+            S[L_CODE * n_lanes + l] = code if live else S[L_CODE * n_lanes + l]
+            ended += 1 if live & ((code != COMPLETED) | (ok & last)) else 0
+        return ended
+
+    @numba.njit(fastmath=fastmath, error_model="numpy")
+    def lane_chunk(thetas, x0, lo, hi, tables, dt, n_steps, use_rk4, u_max, tol, limit,
+                   costs, status, peak, excess, samples, peak_u):
+        # rows lo..hi-1 through n_lanes lanes: entry l of each row of the flat lane buffer S is
+        # lane l, which takes the chunk's next design when its own ends
+        tab_r, tab_dr, tab_ok = tables
+        sub = 2 if use_rk4 else 1
+        n_stages = 4 if use_rk4 else 1
+        S = np.empty(L_ROWS * n_lanes)
+        for k in range(L_ROWS * n_lanes):
+            S[k] = 0.0
+        for l in range(n_lanes):
+            S[L_ROW * n_lanes + l] = -1.0
+            S[L_CODE * n_lanes + l] = INVALID_DESIGN  # an idle lane reads as ended
+        theta_n, work_n = np.empty(n_theta), np.zeros(nw)
+        following, ended = lo, n_lanes
+        while True:
+            if ended > 0:
+                live = 0
+                for l in range(n_lanes):
+                    code = int(S[L_CODE * n_lanes + l])
+                    step = int(S[L_STEP * n_lanes + l])
+                    if code != COMPLETED or step > n_steps:  # ended: write its row, take the next
+                        n = int(S[L_ROW * n_lanes + l])
+                        if n >= 0:
+                            status[n] = code
+                            samples[n] = step
+                            for c in range(nc):
+                                costs[n, c] = S[(L_ACC + c) * n_lanes + l]
+                            for j in range(nu):
+                                peak[n, j] = S[(L_PEAK + j) * n_lanes + l]
+                                peak_u[n, j] = S[(L_PEAK_U + j) * n_lanes + l]
+                                excess[n, j] = S[(L_EXCESS + j) * n_lanes + l]
+                            if code == _HANDED_OFF:
+                                for k in range(nx):
+                                    x0[n, k] = S[(L_XX + k) * n_lanes + l]
+                        for k in range(L_ROWS):
+                            S[k * n_lanes + l] = 0.0  # an idle lane steps a harmless state
+                        S[L_ROW * n_lanes + l] = -1.0
+                        S[L_CODE * n_lanes + l] = INVALID_DESIGN
+                        while following < hi and S[L_ROW * n_lanes + l] < 0.0:
+                            n = following
+                            following += 1
+                            for c in range(nc):
+                                costs[n, c] = 0.0
+                            for j in range(nu):
+                                peak[n, j] = peak_u[n, j] = excess[n, j] = 0.0
+                            finite = True
+                            for p in range(n_theta):
+                                theta_n[p] = thetas[n, p]
+                                finite = finite and np.isfinite(theta_n[p])
+                            if not finite:
+                                status[n], samples[n] = INVALID_DESIGN, 0
+                                continue
+                            S[L_ROW * n_lanes + l] = n
+                            S[L_CODE * n_lanes + l] = COMPLETED
+                            prepare(theta_n, work_n)
+                            for p in range(n_theta):
+                                S[(at.theta + p) * n_lanes + l] = theta_n[p]
+                            for k in range(nw):
+                                S[(at.work + k) * n_lanes + l] = work_n[k]
+                            for k in range(nx):
+                                S[(L_XX + k) * n_lanes + l] = x0[n, k]
+                    if S[L_ROW * n_lanes + l] >= 0.0:
+                        live += 1
+                if live == 0:
+                    return
+            for stage in range(n_stages):
+                row_offset = (stage + 1) // 2  # RK4 stages at t_i, t_i + dt/2 (twice), t_i + dt
+                for l in range(n_lanes):  # each lane's reference row (a gather, not vectorised)
+                    step = int(S[L_STEP * n_lanes + l])
+                    row = min(sub * step + row_offset, sub * n_steps)
+                    for k in range(ny):
+                        S[(at.r + k) * n_lanes + l] = tab_r[row, k]
+                        S[(at.dr + k) * n_lanes + l] = tab_dr[row, k]
+                    S[L_REF_OK * n_lanes + l] = 1.0 if tab_ok[row] else 0.0
+                    S[L_TIME * n_lanes + l] = step * dt
+                lane_stages(S, stage, use_rk4, dt, limit)
+            ended = lane_commit(S, dt, n_steps, u_max, tol)
+
+    @numba.njit(parallel=True, fastmath=fastmath)
+    def lane_kernel(thetas, x0, dt, n_steps, use_rk4, u_max, tol, limit, costs, status, peak, excess, samples, peak_u,
+                    n_threads):
+        # the rows in one chunk per thread (n_threads: numba's thread count, from the caller, as
+        # reading it here would keep numba from caching the kernel), each through lane_chunk. A row
+        # handed off (status _HANDED_OFF) leaves its state in x0[n], its next sample in samples[n]
+        # and its accumulators so far.
+        N = thetas.shape[0]
+        tables = tabulate(thetas, dt, n_steps, 2 if use_rk4 else 1)
+        n_chunks = min(n_threads, (N + n_lanes - 1) // n_lanes)
+        for chunk in numba.prange(n_chunks):
+            lane_chunk(thetas, x0, chunk * N // n_chunks, (chunk + 1) * N // n_chunks, tables, dt, n_steps,
+                       use_rk4, u_max, tol, limit, costs, status, peak, excess, samples, peak_u)
+
+    _KERNELS[key] = kernel, lane_kernel
+    return _KERNELS[key]
 
 
 @numba.njit(cache=True, inline="always")
@@ -396,7 +694,7 @@ CACHE_ENV = "MECHATRON_CACHE_DIR"
 """Environment variable naming the kernel cache directory (``none``: no disk cache)."""
 
 _KERNEL_BEGIN = '    @numba.njit(inline="always", fastmath=fastmath)\n    def fetch_reference('
-_KERNEL_END = "    _KERNELS[key] = kernel\n    return kernel\n"
+_KERNEL_END = "    _KERNELS[key] = kernel, lane_kernel\n    return _KERNELS[key]\n"
 
 
 def kernel_cache_dir() -> Path | None:
@@ -448,21 +746,29 @@ def _kernel_module_source(loop: ClosedLoop) -> tuple[str, str] | None:
     roles = ("reference", "output", "control", "dynamics", "running_cost", "prepare")
     parts = {role: getattr(loop, role) for role in roles}
     parts["prepare"] = parts["prepare"] if parts["prepare"] is not None else copy_parameters
+    lane = loop.lane_parts or LaneParts(loop.output, loop.control, loop.dynamics, loop.running_cost)
+    parts.update(lane_output=lane.output, lane_control=lane.control, lane_dynamics=lane.dynamics,
+                 lane_cost=lane.running_cost)
     names = {role: _import_name(part) for role, part in parts.items()}
     if any(v is None for v in names.values()):
         return None
-    text = inspect.getsource(compile_closed_loop)
+    text = inspect.getsource(_compiled_kernels)
     body = text[text.index(_KERNEL_BEGIN): text.index(_KERNEL_END)]
     body = textwrap.dedent(body).replace('@numba.njit(inline="always"', '@numba.njit(cache=True, inline="always"')
     body = body.replace("@numba.njit(parallel=True", "@numba.njit(cache=True, parallel=True")
+    body = body.replace("@numba.njit(fastmath=", "@numba.njit(cache=True, fastmath=")
     header = ["# Generated by mechatron.simulation.compile_closed_loop; numba caches it (cache=True).",
               "import numba", "import numpy as np", "",
               "from mechatron.simulation import (COMPLETED, DIVERGED, DYNAMICS_FAILED, INVALID_DESIGN, "
-              "OUTPUT_FAILED, REFERENCE_FAILED)"]
+              "OUTPUT_FAILED, REFERENCE_FAILED, _HANDED_OFF, LaneLayout)"]
     header += [f"from {module} import {name} as {role}" for role, (module, name) in names.items()]
     nq, ny, nu, nc = loop.n_joints, loop.n_outputs, loop.n_inputs, loop.n_costs
     header += ["", f"nq, ny, nu, nc, nx = {nq}, {ny}, {nu}, {nc}, {2 * nq + ny}",
                f"time_only, nw = {bool(loop.reference_is_time_only)}, {loop.work_size}",
+               f"n_lanes, n_theta = {max(loop.lanes, 1)}, {loop.n_parameters}",
+               f"at = LaneLayout{tuple(lane_layout(loop)[0])}",
+               "(L_XX, L_KS, L_DX, L_U0, L_ACC, L_PEAK, L_PEAK_U, L_EXCESS, L_REF_OK, L_TIME, L_FIRST_CODE, L_HANDED, "
+               f"L_STAGE_CODE, L_STAGE_LEFT, L_ROW, L_STEP, L_CODE, L_ROWS) = {lane_layout(loop)[1]}",
                f"fastmath = {sorted(loop.fastmath) or False}".replace("[", "{").replace("]", "}"), "", ""]
     source = "\n".join(header) + body
     digest = hashlib.sha256()
@@ -495,7 +801,7 @@ def _disk_cached_kernel(loop: ClosedLoop):
         spec.loader.exec_module(module)
     except OSError:
         return None
-    return module.kernel
+    return module.kernel, module.lane_kernel
 
 
 def _check_thetas(thetas, settings: SimulationSettings, loop: ClosedLoop, initial_states=None):
@@ -531,7 +837,7 @@ def simulate_batch(loop: ClosedLoop, thetas, settings: SimulationSettings, recor
     """
     thetas, x0, u_max = _check_thetas(thetas, settings, loop, initial_states)
     n, n_samples = thetas.shape[0], settings.n_steps + 1
-    kernel = compile_closed_loop(loop)
+    kernel, lane_kernel = _compiled_kernels(loop)
     shape_t = (n, n_samples) if record else (1, 1)
     dtype = thetas.dtype
     out = RawSimulation(
@@ -546,9 +852,31 @@ def simulate_batch(loop: ClosedLoop, thetas, settings: SimulationSettings, recor
         input=np.full(shape_t + (loop.n_inputs,), np.nan, dtype=dtype),
         state=np.full(shape_t + (loop.n_states,), np.nan, dtype=dtype),
     )
-    kernel(thetas, x0, settings.dt, settings.n_steps, settings.integrator == "rk4", u_max,
-           settings.divergence_limit, record, out.costs, out.status, out.peak_input,
-           out.input_excess, out.samples, out.peak_value, out.output, out.reference, out.input, out.state)
+    args = (settings.dt, settings.n_steps, settings.integrator == "rk4", u_max, settings.divergence_limit)
+    rows, start = np.arange(n), np.zeros(n, dtype=np.int64)
+    if loop.lanes and not record and dtype == float and n > 0:
+        # the lane kernel first; rows it hands off go on in the one-design kernel from where they left
+        x0 = np.array(np.broadcast_to(x0, (n, loop.n_states)))  # a copy: handed-off states are written here
+        lane_kernel(thetas, x0, *args, float(loop.lane_limit), out.costs, out.status, out.peak_input,
+                    out.input_excess, out.samples, out.peak_value, numba.get_num_threads())
+        rows = np.flatnonzero(out.status == _HANDED_OFF)
+        start = out.samples[rows].copy()
+        if rows.size == 0:
+            return _without_records(out, record)
+        part = RawSimulation(status=out.status[rows], costs=out.costs[rows], peak_input=out.peak_input[rows],
+                             input_excess=out.input_excess[rows], samples=out.samples[rows],
+                             peak_value=out.peak_value[rows])
+        kernel(thetas[rows], x0[rows], *args, False, part.costs, part.status, part.peak_input, part.input_excess,
+               part.samples, part.peak_value, out.output, out.reference, out.input, out.state, start)
+        for name in ("status", "costs", "peak_input", "input_excess", "samples", "peak_value"):
+            getattr(out, name)[rows] = getattr(part, name)
+        return _without_records(out, record)
+    kernel(thetas, x0, *args, record, out.costs, out.status, out.peak_input,
+           out.input_excess, out.samples, out.peak_value, out.output, out.reference, out.input, out.state, start)
+    return _without_records(out, record)
+
+
+def _without_records(out: RawSimulation, record: bool) -> RawSimulation:
     if not record:
         out.output = out.reference = out.input = out.state = None
     return out
@@ -645,3 +973,18 @@ def tracking_and_effort_cost(theta, t, q, dq, e, u, cost):
         w += u[j] * u[j]
     cost[0] = s
     cost[1] = w
+
+
+@numba.njit(cache=True, inline="always")
+def tracking_and_effort_cost_lanes(S, at, t, l):
+    """:func:`tracking_and_effort_cost` on lane ``l`` of the lane buffer (see :class:`LaneParts`)."""
+    L = at.lanes
+    e, u = at.e * L + l, at.u * L + l
+    s = 0.0
+    for i in range(at.n_outputs):
+        s += S[e + i * L] * S[e + i * L]
+    w = 0.0
+    for j in range(at.n_inputs):
+        w += S[u + j * L] * S[u + j * L]
+    S[at.cost * L + l] = s
+    S[(at.cost + 1) * L + l] = w

@@ -5,8 +5,9 @@ parameter vector ``theta``, as ``[kp1, ki1, kd1, kp2, ki2, kd2, ...]`` (one trip
 controlled output), so any plant can be paired with any controller.
 """
 
-from mechatron.controllers.pid import (dead_zone, dead_zone_inverse, joint_pid, joint_pid_dead_zone,
-                                      operational_space_pid, pid_gain_names)
+from mechatron.controllers.pid import (dead_zone, dead_zone_inverse, joint_pid, joint_pid_dead_zone, joint_pid_lanes,
+                                      operational_space_pid, operational_space_pid_lanes, pid_gain_names)
 
-__all__ = ["dead_zone", "dead_zone_inverse", "joint_pid", "joint_pid_dead_zone", "operational_space_pid",
+__all__ = ["dead_zone", "dead_zone_inverse", "joint_pid", "joint_pid_dead_zone", "joint_pid_lanes", "operational_space_pid",
+           "operational_space_pid_lanes",
            "pid_gain_names"]

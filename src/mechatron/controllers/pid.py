@@ -80,3 +80,34 @@ def joint_pid_dead_zone(theta, e, de, ie, Jy, u):
         if mode > 0.5:
             v = dead_zone(v, b_r, b_l, m_r, m_l)
         u[i] = v
+
+
+# Lane versions (see mechatron.simulation.LaneParts): lane ``l`` of the flat lane buffer ``S``
+# laid out by ``at`` (a mechatron.simulation.LaneLayout): entry k of block b at S[(at.b + k) * at.lanes + l].
+
+
+@numba.njit(cache=True, inline="always")
+def _pid_force_lanes(S, at, i, l):
+    L = at.lanes
+    g = (at.theta + at.n_parameters - 3 * at.n_outputs + 3 * i) * L + l
+    return S[g] * S[(at.e + i) * L + l] + S[g + L] * S[(at.ie + i) * L + l] + S[g + 2 * L] * S[(at.de + i) * L + l]
+
+
+@numba.njit(cache=True, inline="always")
+def joint_pid_lanes(S, at, l):
+    """:func:`joint_pid` on lane ``l`` of the lane buffer."""
+    for i in range(at.n_outputs):
+        S[(at.u + i) * at.lanes + l] = _pid_force_lanes(S, at, i, l)
+
+
+@numba.njit(cache=True, inline="always")
+def operational_space_pid_lanes(S, at, l):
+    """:func:`operational_space_pid` on lane ``l`` of the lane buffer: ``u = Jy^T (Kp e + Ki int e + Kd de)``."""
+    L = at.lanes
+    u, jy = at.u * L + l, at.Jy * L + l
+    for j in range(at.n_inputs):
+        S[u + j * L] = 0.0
+    for i in range(at.n_outputs):
+        force = _pid_force_lanes(S, at, i, l)
+        for j in range(at.n_inputs):
+            S[u + j * L] += S[jy + (i * at.n_joints + j) * L] * force

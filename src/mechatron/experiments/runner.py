@@ -979,14 +979,17 @@ def _completed_summary(out: Path, info: dict) -> RunSummary | None:
 
 
 def _problem_as_recorded(config: RunConfig, info: dict | None):
-    """The problem a resumed run continues on: the one its ``run.json`` describes. A run recorded
-    before its problem had a ``kernel`` option ran the earlier loop, so it resumes on ``kernel="v1"``
-    (bit for bit) unless its options name a kernel."""
+    """The problem a resumed run continues on: the one its ``run.json`` describes, on the kernel it
+    ran (bit for bit). A run recorded before its problem had a ``kernel`` option ran the earlier
+    loop, so it resumes on ``kernel="v1"``, unless its options name a kernel."""
     problem = config.build_problem()
     recorded = (info or {}).get("problem")
-    if getattr(problem, "kernel", None) not in (None, "v1") and "kernel" not in config.problem_options \
-            and isinstance(recorded, dict) and recorded and "kernel" not in recorded:
-        problem = replace(config, problem_options={**config.problem_options, "kernel": "v1"}).build_problem()
+    if getattr(problem, "kernel", None) is None or "kernel" in config.problem_options \
+            or not isinstance(recorded, dict) or not recorded:
+        return problem
+    kernel = recorded.get("kernel", "v1")
+    if kernel != problem.kernel:
+        problem = replace(config, problem_options={**config.problem_options, "kernel": kernel}).build_problem()
     return problem
 
 

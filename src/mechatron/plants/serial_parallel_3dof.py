@@ -451,3 +451,149 @@ def dynamics_kernel_v2(work, q, dq, u, ddq):
     ddq[1] = (A12 * r1 + A22 * r2 + A23 * r3) * inv
     ddq[2] = (A13 * r1 + A23 * r2 + A33 * r3) * inv
     return True
+
+
+# --------------------------------------------------------------------------------------
+# v3: v2's arithmetic, shared by the one-design parts and the lane parts (16 designs at a time).
+# --------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def _pose(l1, l4, l5, s1, c1, s2, c2, s3, c3):
+    """Pose (x, z) and the Jacobian's first two rows ``(J00, J01, J02, J10, J11, J12)`` from the
+    lengths l1, l4, l5 (m) and the sines and cosines of q1..q3 (the v2 and lane outputs share it)."""
+    s23, c23 = s2 * c3 + c2 * s3, c2 * c3 - s2 * s3
+    return (l1 * c1 - l4 * c2 - l5 * c23, l1 * s1 - l4 * s2 - l5 * s23,
+            -l1 * s1, l4 * s2 + l5 * s23, l5 * s23, l1 * c1, -l4 * c2 - l5 * c23, -l5 * c23)
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def _accelerations(M11, M22c, M33, k6, k7, a12c, a12s, p1c, p1s, p2c, p2s, g3, cg5, sg5,
+                   s1, c1, s2, c2, s3, c3, w1, w2, w3, u1, u2, u3):
+    """``(ok, ddq1, ddq2, ddq3)``: the v2 dynamics from the per-design constants (the ``W_*`` work
+    entries, in that order), the sines and cosines of q1..q3, the rates and the torques; ``ok`` is
+    False where the mass matrix is singular or non-finite (the v2 and lane dynamics share it)."""
+    w23 = w2 + w3
+    c12, s12 = c1 * c2 + s1 * s2, s1 * c2 - c1 * s2  # q1 - q2
+    c35, s35 = c3 * cg5 - s3 * sg5, s3 * cg5 + c3 * sg5  # q3 + g5
+    cC, sC = c12 * c35 + s12 * s35, s12 * c35 - c12 * s35  # q1 - q2 - q3 - g5
+    M23 = M33 + k7 * c35
+    M22 = M22c + 2.0 * k7 * c35
+    M13 = -k6 * cC
+    M12 = a12c * c12 - a12s * s12 + M13
+    S = a12c * s12 + a12s * c12  # k3 sin(q1-q2+g3) - k4 sin(q1-q2-g4) - k5 sin(q1-q2)
+    a1, a2, a23 = w1 * w1, w2 * w2, w23 * w23
+    k6sC, k7s35 = k6 * sC, k7 * s35
+    h1 = S * a2 - k6sC * a23
+    h2 = (k6sC - S) * a1 + k7s35 * (a2 - a23)
+    h3 = k6sC * a1 + k7s35 * a2
+    G3 = -g3 * (c2 * c35 - s2 * s35)  # cos(q2 + q3 + g5)
+    G1 = p1c * c1 - p1s * s1
+    G2 = p2c * c2 - p2s * s2 + G3
+    r1, r2, r3 = u1 - h1 - G1, u2 - h2 - G2, u3 - h3 - G3
+    # Cramer's rule on the symmetric 3 x 3 system.
+    A11 = M22 * M33 - M23 * M23
+    A12 = M13 * M23 - M12 * M33
+    A13 = M12 * M23 - M13 * M22
+    det = M11 * A11 + M12 * A12 + M13 * A13
+    ok = det.real > 1e-300 and abs(det.real) < np.inf and abs(det.imag) < np.inf
+    A22 = M11 * M33 - M13 * M13
+    A23 = M12 * M13 - M11 * M23
+    A33 = M11 * M22 - M12 * M12
+    inv = 1.0 / det
+    return (ok, (A11 * r1 + A12 * r2 + A13 * r3) * inv, (A12 * r1 + A22 * r2 + A23 * r3) * inv,
+            (A13 * r1 + A23 * r2 + A33 * r3) * inv)
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def output_kernel_v3(work, q, dq, y, dy, Jy):
+    """:func:`output_kernel_v2` through :func:`_pose` (the one-design twin of :func:`output_lanes`,
+    for rows the lane kernel hands off); leaves sin, cos of q1..q3 in ``work[W_TRIG:]``."""
+    s1, c1 = sincos(q[0])
+    s2, c2 = sincos(q[1])
+    s3, c3 = sincos(q[2])
+    work[W_TRIG], work[W_TRIG + 1], work[W_TRIG + 2] = s1, c1, s2
+    work[W_TRIG + 3], work[W_TRIG + 4], work[W_TRIG + 5] = c2, s3, c3
+    y[0], y[1], Jy[0, 0], Jy[0, 1], Jy[0, 2], Jy[1, 0], Jy[1, 1], Jy[1, 2] = _pose(
+        work[W_L1], work[W_L4], work[W_L5], s1, c1, s2, c2, s3, c3)
+    y[2] = q[1] + q[2] - np.pi
+    Jy[2, 0] = 0.0
+    Jy[2, 1] = 1.0
+    Jy[2, 2] = 1.0
+    for i in range(3):
+        dy[i] = Jy[i, 0] * dq[0] + Jy[i, 1] * dq[1] + Jy[i, 2] * dq[2]
+    return True
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def dynamics_kernel_v3(work, q, dq, u, ddq):
+    """:func:`dynamics_kernel_v2` through :func:`_accelerations` (the one-design twin of
+    :func:`dynamics_lanes`); reads the sines and cosines :func:`output_kernel_v3` left."""
+    ok, ddq[0], ddq[1], ddq[2] = _accelerations(
+        work[W_M11], work[W_M22], work[W_M33], work[W_K6], work[W_K7], work[W_A12C], work[W_A12S],
+        work[W_P1C], work[W_P1S], work[W_P2C], work[W_P2S], work[W_G3], work[W_CG5], work[W_SG5],
+        work[W_TRIG], work[W_TRIG + 1], work[W_TRIG + 2], work[W_TRIG + 3], work[W_TRIG + 4], work[W_TRIG + 5],
+        dq[0], dq[1], dq[2], u[0], u[1], u[2])
+    return ok
+
+
+# --------------------------------------------------------------------------------------
+# Lane parts (v3): the same arithmetic on lane ``l`` of a block of designs, branch-free.
+# --------------------------------------------------------------------------------------
+
+LANE_LIMIT = _SINCOS_RANGE
+"""The lane parts are exact while every state component is below this (rad, rad/s): their
+:func:`sincos_lane` has no fallback (see ClosedLoop.lane_limit)."""
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def sincos_lane(x):
+    """:func:`sincos` without its branches (vectorisable), for |x| < :data:`LANE_LIMIT` only."""
+    k = np.floor(x * _TWO_OVER_PI + 0.5)
+    r = ((x - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_3
+    z = r * r
+    s = r + r * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
+    c = 1.0 - 0.5 * z + z * z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
+    quadrant = np.int64(k) & 3
+    odd = (quadrant & 1) == 1
+    sin_sign = -1.0 if quadrant >= 2 else 1.0
+    cos_sign = -1.0 if (quadrant == 1 or quadrant == 2) else 1.0
+    return (c if odd else s) * sin_sign, (s if odd else c) * cos_sign
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def output_lanes(S, at, l):
+    """:func:`output_kernel_v3` on lane ``l`` of the flat lane buffer ``S`` laid out by ``at`` (a
+    :class:`mechatron.simulation.LaneLayout`); exact for |q| < :data:`LANE_LIMIT`."""
+    L = at.lanes
+    w, q, dq, y, dy, jy = (at.work * L + l, at.q * L + l, at.dq * L + l, at.y * L + l, at.dy * L + l,
+                           at.Jy * L + l)
+    t = w + W_TRIG * L
+    s1, c1 = sincos_lane(S[q])
+    s2, c2 = sincos_lane(S[q + L])
+    s3, c3 = sincos_lane(S[q + 2 * L])
+    S[t], S[t + L], S[t + 2 * L], S[t + 3 * L], S[t + 4 * L], S[t + 5 * L] = s1, c1, s2, c2, s3, c3
+    S[y], S[y + L], S[jy], S[jy + L], S[jy + 2 * L], S[jy + 3 * L], S[jy + 4 * L], S[jy + 5 * L] = _pose(
+        S[w + W_L1 * L], S[w + W_L4 * L], S[w + W_L5 * L], s1, c1, s2, c2, s3, c3)
+    S[y + 2 * L] = S[q + L] + S[q + 2 * L] - np.pi
+    S[jy + 6 * L] = 0.0
+    S[jy + 7 * L] = 1.0
+    S[jy + 8 * L] = 1.0
+    for i in range(3):
+        S[dy + i * L] = (S[jy + 3 * i * L] * S[dq] + S[jy + (3 * i + 1) * L] * S[dq + L]
+                         + S[jy + (3 * i + 2) * L] * S[dq + 2 * L])
+    return True
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def dynamics_lanes(S, at, l):
+    """:func:`dynamics_kernel_v3` on lane ``l`` of the lane buffer (after :func:`output_lanes`)."""
+    L = at.lanes
+    w, dq, u, ddq = at.work * L + l, at.dq * L + l, at.u * L + l, at.ddq * L + l
+    ok, S[ddq], S[ddq + L], S[ddq + 2 * L] = _accelerations(
+        S[w + W_M11 * L], S[w + W_M22 * L], S[w + W_M33 * L], S[w + W_K6 * L], S[w + W_K7 * L], S[w + W_A12C * L],
+        S[w + W_A12S * L], S[w + W_P1C * L], S[w + W_P1S * L], S[w + W_P2C * L], S[w + W_P2S * L],
+        S[w + W_G3 * L], S[w + W_CG5 * L], S[w + W_SG5 * L], S[w + W_TRIG * L], S[w + (W_TRIG + 1) * L],
+        S[w + (W_TRIG + 2) * L], S[w + (W_TRIG + 3) * L], S[w + (W_TRIG + 4) * L], S[w + (W_TRIG + 5) * L],
+        S[dq], S[dq + L], S[dq + 2 * L], S[u], S[u + L], S[u + 2 * L])
+    return ok

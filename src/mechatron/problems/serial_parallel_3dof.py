@@ -21,12 +21,13 @@ from typing import Callable
 
 import numpy as np
 
-from mechatron.controllers import operational_space_pid, pid_gain_names
+from mechatron.controllers import operational_space_pid, operational_space_pid_lanes, pid_gain_names
 from mechatron.geometry import ALUMINIUM_DENSITY, LinkShape, inertial_parameters
 from mechatron.plants import serial_parallel_3dof as plant
 from mechatron.problems.base import CoDesignProblem
 from mechatron.references import hypocycloid_reference
-from mechatron.simulation import ClosedLoop, SimulationSettings, tracking_and_effort_cost
+from mechatron.simulation import (ClosedLoop, LaneParts, SimulationSettings, tracking_and_effort_cost,
+                                  tracking_and_effort_cost_lanes)
 
 SHAPE_FIELDS = ("a", "b", "c", "d", "e", "f", "g", "h", "i", "j", "k")
 N_LINKS = 5
@@ -107,15 +108,28 @@ CLOSED_LOOP_V1 = ClosedLoop(
 )
 """The v1 loop: strict arithmetic, the reference evaluated per design; bit-identical to earlier results."""
 
-CLOSED_LOOP = dataclasses.replace(
+CLOSED_LOOP_V2 = dataclasses.replace(
     CLOSED_LOOP_V1, output=plant.output_kernel_v2, dynamics=plant.dynamics_kernel_v2,
     reference_is_time_only=True, prepare=plant.prepare_kernel, n_work=plant.N_WORK, fastmath=plant.FASTMATH)
-"""The default (v2) loop: the reference tabulated per batch, per-design constants, six sin/cos per state."""
+"""The v2 loop: the reference tabulated per batch, per-design constants, six sin/cos per state."""
+
+LANES = 16
+"""Designs the v3 loop steps together per thread (16: four AVX2 registers of doubles)."""
+
+CLOSED_LOOP = dataclasses.replace(
+    CLOSED_LOOP_V2, output=plant.output_kernel_v3, dynamics=plant.dynamics_kernel_v3, fastmath=frozenset(),
+    lanes=LANES, lane_limit=plant.LANE_LIMIT,
+    lane_parts=LaneParts(output=plant.output_lanes, control=operational_space_pid_lanes,
+                         dynamics=plant.dynamics_lanes, running_cost=tracking_and_effort_cost_lanes))
+"""The default (v3) loop: v2's arithmetic on 16 designs at a time in vector registers (the lane
+kernel); a design whose state leaves |x| < 1e5 goes on in the one-design kernel. Strict IEEE
+arithmetic, so that both kernels give every design the same result bit for bit (and no design's
+result depends on its neighbours in the batch or on the thread count)."""
 
 CLEAR_LOOP = dataclasses.replace(CLOSED_LOOP_V1, output=plant.output_reference, dynamics=plant.dynamics_reference)
 """The clear numpy plant in the same loop, for :func:`mechatron.simulation.simulate_reference` (the oracle)."""
 
-KERNELS = {"v2": CLOSED_LOOP, "v1": CLOSED_LOOP_V1}
+KERNELS = {"v3": CLOSED_LOOP, "v2": CLOSED_LOOP_V2, "v1": CLOSED_LOOP_V1}
 
 
 class SerialParallel3DOF(CoDesignProblem):
@@ -130,13 +144,14 @@ class SerialParallel3DOF(CoDesignProblem):
         seed 000 gives no shaft data)
     initial_state : (9,) ``[q, dq, int e]``; torque_limit : N m
     executor : None or a ``distributed.Client``
-    kernel : "v2" (default, the fast loop) or "v1" (the earlier loop, bit for bit: earlier results)
+    kernel : "v3" (default: v2 on 16 designs at a time in vector registers), "v2" (one design at a
+        time) or "v1" (the earlier loop); each gives its earlier results bit for bit
     """
 
     def __init__(self, variant: str = "corrected", *, integrator: str = "euler", dt: float = 0.005,
                  final_time: float = 10.0, density: float = ALUMINIUM_DENSITY,
                  lumped: Callable | None = None, initial_state=INITIAL_STATE,
-                 torque_limit: float = TORQUE_LIMIT, executor=None, kernel: str = "v2"):
+                 torque_limit: float = TORQUE_LIMIT, executor=None, kernel: str = "v3"):
         xl, xu = bounds(variant)
         if kernel not in KERNELS:
             raise ValueError(f"kernel must be one of {tuple(KERNELS)}, got {kernel!r}")
