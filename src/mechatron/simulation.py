@@ -36,6 +36,12 @@ failure too.
 
 :func:`compile_closed_loop` builds the parallel kernel for a :class:`ClosedLoop`;
 :func:`simulate_reference` is the slow, plain-Python twin the tests hold it against.
+
+A loop with ``lanes > 0`` and :class:`LaneParts` also has a *lane kernel*: each thread steps that
+many designs together, their variables in one flat buffer laid out as a structure of arrays
+(:class:`LaneLayout`), so that the compiler turns the loop over the lanes into vector
+instructions; a lane whose design ends takes the next one. A design whose state leaves
+``lane_limit`` is handed to the one-design kernel, which goes on from that sample.
 """
 
 from __future__ import annotations
