@@ -318,3 +318,17 @@ def test_fronts_use_the_papers_markers_and_say_when_marks_coincide():
 def test_front_axes_give_meaning_and_units(problem):
     assert problem.objective_labels[0].startswith("J1, mean squared tracking error (m")
     assert problem.objective_labels[1] == "J2, mean squared torque (N² m²)"
+
+
+def test_messages_keep_whole_lines_at_any_terminal_width(tmp_path):
+    """A message naming a long path is one line however narrow the terminal (COLUMNS), so that what a
+    user copies and what a test reads does not depend on the terminal's width."""
+    out = tmp_path / ("a-long-directory-name-" * 4) / "run"
+    narrow = CliRunner(env={"COLUMNS": "40"})
+    made = narrow.invoke(app, ["optimize", "--problem", "pymoo:zdt1", "--algorithm", "moeed", "--evaluations", "300",
+                               "--seed", "1", "--out", str(out)])
+    assert made.exit_code == 0, made.output
+    resumed = narrow.invoke(app, ["resume", str(out)])
+    assert resumed.exit_code == 0, resumed.output
+    line = next(line for line in resumed.output.splitlines() if "already complete" in line)
+    assert str(out) in line, resumed.output

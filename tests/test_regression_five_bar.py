@@ -5,13 +5,15 @@ that code (random box designs, the Table 3 designs with jittered gains, a diverg
 RK4); the script now runs ``kernel="v1"``.
 
 Statuses, failures, sample counts and violation counts must come out identical; the float arrays
-equal to 1e-12 relative on the designs that did not fail (a diverging design's accumulated torque
-excess grows without bound until the divergence is caught, so its last bits are amplified). Not bit for bit: the v1 loop's last bits depend on how numba compiled it (on the
+equal on the designs that did not fail within their own sensitivity to rounding (tests/rounding.py;
+a diverging design's accumulated torque excess grows without bound until the divergence is caught,
+so its last bits are amplified without bound). Not bit for bit: the v1 loop's last bits depend on how numba compiled it (on the
 code before v2 too, the loop loaded from numba's disk caches differs from a fresh compile in the
 last bits of a few designs' J2, peak torques and constraint distance, and a fresh clone differs
 from a warm checkout), so a bitwise check would test the compile path, not the code.
 """
 
+import importlib.util
 import os
 import subprocess
 import sys
@@ -19,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rounding import assert_within_rounding, spread_of
 
 DATA = Path(__file__).parent / "data"
 
@@ -31,10 +34,14 @@ def test_five_bar_v1_bit_identical(tmp_path):
                    check=True, capture_output=True, env=env)
     old, new = np.load(DATA / "five_bar_regression.npz"), np.load(out)
     assert sorted(old.files) == sorted(new.files)
+    spec = importlib.util.spec_from_file_location("make_five_bar_regression", DATA / "make_five_bar_regression.py")
+    maker = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(maker)
+    spread = spread_of(maker.compute)  # the designs moved by one rounding unit
     for key in old.files:
         if np.issubdtype(old[key].dtype, np.floating):  # on the designs that did not fail
             finished = old[key.split("_")[0] + "_failure"] == ""
             assert 0 < finished.sum() < len(finished)
-            np.testing.assert_allclose(new[key][finished], old[key][finished], rtol=1e-12, atol=0, err_msg=key)
+            assert_within_rounding(new[key][finished], old[key][finished], spread[key][finished], name=key)
         else:
             assert old[key].tobytes() == new[key].tobytes(), key

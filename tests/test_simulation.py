@@ -8,6 +8,8 @@ import pytest
 
 from mechatron.plants import serial_parallel_3dof as plant
 from mechatron.problems.serial_parallel_3dof import CLEAR_LOOP, CLOSED_LOOP
+from rounding import assert_within_rounding, rounding_spread
+
 from mechatron.simulation import (
     COMPLETED,
     DIVERGED,
@@ -24,24 +26,34 @@ def _theta(d):
 
 @pytest.mark.parametrize("integrator", ["euler", "rk4"])
 def test_kernel_matches_clear_reference(problem, moderate_design, tm_design, integrator):
+    """The compiled kernel and the numpy reference differ only in rounding (operation order, libm): their
+    results agree within the trajectory's own sensitivity to rounding (tests/rounding.py), measured on the
+    kernel by moving theta by one rounding unit (for a recorded signal, its largest over the trajectory);
+    statuses and sample counts exactly."""
     settings = dataclasses.replace(problem.settings, integrator=integrator, final_time=2.0)
     over = moderate_design.copy()
     over[55:64] *= 1.3  # |u_1| peaks near 11.9 N m: over the 10 N m limit on many samples
     thetas = np.concatenate([problem.design_map(np.stack([moderate_design, over])), _theta(tm_design)])
+    names = ("costs", "peak_input", "input_excess", "state", "input")
+
+    def fast_outputs(th):
+        r = simulate_batch(CLOSED_LOOP, th, settings, record=True)
+        return {name: getattr(r, name) for name in names}
+
     fast = simulate_batch(CLOSED_LOOP, thetas, settings, record=True)
+    spread = rounding_spread(fast_outputs, (thetas,))
+    for name in ("state", "input"):  # a recorded signal's sensitivity is its largest over the trajectory
+        spread[name] = np.broadcast_to(spread[name].max(axis=1, keepdims=True), spread[name].shape)
     assert fast.input_excess[1, 0] > 1.0
     for n, theta in enumerate(thetas):
         slow = simulate_reference(CLEAR_LOOP, theta, settings)
         assert fast.status[n] == slow["status"] == COMPLETED
         assert fast.samples[n] == slow["samples"] == settings.n_steps + 1
-        np.testing.assert_allclose(fast.costs[n], slow["costs"], rtol=1e-8)
-        np.testing.assert_allclose(fast.peak_input[n], slow["peak_input"], rtol=1e-8)
-        np.testing.assert_allclose(fast.input_excess[n], slow["input_excess"], rtol=1e-7, atol=1e-12)
+        for name in names:
+            assert_within_rounding(getattr(fast, name)[n], slow[name], spread[name][n], name=f"design {n} {name}")
         # and both against the definition, from the recorded torques (sum over samples of the relative excess)
         np.testing.assert_allclose(fast.input_excess[n], np.sum(np.maximum(0, np.abs(fast.input[n]) - 10) / 10, axis=0),
                                    rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(fast.state[n], slow["state"], rtol=1e-8, atol=1e-10)
-        np.testing.assert_allclose(fast.input[n], slow["input"], rtol=1e-7, atol=1e-7)  # N m, peaks of ~3-10
 
 
 @pytest.mark.parametrize("integrator", ["euler", "rk4"])

@@ -79,8 +79,8 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
 )
-console = Console()
-err_console = Console(stderr=True)
+console = Console(soft_wrap=True)  # a line is never broken at the terminal width (paths stay whole)
+err_console = Console(stderr=True, soft_wrap=True)
 
 
 class Variant(str, Enum):

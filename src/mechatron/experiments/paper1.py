@@ -30,6 +30,7 @@ import numpy as np
 from mechatron import metrics
 from mechatron.algorithms import MOEEDConfig
 from mechatron.experiments.claims import Verdict, all_of, compare, missing, ordered, verdict
+from mechatron.experiments.host import host_info, host_line
 from mechatron.experiments.runner import RunConfig, read_run_info, resume_run, start_run
 from mechatron.io import example_design_path, load_design, physical_arguments, write_bytes_atomic, write_json_atomic
 from mechatron.problems import get_problem
@@ -226,7 +227,7 @@ def analyse(out: Path, scale: float = 1.0, runs: int = 5, problem_options=None) 
                                          median=np.median(done, axis=0).tolist() if len(done) else None,
                                          std=done.std(axis=0, ddof=1).tolist() if len(done) > 1 else None,
                                          completed=len(done)))
-    return dict(scale=scale, runs=runs, table2=table2, table3=table3, table4=table4, dominance=dominance,
+    return dict(host=host_info(), scale=scale, runs=runs, table2=table2, table3=table3, table4=table4, dominance=dominance,
                 filtered={name: f.tolist() for name, (f, _) in filtered.items()}, marked=marked,
                 normalisers=dict(runs=scale_runs.tolist(), filtered=scale_filtered.tolist()))
 
@@ -371,7 +372,7 @@ def write_report(results: dict, out: Path, command: str, figures: dict[str, str]
     out = Path(out)
     scale = results["scale"]
     lines = [f"# Reproduction of seed 000 (Villarreal-Cervantes 2017), section 4", "",
-             f"Command: `{command}`", "",
+             f"Command: `{command}`", "", host_line(results.get("host")), "",
              f"Budget: scale {scale} of the paper's generation counts (MOEED G_max = "
              f"{generations(6000, scale)}, MODE {generations(9600, scale)} generations), "
              f"{results['runs']} run(s) per experiment, seeds 1..{results['runs']}.", "",

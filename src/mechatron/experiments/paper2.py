@@ -46,6 +46,7 @@ import numpy as np
 
 from mechatron.experiments.claims import CONFIRMED, NOT_CONFIRMED, Verdict, compare
 from mechatron.experiments.claims import verdict as claim_verdict
+from mechatron.experiments.host import host_info, host_line
 from mechatron.experiments.paper1 import run_one
 from mechatron.experiments.runner import RunConfig, read_run_info
 from mechatron.io import write_bytes_atomic, write_json_atomic
@@ -529,7 +530,7 @@ def analyse(out: Path, scale: float = 1.0, runs: int = 1, table2_scale: float | 
     problem = get_problem("five-bar")
     designs = problem.reference_designs()
     ours_sequential = run_sequential(out, scale, runs)
-    results: dict = {"scale": scale, "runs": runs, "designs": {}, "series": {}}
+    results: dict = {"host": host_info(), "scale": scale, "runs": runs, "designs": {}, "series": {}}
     evaluated = {name: evaluate(problem, x) for name, x in designs.items()}
     evaluated["sequential (ours)"] = evaluate(problem, np.asarray(ours_sequential["x"]))
     t = np.asarray(evaluated["synergetic"]["result"].time)
@@ -684,7 +685,7 @@ def write_report(results: dict, out: Path, command: str, figures: dict[str, str]
     out = Path(out)
     d = results["designs"]
     lines = ["# Reproduction of seed 001 (5R parallel robot), sections 3.3-5", "",
-             f"Command: `{command}`", "",
+             f"Command: `{command}`", "", host_line(results.get("host")), "",
              f"Budget: scale {results['scale']}, {results['runs']} sequential-design seed(s); best sequential run "
              f"(seed {results['sequential_run']['seed']}): {sum(results['sequential_run']['evaluations'].values()):,} "
              "evaluations "

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mechatron.experiments.host import host_info, host_line
 from mechatron.experiments.paper1 import load_run, run_one
 from mechatron.experiments.runner import RunConfig
 from mechatron.io import write_bytes_atomic, write_json_atomic
@@ -93,7 +94,7 @@ def run_study(out: Path, progress=None, **options) -> dict:
                           elapsed_seconds=float(summary.elapsed_seconds), archive_size=int(summary.archive_size))
     problem = get_problem(PROBLEM)
     heldout = Scenarios.initial_state(problem, opts["heldout"], opts["spread"], seed=opts["heldout_seed"])
-    results = {"options": opts, "runs": runs, "fronts": {}, "heldout": {}}
+    results = {"host": host_info(), "options": opts, "runs": runs, "fronts": {}, "heldout": {}}
     for name in configs:
         data = load_run(out / name)
         k = opts["train"] if name == "robust" else 1
@@ -120,7 +121,7 @@ def write_summary(results: dict, out: Path, command: str, figures: dict[str, str
     rob, nom = held["robust"], held["nominal"]
     met = rob["diverged_share"] is not None and rob["diverged_share"] <= TARGET_DIVERGENCE
     lines = ["# Robust co-design of the 3-DOF arm: held-out initial states", "",
-             f"Command: `{command}`", "", *([note, ""] if note else []),
+             f"Command: `{command}`", "", host_line(results.get("host")), "", *([note, ""] if note else []),
              f"Budget: {o['simulations']:,} closed-loop simulations per run (10 s, Euler, dt 5 ms). The nominal MOEED "
              f"run (eef 0.54, seed {o['seed']}) spent {runs['nominal']['simulations']:,}; the robust one "
              f"{runs['robust']['evaluations']:,} evaluations x {o['train']} training starts = "

@@ -17,7 +17,8 @@ directory::
 Files in the run directory:
 
 - ``run.json``: the full configuration, the resolved :class:`MOEEDConfig`, the seed,
-  versions (mechatron, numpy, numba, pymoo, python), ``problem.describe()`` (variant,
+  versions (mechatron, numpy, numba, pymoo, python; ``host``: the CPU, its instruction sets and
+  numba's target, :func:`~mechatron.experiments.host.host_info`), ``problem.describe()`` (variant,
   corrections), the status (``"running"``, ``"interrupted"``, ``"failed"`` with ``"error"``,
   ``"complete"``) and timings.
   Written at the start (and at each resume) and last of all at the end: ``"complete"`` in
@@ -90,6 +91,7 @@ from mechatron.algorithms.hybrid import HybridConfig, HybridEngine, HybridState
 from mechatron.algorithms.moeed import EngineState, MOEEDConfig, MOEEDEngine, check_moeed_eef
 from mechatron.algorithms import ALGORITHMS as _ALGORITHM_CLASSES, SINGLE_OBJECTIVE
 from mechatron.algorithms.pymoo_engine import PYMOO_ALGORITHMS, PymooConfig, PymooEngine, PymooState
+from mechatron.experiments.host import host_info
 from mechatron.io import write_bytes_atomic, write_json_atomic
 from mechatron.problems import get_problem, problem_names
 
@@ -677,7 +679,7 @@ def _versions() -> dict:
 
     return {"mechatron": __version__, "numpy": np.__version__, "numba": numba.__version__,
             "pymoo": getattr(pymoo, "__version__", "unknown"), "python": platform.python_version(),
-            "platform": platform.platform()}
+            "platform": platform.platform(), "host": host_info()}
 
 
 def _engine_dict(cfg: MOEEDConfig | HybridConfig | PymooConfig) -> dict:
