@@ -238,10 +238,10 @@ def _print_robust(problem, result) -> None:
         table.add_column(name, justify="right")
     table.add_column("status")
     table.add_column("failure")
-    for k, label in enumerate(problem.scenarios.labels):
-        failed = per.status[0, k] == "failed"
-        table.add_row(label, *[("—" if failed else _fmt(v)) for v in per.objectives[0, k]], per.status[0, k],
-                      per.failure[0, k] or "—")
+    for k, row in enumerate(problem.scenario_rows(result)):
+        failed = row["status"] == "failed"
+        table.add_row(row["label"], *[("—" if failed else _fmt(v)) for v in per.objectives[0, k]], row["status"],
+                      row["failure"] or "—")
     agg_failed = result.status[0] == "failed"
     table.add_row(f"[bold]{problem.statistic}[/bold]", *[("—" if agg_failed else _fmt(v)) for v in result.objectives[0]],
                   f"[bold]{result.status[0]}[/bold]", f"failed in {100 * result.failure_share[0]:.3g} %")
@@ -382,10 +382,9 @@ def _evaluate_robust(problem, design_dict, path, spec, statistic, seed, plot, js
     if json_out is not None:
         summary = result_summary(rp, result)
         summary["failure_share"] = float(result.failure_share[0])
-        summary["scenarios"] = [dict(label=label, status=str(per.status[0, k]), failure=str(per.failure[0, k]),
-                                     **{name: (None if per.status[0, k] == "failed" or not np.isfinite(v) else float(v))
-                                        for name, v in zip(problem.objective_names, per.objectives[0, k])})
-                                for k, label in enumerate(rp.scenarios.labels)]
+        summary["scenarios"] = [dict(label=row["label"], status=row["status"], failure=row["failure"],
+                                     **dict(zip(problem.objective_names, row["objectives"])))
+                                for row in rp.scenario_rows(result)]
         try:
             write_json_atomic(json_out, {**summary, "design_file": str(path)})
         except OSError as error:
@@ -1036,6 +1035,10 @@ def explore(
                                                         "followed live, if it is not there yet."),
     demo_out: Path = typer.Option(DEMO_DIR, "--demo-out", help="Run directory of --demo."),
     refresh: float = typer.Option(2.0, "--refresh", help="Seconds between checks for new checkpoints."),
+    allow_host: Optional[list[str]] = typer.Option(None, "--allow-host", metavar="NAME",
+                                                   help="Another name the page may be opened under (a tunnel, a "
+                                                        "proxy); the Host header must name the bound address "
+                                                        "otherwise (DNS rebinding). Repeatable."),
 ) -> None:
     """Serve the interactive Pareto explorer: fronts, histories, design cards, exports (Dash, local).
 
@@ -1060,7 +1063,13 @@ def explore(
         if not run.is_dir():
             raise _fail(f"no run directory {run}" + (" (it is a file)" if run.exists() else "")
                         + "; give directories written by `mechatron optimize` or `mechatron demo`")
-    application = create_app(runs, refresh_ms=int(refresh * 1000))
+    extra = list(allow_host or [])
+    from mechatron.explore.guard import split_host
+
+    for name in extra:
+        if split_host(name) is None or split_host(name)[1] is not None:
+            raise _fail(f"--allow-host must be a host name or address without a port, got {name!r}")
+    application = create_app(runs, refresh_ms=int(refresh * 1000), host=host, port=port, allow_hosts=extra)
     for view in application.explorer.runs:
         if view.message:
             err_console.print(f"[yellow]warning:[/yellow] {escape(view.message)}", soft_wrap=True)

@@ -482,6 +482,20 @@ class RobustProblem(CoDesignProblem):
                             time=self.settings.time if record else None,
                             failure_share=share, per_scenario=per, constraint_values=values)
 
+    def scenario_rows(self, result: RobustResult, i: int = 0) -> list[dict]:
+        """Design ``i`` of ``result`` (from :meth:`simulate`) scenario by scenario: K dicts
+        ``{"label", "status", "failure", "objectives"}``, objectives (n_obj,) floats, None where
+        the scenario failed or the value is not finite (``evaluate --robust``'s table, the
+        explorer's card)."""
+        per = result.per_scenario
+        rows = []
+        for k, label in enumerate(self.scenarios.labels):
+            failed = per.status[i, k] == "failed"
+            rows.append({"label": str(label), "status": str(per.status[i, k]), "failure": str(per.failure[i, k]),
+                         "objectives": [None if failed or not np.isfinite(v) else float(v)
+                                        for v in per.objectives[i, k]]})
+        return rows
+
     def simulate_theta(self, theta, record: bool = False) -> RobustResult:
         """Kernel parameter vectors (N, n_theta) over the scenarios (box and static terms not evaluated)."""
         theta = np.atleast_2d(np.asarray(theta, dtype=float))

@@ -12,7 +12,7 @@ import threading
 import numpy as np
 
 from mechatron.io import result_summary
-from mechatron.robust import Scenarios, robust, table5_offsets
+from mechatron.robust import RobustProblem, Scenarios, robust, table5_offsets
 
 SIMULATION_LOCK = threading.Lock()
 
@@ -26,7 +26,10 @@ def design_card(problem, x, F) -> dict:
 
     Returns ``{"objectives": [(name, recorded, simulated)], "summary": result_summary or None,
     "views": [view dicts], "note": str}``; a problem without a closed loop (a pymoo test
-    problem) gets its variables only.
+    problem) gets its variables only. A robust problem (:class:`~mechatron.robust.RobustProblem`)
+    gets its robust objectives (the statistic over its K scenarios) simulated again, a table of
+    each scenario (as ``mechatron evaluate --robust`` prints it) and the views of the nominal
+    problem's simulation.
     """
     x = np.asarray(x, dtype=float).reshape(-1)
     names = [str(n) for n in getattr(problem, "objective_names", [f"f{k + 1}" for k in range(len(F))])]
@@ -36,6 +39,8 @@ def design_card(problem, x, F) -> dict:
                 "a test problem without a closed loop: nothing to simulate",
                 "views": [{"kind": "table", "title": "design variables", "columns": ["variable", "value"],
                            "rows": rows}]}
+    if isinstance(problem, RobustProblem):
+        return _robust_card(problem, x, F, names)
     with SIMULATION_LOCK:
         result = problem.simulate(x[None], record=True)
     summary = result_summary(problem, result, 0)
@@ -45,15 +50,41 @@ def design_card(problem, x, F) -> dict:
     return {"objectives": objectives, "summary": summary, "views": views, "note": ""}
 
 
+def _robust_card(problem: RobustProblem, x, F, names) -> dict:
+    """:func:`design_card` of a robust problem: the aggregate over the scenarios, each scenario, the nominal views."""
+    nominal = problem.nominal
+    with SIMULATION_LOCK:
+        result = problem.simulate(x[None])
+        recorded = nominal.simulate(x[None], record=True)
+    summary = result_summary(problem, result, 0)
+    summary["failure_share"] = float(result.failure_share[0])
+    rows = [[row["label"], *row["objectives"], row["status"], row["failure"] or "-"]
+            for row in problem.scenario_rows(result, 0)]
+    statistic = problem.statistic if isinstance(problem.statistic, str) else f"cvar {problem.statistic[1]:g}"
+    per_scenario = {"kind": "table", "title": f"each of the {problem.n_scenarios} scenarios (the objectives are "
+                    f"their {statistic}; failed in {100 * summary['failure_share']:.3g} %)",
+                    "columns": ["scenario", *names, "status", "failure"], "rows": rows}
+    hook = getattr(nominal, "card_views", None)
+    views = hook(x, recorded, 0) if callable(hook) else []
+    for view in views:
+        view["title"] = f"{view['title']} (nominal)"
+    objectives = [(n, float(f), summary.get(n)) for n, f in zip(names, F)]
+    note = (f"a robust run: the objectives are the {statistic} over {problem.n_scenarios} scenarios; the plots "
+            f"show the nominal problem's simulation of this design")
+    return {"objectives": objectives, "summary": summary, "views": [per_scenario, *views], "note": note}
+
+
 def robustness(problem, x) -> dict:
     """Seed 000 Table 5's check of design ``x`` (n_var,): the 20 initial states
-    ``x(0) (1 +- 0.1 k)``, k = 1..10, of the problem's own ``x(0)``, simulated again.
+    ``x(0) (1 +- 0.1 k)``, k = 1..10, of the problem's own ``x(0)``, simulated again (of the
+    nominal problem, for a robust one).
 
     Returns ``{"objective_names", "cases": [{"factor", "status", "objectives"}], "completed",
     "statuses": {status: count}, "mean", "median", "std" (over the completed cases; None if none)}``.
     """
     if not _simulates(problem):
         raise ValueError("this problem has no closed loop to perturb")
+    problem = getattr(problem, "nominal", problem) if isinstance(problem, RobustProblem) else problem
     x = np.asarray(x, dtype=float).reshape(1, -1)
     names = [str(n) for n in problem.objective_names]
     scenarios = Scenarios.initial_state(problem, 20, 0.1, scheme="table5")  # one batch of 20 rows
@@ -74,6 +105,7 @@ def robustness(problem, x) -> dict:
 
 def warm_up(problem, x) -> None:
     """Compile the problem's recording kernel on one design (so a first click is fast)."""
+    problem = problem.nominal if isinstance(problem, RobustProblem) else problem  # a card records the nominal
     if _simulates(problem):
         with SIMULATION_LOCK:
             problem.simulate(np.asarray(x, dtype=float).reshape(1, -1), record=True)

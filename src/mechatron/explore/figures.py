@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from mechatron.problems.base import FAILED_OBJECTIVE
+
 COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf", "#7f7f7f",
            "#bcbd22")
 MEMBER = "front member"  # the x axis of a single-objective front
@@ -26,12 +28,30 @@ def visible(F: np.ndarray, names: list[str], filters: dict) -> np.ndarray:
     return keep
 
 
+def log_axes(runs, xname: str, yname: str, log_x: bool, log_y: bool, filters: dict) -> tuple[bool, bool, str]:
+    """Whether each axis of the front plane may be logarithmic: only where every value shown on
+    it is positive. Returns (log x, log y, a note saying which log axis was turned off and why, or "")."""
+    notes, out = [], []
+    for name, wanted in ((xname, log_x), (yname, log_y)):
+        values = [run.F[visible(run.F, run.objective_names, filters), run.objective_names.index(name)]
+                  for run in runs if len(run.F) and name in run.objective_names]
+        values = np.concatenate(values) if values else np.zeros(0)
+        positive = name != MEMBER and bool(np.all(values > 0))
+        if wanted and name != MEMBER and not positive:
+            notes.append(f"{name} is shown on a linear axis: a log axis needs positive values "
+                         f"(the least shown is {values.min():.6g})")
+        out.append(bool(wanted and positive))
+    return out[0], out[1], "; ".join(notes)
+
+
 def front_figure(runs, xname: str, yname: str, log_x: bool, log_y: bool, filters: dict, picks: dict) -> dict:
     """The fronts of ``runs`` (RunView list) in the plane (xname, yname), one colour per run
     (a plain plotly dict).
 
     Each point's ``customdata`` is ``[run index, front member, objectives...]``; ``picks``
-    {run index: {label: [members]}} are marked on top (knee, pseudo-weights)."""
+    {run index: {label: [members]}} are marked on top (knee, pseudo-weights). A log axis is
+    asked for with ``log_x``/``log_y`` (see :func:`log_axes`: the caller turns it off where
+    values are not positive). With no point at all, the plane says "no feasible design yet"."""
     data = []
     for r, run in enumerate(runs):
         names = run.objective_names
@@ -67,33 +87,48 @@ def front_figure(runs, xname: str, yname: str, log_x: bool, log_y: bool, filters
               "title": {"text": "feasible non-dominated designs (click a point for its card)", "font": {"size": 13}},
               "xaxis": {"title": {"text": xname}, "type": "log" if log_x and xname != MEMBER else "linear"},
               "yaxis": {"title": {"text": yname}, "type": "log" if log_y else "linear"}}
+    if not any(trace["meta"]["role"] == "front" for trace in data):
+        layout["annotations"] = [{"text": "no feasible design yet" if not any(len(run.F) for run in runs)
+                                  else "no design inside the filters", "xref": "paper", "yref": "paper",
+                                  "x": 0.5, "y": 0.5, "showarrow": False, "font": {"size": 16, "color": "#777"}}]
     return {"data": data, "layout": layout}
 
 
-HISTORY_PANELS = (("archive_size", "archive size"), ("feasible_fraction", "feasible share"),
+HISTORY_PANELS = (("best_J", "best J"), ("archive_size", "archive size"), ("feasible_fraction", "feasible share"),
                   ("evaluations", "evaluations"))
+"""(history.csv column, panel title): the panels drawn, those of columns some run has
+(best J: single-objective runs, hybrid and de; archive size: multi-objective runs)."""
+
+
+def _history_values(column: str, values: np.ndarray) -> list:
+    """(n,) values as a list for plotly, None (a gap) where not finite or a failed design's J."""
+    bad = ~np.isfinite(values) | ((values >= FAILED_OBJECTIVE) if column == "best_J" else False)
+    return [None if b else float(v) for v, b in zip(values, bad)]
 
 
 def history_figure(runs) -> dict:
-    """Archive size, feasible share and evaluations over the generations of each run (a plotly dict)."""
+    """Best J (single-objective runs), archive size, feasible share and evaluations over the
+    generations of each run, one panel each where some run has the column (a plotly dict)."""
     data = []
-    grid = _grid(len(HISTORY_PANELS), 1, gap_y=0.05)
+    panels = [(c, t) for c, t in HISTORY_PANELS if any(c in run.history for run in runs)] or list(HISTORY_PANELS[1:])
+    grid = _grid(len(panels), 1, gap_y=0.05)
     layout = {"margin": {"l": 60, "r": 10, "t": 30, "b": 40}, "height": 480, "uirevision": "history",
               "legend": {"orientation": "h", "y": -0.15}, "title": {"text": "run history", "font": {"size": 13}}}
-    for n, ((_, yd), (_, label)) in enumerate(zip(grid, HISTORY_PANELS)):
+    for n, ((_, yd), (_, label)) in enumerate(zip(grid, panels)):
         axis = "" if n == 0 else str(n + 1)
         layout[f"yaxis{axis}"] = {"domain": yd, "anchor": f"x{axis}", "title": {"text": label}}
-        layout[f"xaxis{axis}"] = {"anchor": f"y{axis}", "showticklabels": n == len(HISTORY_PANELS) - 1,
+        layout[f"xaxis{axis}"] = {"anchor": f"y{axis}", "showticklabels": n == len(panels) - 1,
                                   **({"matches": "x"} if n else {})}
-    layout[f"xaxis{len(HISTORY_PANELS)}"]["title"] = {"text": "generation"}
+    layout[f"xaxis{len(panels)}"]["title"] = {"text": "generation"}
     for r, run in enumerate(runs):
         h = run.history
         if "generation" not in h:
             continue
-        for n, (column, _) in enumerate(HISTORY_PANELS):
+        for n, (column, _) in enumerate(panels):
             if column in h:
                 axis = "" if n == 0 else str(n + 1)
-                data.append({"type": "scatter", "mode": "lines", "x": h["generation"], "y": h[column],
+                data.append({"type": "scatter", "mode": "lines", "x": h["generation"].tolist(),
+                             "y": _history_values(column, h[column]),
                              "name": run.label, "legendgroup": run.label, "showlegend": n == 0,
                              "xaxis": f"x{axis}", "yaxis": f"y{axis}", "line": {"color": colour(r), "width": 1.5}})
     return {"data": data, "layout": layout}

@@ -16,6 +16,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import os
 import threading
 from pathlib import Path
@@ -38,26 +39,50 @@ SERVED_FILES = (RUN_JSON, PARETO, HISTORY, BEST, "front.png")
 """The files of a run directory the explorer serves for download (nothing else)."""
 
 
-def read_csv_table(text: str) -> tuple[list[str], np.ndarray]:
-    """Header and float rows (n, n_columns) of CSV ``text``, tolerating a file being written:
-    a last line without its newline, rows of the wrong width and unparsable cells are dropped
-    (empty cells are NaN). ``([], (0, 0))`` for an empty text."""
+_BOOLEANS = {"True": 1.0, "False": 0.0}  # how the runner writes a bool cell (history.csv's best_feasible)
+
+
+def read_csv_rows(text: str, text_columns=()) -> tuple[list[str], np.ndarray, int]:
+    """Header, float rows (n, n_columns) of CSV ``text`` and the number of data lines dropped,
+    tolerating a file being written: a last line without its newline, rows of the wrong width
+    and unparsable cells are dropped (empty cells are NaN, True/False 1/0). Columns named in ``text_columns``
+    are not parsed (NaN). ``([], (0, 0), 0)`` for an empty text."""
     if not text.strip():
-        return [], np.zeros((0, 0))
+        return [], np.zeros((0, 0)), 0
+    dropped = 0
     if not text.endswith("\n"):
-        text = text[: text.rfind("\n") + 1]  # the last line is still being written
+        cut = text.rfind("\n") + 1
+        dropped += bool(cut) and bool(text[cut:].strip())  # the last line is still being written
+        text = text[:cut]
     rows = list(csv.reader(io.StringIO(text)))
     if not rows:
-        return [], np.zeros((0, 0))
+        return [], np.zeros((0, 0)), 0
     header, body = rows[0], []
+    text_at = {k for k, name in enumerate(header) if name in text_columns}
     for row in rows[1:]:
         if len(row) != len(header):
+            dropped += 1
             continue
         try:
-            body.append([float(v) if v != "" else np.nan for v in row])
+            body.append([np.nan if v == "" or k in text_at else _BOOLEANS[v] if v in _BOOLEANS else float(v)
+                         for k, v in enumerate(row)])
         except ValueError:
+            dropped += 1
             continue
-    return header, np.array(body, dtype=float).reshape(len(body), len(header))
+    return header, np.array(body, dtype=float).reshape(len(body), len(header)), dropped
+
+
+def read_csv_table(text: str, text_columns=()) -> tuple[list[str], np.ndarray]:
+    """Header and float rows (n, n_columns) of CSV ``text`` (:func:`read_csv_rows` without the count)."""
+    header, table, _ = read_csv_rows(text, text_columns)
+    return header, table
+
+
+HISTORY_TEXT_COLUMNS = ("phase", "sqp_message")
+"""Columns of ``history.csv`` that hold words, not numbers (hybrid runs: "de"/"sqp", the SQP's message)."""
+
+NO_FRONT_YET = "no feasible design yet"
+"""What the page says of a run whose front is empty."""
 
 
 def _stamp(path: Path):
@@ -78,8 +103,12 @@ class RunView:
     objective_names, variable_names : from ``run.json``
     X : (n, n_var) front designs; F : (n, n_obj) their objectives; rows : (n,) their row in the
         source; source : where the front comes from (``"pareto.csv"``, ``"checkpoint (generation g)"``)
-    history : dict column -> (n_generations,) floats from ``history.csv``
-    message : what is wrong or missing ("" when all is well); version : increases at each change
+    history : dict column -> (n_generations,) floats from ``history.csv`` (text columns NaN)
+    best : ``best.json`` of a single-objective run (hybrid, de) checked (``x`` (n_var,) floats,
+        ``F`` (n_obj,) floats or None, ``status``), else None
+    recorded_size : the number of front designs ``run.json`` records (``summary.archive_size``) or None
+    message : what is wrong or missing ("" when all is well; :data:`NO_FRONT_YET` while the
+        front is empty); version : increases at each change
     """
 
     def __init__(self, path: str | os.PathLike, label: str | None = None):
@@ -94,7 +123,12 @@ class RunView:
         self.rows = np.zeros(0, dtype=int)
         self.source = ""
         self.history: dict[str, np.ndarray] = {}
+        self.best: dict | None = None
+        self.recorded_size: int | None = None
         self.message = ""
+        self._info_problems: list[str] = []
+        self._history_problems: list[str] = []
+        self._front_problems: list[str] = []
         self.version = 0
         self._stamps: dict = {}
         self._problem = None
@@ -117,15 +151,19 @@ class RunView:
                 self.version += 1
                 return True
             if RUN_JSON in changed or self.info is None:
-                problems += self._read_info()
+                self._info_problems = self._read_info()
             if self.info is None:
-                self.message = "; ".join(problems)
+                self.message = "; ".join(self._info_problems)
                 self.version += 1
                 return True
             if HISTORY in changed:
-                problems += self._read_history()
+                self._history_problems = self._read_history()
             if changed & {PARETO, CHECKPOINT, BEST, RUN_JSON}:
-                problems += self._read_front()
+                self._front_problems = self._read_front()
+                if not len(self.F) and not self._front_problems:  # a live run before its first feasible design
+                    self._front_problems = [f"{NO_FRONT_YET}: the front appears here as soon as the run's "
+                                            f"archive holds one"]
+            problems = self._info_problems + self._history_problems + self._front_problems
             self.message = "; ".join(p for p in problems if p)
             self.version += 1
             return True
@@ -150,6 +188,9 @@ class RunView:
         self.status = str(info.get("status", "unknown"))
         self.objective_names = [str(n) for n in info.get("objective_names") or []]
         self.variable_names = [str(n) for n in info.get("variable_names") or []]
+        summary = info.get("summary")
+        size = summary.get("archive_size") if isinstance(summary, dict) else None
+        self.recorded_size = size if isinstance(size, int) and not isinstance(size, bool) and size >= 0 else None
         return []
 
     def _read_history(self) -> list[str]:
@@ -157,7 +198,7 @@ class RunView:
         if not path.exists():
             return []  # not yet written (before the first checkpoint)
         try:
-            header, table = read_csv_table(path.read_text(encoding="utf-8"))
+            header, table = read_csv_table(path.read_text(encoding="utf-8"), HISTORY_TEXT_COLUMNS)
         except (OSError, UnicodeDecodeError) as error:
             return [f"{path} is unreadable ({error})"]
         self.history = {name: table[:, k] for k, name in enumerate(header)}
@@ -174,14 +215,16 @@ class RunView:
         return []  # a run that has not checkpointed yet
 
     def _set_front(self, X, F, rows, source) -> None:
-        X = np.asarray(X, dtype=float).reshape(len(X), -1)
-        F = np.asarray(F, dtype=float).reshape(len(F), -1)
+        """Keep the feasible, finite members of ``X`` (n, n_var), ``F`` (n, n_obj) (n may be 0)."""
+        X, F = np.asarray(X, dtype=float), np.asarray(F, dtype=float)
+        X = X.reshape(len(X), X.shape[1] if X.ndim == 2 and X.size else len(self.variable_names))
+        F = F.reshape(len(F), F.shape[1] if F.ndim == 2 and F.size else len(self.objective_names))
         keep = np.all(np.isfinite(F), axis=1) & np.all(F < FAILED_OBJECTIVE, axis=1)
         self.X, self.F, self.rows, self.source = X[keep], F[keep], np.asarray(rows, dtype=int)[keep], source
 
     def _read_pareto(self, path: Path) -> list[str]:
         try:
-            header, table = read_csv_table(path.read_text(encoding="utf-8"))
+            header, table, dropped = read_csv_rows(path.read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError) as error:
             self._stamps[PARETO] = None
             return [f"{path} is unreadable ({error})"]
@@ -191,16 +234,52 @@ class RunView:
         X = table[:, [header.index(n) for n in self.variable_names]]
         F = table[:, [header.index(n) for n in self.objective_names]]
         rows = np.arange(len(table))
+        problems = []
+        if dropped or (self.recorded_size is not None and len(table) != self.recorded_size):
+            recorded = (f"{RUN_JSON} records {self.recorded_size}" if self.recorded_size is not None
+                        else f"{RUN_JSON} records no archive size")
+            problems.append(f"{path} and the run disagree: the file holds {len(table)} designs"
+                            + (f" ({dropped} line(s) unreadable)" if dropped else "")
+                            + f", {recorded}: it is truncated or damaged; showing the {len(table)} it holds")
+        self.best = None
         if (self.path / BEST).exists():  # hybrid, de: one row, the best design, feasible or not
-            try:
-                best = json.loads((self.path / BEST).read_text(encoding="utf-8"))
-            except (OSError, UnicodeDecodeError, ValueError) as error:
-                return [f"{self.path / BEST} is unreadable ({error})"]
-            if best.get("status") != "feasible":
+            best, error = self._read_best()
+            if error:
+                return problems + [error]
+            self.best = best
+            if best["status"] != "feasible":
                 self._set_front(X[:0], F[:0], rows[:0], "pareto.csv")
-                return [f"no feasible design: the best design is {best.get('status')} ({BEST})"]
+                return problems + [f"{NO_FRONT_YET}: the run is complete and its best design is {best['status']} "
+                                   f"({BEST}; open its card with the button)"]
         self._set_front(X, F, rows, "pareto.csv")
-        return [] if len(self.F) else ["the archive is empty: the run found no feasible design"]
+        if not len(self.F):
+            evaluations = (self.info.get("summary") or {}).get("evaluations")
+            problems.append(f"{NO_FRONT_YET}: the run is complete and its archive is empty"
+                            + (f" after {evaluations:,} evaluations" if isinstance(evaluations, int) else "")
+                            + " (pareto.csv has no rows); a larger budget or another seed may find one")
+        return problems
+
+    def _read_best(self) -> tuple[dict | None, str]:
+        """``best.json`` checked: (``{"x": (n_var,) list, "F": (n_obj,) list or None, "status"}``, "")
+        or (None, what is wrong)."""
+        path = self.path / BEST
+        try:
+            best = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, ValueError, RecursionError) as error:
+            return None, f"{path} is unreadable ({error})"
+        n_var, n_obj = len(self.variable_names), len(self.objective_names)
+        x, F = best.get("x") if isinstance(best, dict) else None, best.get("F") if isinstance(best, dict) else None
+
+        def numbers(values, n, allow_none):
+            return (isinstance(values, list) and len(values) == n
+                    and all((v is None and allow_none) or (isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                           and math.isfinite(v)) for v in values))
+        if not (numbers(x, n_var, False) and (F is None or numbers(F, n_obj, True))
+                and best.get("status") in ("feasible", "infeasible", "failed")):
+            return None, (f"{path} is not a best design of this run: give x ({n_var} finite numbers), F ({n_obj} "
+                          f"numbers or null) and status (feasible, infeasible or failed)")
+        F = [np.nan if v is None else float(v) for v in F] if F is not None else [np.nan] * n_obj
+        return {"x": [float(v) for v in x], "F": F, "status": best["status"]}, ""
 
     def _read_checkpoint(self, path: Path) -> list[str]:
         try:
