@@ -358,3 +358,341 @@ def test_numerical_core_imports_no_web_framework():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "[]"
+
+
+# -- issue 17: the explorer survives every run -----------------------------------------------------
+def _zdt1_run(out: Path, evaluations: int = 300) -> Path:
+    config = RunConfig(problem="pymoo:zdt1", algorithm="moeed", evaluations=evaluations, seed=1,
+                       checkpoint_seconds=None, algorithm_options={"pop_size": 20, "second_pop_size": 20})
+    start_run(config, out)
+    return out
+
+
+def _callback(output: str, outputs, inputs: list, state: list | None = None, changed: list | None = None) -> str:
+    """A Dash callback request body as the page sends it."""
+    body = {"output": output, "outputs": outputs, "inputs": inputs, "changedPropIds": changed or []}
+    if state is not None:
+        body["state"] = state
+    return json.dumps(body)
+
+
+FOLLOW = "..versions.data...run-status.children.."
+FOLLOW_OUT = [{"id": "versions", "property": "data"}, {"id": "run-status", "property": "children"}]
+CARDS = "..cards.children...card-ids.data.."
+CARDS_OUT = [{"id": "cards", "property": "children"}, {"id": "card-ids", "property": "data"}]
+DRAW = "..front.figure...history.figure...control-message.children.."
+DRAW_OUT = [{"id": "front", "property": "figure"}, {"id": "history", "property": "figure"},
+            {"id": "control-message", "property": "children"}]
+
+
+def _follow(token, n=1, versions=None) -> str:
+    return _callback(FOLLOW, FOLLOW_OUT, [{"id": "tick", "property": "n_intervals", "value": n}],
+                     [{"id": "versions", "property": "data", "value": versions},
+                      {"id": "server", "property": "data", "value": token}], ["tick.n_intervals"])
+
+
+def _click(customdata, ids=()) -> str:
+    return _callback(CARDS, CARDS_OUT, [{"id": "front", "property": "clickData",
+                                         "value": {"points": [{"customdata": customdata}]}}, [], []],
+                     [{"id": "card-ids", "property": "data", "value": list(ids)}], ["front.clickData"])
+
+
+def _draw(x, y, logs=("x", "y"), weights=None, names=("f1", "f2")) -> str:
+    lows = [{"id": {"name": n, "type": "fmin"}, "property": "value", "value": None} for n in names]
+    highs = [{"id": {"name": n, "type": "fmax"}, "property": "value", "value": None} for n in names]
+    return _callback(DRAW, DRAW_OUT, [{"id": "versions", "property": "data", "value": [1]},
+                                      {"id": "x-axis", "property": "value", "value": x},
+                                      {"id": "y-axis", "property": "value", "value": y},
+                                      {"id": "log-axes", "property": "value", "value": list(logs)},
+                                      {"id": "weights", "property": "value", "value": weights}, lows, highs],
+                     [[{"id": {"name": n, "type": "fmin"}, "property": "id", "value": {"name": n, "type": "fmin"}}
+                       for n in names]], ["weights.value"])
+
+
+def _post(client, body: str):
+    return client.post("/_dash-update-component", data=body, content_type="application/json")
+
+
+@pytest.fixture(scope="module")
+def zdt1_run(tmp_path_factory) -> Path:
+    return _zdt1_run(tmp_path_factory.mktemp("zdt1") / "zdt1")
+
+
+def test_host_header_must_name_the_bound_address(zdt1_run):
+    """DNS rebinding: a page of attacker.example resolving to 127.0.0.1 is refused (4xx, one line)."""
+    from mechatron.explore.guard import allowed_hosts, host_allowed, split_host
+
+    client = create_app([zdt1_run], warm=False, host="127.0.0.1", port=8050).server.test_client()
+    for host in ("127.0.0.1:8050", "localhost:8050", "[::1]:8050", "LOCALHOST:8050"):
+        assert client.get("/", headers={"Host": host}).status_code == 200, host
+    for host in ("attacker.example", "attacker.example:8050", "localhost:8051", "127.0.0.1", "127.0.0.1:8050@x",
+                 "", "localhost:99999", "[::1"):
+        response = client.get("/_dash-layout", headers={"Host": host})
+        assert response.status_code == 400 and b"Host header" in response.data, host
+        assert response.data.count(b"\n") == 1 and b"attacker" not in response.data, host
+    # bound elsewhere: that address (and --allow-host names), not loopback names
+    names = allowed_hosts("192.168.1.5", ["tunnel.example"])
+    assert host_allowed("192.168.1.5:8050", names, 8050) and host_allowed("tunnel.example:8050", names, 8050)
+    assert not host_allowed("localhost:8050", names, 8050) and not host_allowed("attacker.example:8050", names, 8050)
+    assert "localhost" in allowed_hosts("0.0.0.0") and host_allowed("localhost", allowed_hosts("::1"), 80)
+    assert split_host("[::1]:8050") == ("[::1]", 8050) and split_host("a b") is None
+    # port None (a server on a free port chosen later): the name is checked, any port passes
+    assert create_app([zdt1_run], warm=False).server.test_client().get(
+        "/", headers={"Host": "attacker.example:5000"}).status_code == 400
+
+
+def test_request_bodies_are_limited(zdt1_run):
+    client = create_app([zdt1_run], warm=False).server.test_client()
+    response = _post(client, json.dumps({"output": "x" * (2 << 20)}))
+    assert response.status_code == 413 and len(response.data) < 200 and b"xxxx" not in response.data
+
+
+def test_malformed_callback_bodies_get_a_clear_4xx(zdt1_run):
+    """Each refused with one line naming what is wrong, never a 500, never the body's own text."""
+    app = create_app([zdt1_run], warm=False)
+    client = app.server.test_client()
+    token = app.explorer.token
+    assert _post(client, _follow(token)).status_code == 200  # the page's own request goes through
+    marker = "ECHO" * 10
+    robust_stale = _callback('{"card":["MATCH"],"type":"robust-out"}.children',
+                             {"id": {"card": "0bad-1", "type": "robust-out"}, "property": "children"},
+                             [{"id": {"card": "0bad-1", "type": "robust"}, "property": "n_clicks", "value": 1}],
+                             None, ['{"card":"0bad-1","type":"robust"}.n_clicks'])
+    bodies = {
+        "not JSON": "{" + marker, "a list": json.dumps([marker]), "nested too deep": "[" * 100_000,
+        "unknown output": _callback(marker, {}, []),
+        "wrong number of inputs": _callback(FOLLOW, FOLLOW_OUT, []),
+        "wrong id": _callback(FOLLOW, FOLLOW_OUT, [{"id": marker, "property": "n_intervals", "value": 1}]),
+        "wrong type": _follow(token, n=marker),
+        "huge string": _draw("f1", "f2", weights=marker * 20_000),
+        "unknown axis": _draw(marker, "f2"),
+        "bad click": _click([marker, 0]),
+        "click on no run": _click([7, 0, 1.0, 1.0]),
+        "stale card ids": _click([0, 0], ids=[f"0bad-{n}" for n in range(1, 3)]),
+        "stale card": robust_stale,
+        "a card id of another kind": robust_stale.replace('"0bad-1"', "[1]"),
+    }
+    for what, body in bodies.items():
+        response = _post(client, body)
+        text = response.get_data(as_text=True)
+        if what == "click on no run":  # a well-formed click that names nothing: said in the page
+            assert response.status_code == 200 and "cannot open a card: no run 7" in text
+            continue
+        assert 400 <= response.status_code < 500, (what, response.status_code, text[:300])
+        assert response.mimetype == "text/plain" and text.count("\n") == 1, what
+        assert marker not in text and "Traceback" not in text, what
+    assert "409" in _post(client, robust_stale).get_data(as_text=True)
+    assert "reload the page" in _post(client, robust_stale).get_data(as_text=True)
+    # a tab from an earlier start of the server is told so in its page
+    assert "restarted since this page was loaded" in _post(client, _follow("0bad")).get_data(as_text=True)
+
+
+def test_cards_are_kept_in_a_bounded_cache(zdt1_run):
+    """A flood of card requests holds the server to max_cards cards (least recently used dropped)."""
+    from mechatron.explore.app import MAX_CACHED_CARDS
+    from mechatron.explore.guard import StaleCard
+
+    app = create_app([zdt1_run], warm=False, max_cards=5)
+    explorer = app.explorer
+    ids = [explorer.open_card(0, k % len(explorer.runs[0].F)) for k in range(40)]
+    assert list(explorer.cards) == ids[-5:]
+    assert explorer.card(ids[-5]) is not None  # used again: now the most recent
+    explorer.open_card(0, 0)
+    assert ids[-5] in explorer.cards and ids[-4] not in explorer.cards and len(explorer.cards) == 5
+    assert explorer.card(ids[0]) is None and "dropped from the server's memory" in json.dumps(
+        explorer.card_layout(ids[0]).to_plotly_json(), default=str)
+    with pytest.raises(StaleCard):
+        explorer.card("0bad-1")
+    # the page: clicks far beyond the limit leave the default cache at its size
+    app = create_app([zdt1_run], warm=False)
+    client = app.server.test_client()
+    F = app.explorer.runs[0].F
+    for n in range(MAX_CACHED_CARDS + 10):
+        k = n % len(F)
+        assert _post(client, _click([0, k, *F[k].tolist()])).status_code == 200
+    assert len(app.explorer.cards) == MAX_CACHED_CARDS
+
+
+def _empty_run(tmp_path) -> Path:
+    """`mechatron optimize --evaluations 300 --seed 1`: serial-parallel-3dof, complete, no feasible design."""
+    out = tmp_path / "empty"
+    done = subprocess.run([sys.executable, "-m", "mechatron.cli", "optimize", "--evaluations", "300", "--seed", "1",
+                           "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+@pytest.fixture(scope="module")
+def empty_run(tmp_path_factory) -> Path:
+    return _empty_run(tmp_path_factory.mktemp("empty"))
+
+
+def test_an_empty_front_says_no_feasible_design_yet(empty_run, tmp_path):
+    """No crash (it was `cannot reshape array of size 0`); the page says so and picks the front up."""
+    out = tmp_path / "run"
+    shutil.copytree(empty_run, out)
+    view = RunView(out)
+    assert view.status == "complete" and view.F.shape == (0, 2) and view.X.shape == (0, 64)
+    assert "no feasible design yet" in view.message and "300 evaluations" in view.message
+    app = create_app([out], warm=False)
+    client = app.server.test_client()
+    layout = client.get("/_dash-layout").get_data(as_text=True)
+    assert "no feasible design yet" in layout and "0 designs" in layout
+    assert _post(client, _draw("J1", "J2", names=("J1", "J2"))).status_code == 200
+    # the front comes (here: the fixture run's files, same problem): the page's next tick shows it
+    versions = [run.version for run in app.explorer.runs]
+    for name in ("pareto.csv", "history.csv", "run.json"):
+        shutil.copy(FIXTURE / name, out / name)
+    response = _post(client, _follow(app.explorer.token, versions=versions))
+    assert response.status_code == 200
+    status = response.get_data(as_text=True)
+    assert "158 designs" in status and "no feasible design yet" not in status
+    assert len(app.explorer.runs[0].F) == 158
+
+
+def test_a_live_run_before_its_first_feasible_design(tmp_path):
+    """Every checkpoint of a run whose archive is still empty reads as "no feasible design yet"."""
+    out = tmp_path / "live"
+    seen = []
+
+    def progress(row):
+        view.refresh()
+        seen.append((view.status, len(view.F), view.message))
+
+    view = RunView(out)
+    config = RunConfig(problem="serial-parallel-3dof", algorithm="moeed", evaluations=300, seed=1,
+                       checkpoint_generations=1, checkpoint_seconds=None)
+    start_run(config, out, progress=progress)
+    live = [s for s in seen if s[0] == "running"]
+    assert live and all(n == 0 and "no feasible design yet" in message for _, n, message in live)
+
+
+def test_a_robust_runs_card_shows_its_scenarios(tmp_path):
+    """The card of a robust run (it failed: 'NoneType' object is not subscriptable): the robust
+    objectives simulated again, a row per scenario as `evaluate --robust` gives them, the nominal views."""
+    import mechatron.examples.one_link_arm  # noqa: F401 (registers "one-link-arm")
+    from mechatron.problems import get_problem
+    from mechatron.robust import parse_scenarios
+
+    scenarios = parse_scenarios(get_problem("one-link-arm"), "initial-state:3:0.1")
+    config = RunConfig(problem="one-link-arm", algorithm="moeed", evaluations=200, seed=1, checkpoint_seconds=None,
+                       algorithm_options={"pop_size": 20, "second_pop_size": 20},
+                       robust={"scenarios": scenarios.to_dict(), "statistic": "mean", "max_failure_share": 0.0})
+    start_run(config, tmp_path / "robust")
+    app = create_app([tmp_path / "robust"], warm=False)
+    run = app.explorer.runs[0]
+    assert len(run.F) > 0, run.message
+    card = app.explorer.cards[app.explorer.open_card(0, 0)]
+    assert card["error"] == "", card["error"]
+    assert [sim for *_, sim in card["objectives"]] == pytest.approx(run.F[0].tolist(), rel=1e-12)
+    problem = run.problem()
+    result = problem.simulate(run.X[:1])
+    table = card["views"][0]
+    assert table["kind"] == "table" and table["columns"] == ["scenario", "ISE", "effort", "status", "failure"]
+    assert table["rows"] == [[r["label"], *r["objectives"], r["status"], r["failure"] or "-"]
+                             for r in problem.scenario_rows(result)]
+    assert len(table["rows"]) == 3 and "mean over 3 scenarios" in card["note"]
+    assert [v["title"] for v in card["views"][1:]] == ["y1 over time (nominal)", "inputs against their limits "
+                                                       "(nominal)", "design variables (nominal)"]
+    assert card["summary"]["failure_share"] == 0.0
+    layout = json.dumps(app.explorer.card_layout(next(reversed(app.explorer.cards))).to_plotly_json(), default=str)
+    assert "x0 box 2" in layout
+    from mechatron.explore.cards import robustness
+
+    assert len(robustness(problem, run.X[0])["cases"]) == 20  # Table 5's check: on the nominal problem
+
+
+@pytest.fixture(scope="module")
+def negative_run(tmp_path_factory) -> Path:
+    """A hybrid run on pymoo's g1 (single objective, best J = -15)."""
+    out = tmp_path_factory.mktemp("g1") / "g1"
+    start_run(RunConfig(problem="pymoo:g1", algorithm="hybrid", evaluations=400, seed=1, checkpoint_seconds=None,
+                        algorithm_options={"pop_size": 20}), out)
+    return out
+
+
+def test_objectives_that_are_not_positive_are_drawn(negative_run):
+    """J < 0: a linear y axis (the page says why), the best J over generations, a card of best.json."""
+    app = create_app([negative_run], warm=False)
+    client = app.server.test_client()
+    run = app.explorer.runs[0]
+    assert run.F.shape == (1, 1) and run.F[0, 0] < 0 and run.best["status"] == "feasible"
+    layout = client.get("/_dash-layout").get_json()
+    text = json.dumps(layout)
+    assert "f1 is shown on a linear axis: a log axis needs positive values" in text
+    assert "card of the best design (best.json)" in text
+    drawn = _post(client, _draw("front member", "f1", names=("f1",))).get_json()["response"]
+    front = drawn["front"]["figure"]
+    assert front["layout"]["yaxis"]["type"] == "linear" and front["data"][0]["y"] == run.F[:, 0].tolist()
+    assert "linear axis" in drawn["control-message"]["children"]
+    # the history: best J per generation, its last the best design's J
+    history = json.loads(json.dumps(__import__("mechatron.explore.figures", fromlist=["x"]).history_figure(app.explorer.runs)))
+    best = next(t for t in history["data"] if t["yaxis"] == "y")
+    assert history["layout"]["yaxis"]["title"]["text"] == "best J"
+    assert len(best["x"]) == len(run.history["generation"]) > 10 and best["y"][-1] == pytest.approx(run.F[0, 0])
+    # the best design's card, from best.json
+    body = _callback(CARDS, CARDS_OUT, [{"id": "front", "property": "clickData", "value": None}, [],
+                                        [{"id": {"run": 0, "type": "best"}, "property": "n_clicks", "value": 1}]],
+                     [{"id": "card-ids", "property": "data", "value": []}], ['{"run":0,"type":"best"}.n_clicks'])
+    response = _post(client, body)
+    assert response.status_code == 200, response.get_data(as_text=True)
+    card = next(iter(app.explorer.cards.values()))
+    assert card["x"].tolist() == run.best["x"] and "best design (best.json: feasible)" in response.get_data(as_text=True)
+    # positive values keep their log axes
+    from mechatron.explore.figures import log_axes
+
+    assert log_axes(app.explorer.runs, "front member", "f1", True, True, {})[:2] == (False, False)
+    assert log_axes([RunView(FIXTURE)], "J1", "J2", True, True, {}) == (True, True, "")
+
+
+def test_a_truncated_pareto_csv_is_said(fixture_run, monkeypatch):
+    """153 of 402 designs was shown as complete: the page and the command line say they disagree."""
+    text = (fixture_run / "pareto.csv").read_text()
+    lines = text.splitlines(keepends=True)
+    (fixture_run / "pareto.csv").write_text("".join(lines[:101]) + lines[101][:40])  # cut inside a line
+    view = RunView(fixture_run)
+    assert len(view.F) == 100
+    assert "pareto.csv and the run disagree: the file holds 100 designs (1 line(s) unreadable), run.json " \
+           "records 158" in view.message
+    layout = create_app([fixture_run], warm=False).server.test_client().get("/_dash-layout").get_data(as_text=True)
+    assert "the run disagree" in layout
+    import dash
+
+    monkeypatch.setattr(dash.Dash, "run", lambda self, **kwargs: None)  # start, do not serve
+    result = CliRunner().invoke(cli_app, ["explore", str(fixture_run)])
+    assert result.exit_code == 0 and "disagree" in result.output and "records 158" in result.output
+    (fixture_run / "pareto.csv").write_text(text)  # whole again: nothing said
+    assert RunView(fixture_run).message == ""
+
+
+@pytest.mark.slow
+def test_page_says_no_feasible_design_yet_in_a_browser(empty_run, tmp_path):
+    """`optimize --evaluations 300 --seed 1` then `explore`: the page says so, keeps serving, and
+    draws the front once the run's files hold one."""
+    if not Path(CHROMIUM).exists():
+        pytest.skip(f"chromium is not at {CHROMIUM}")
+    from playwright.sync_api import sync_playwright
+    from werkzeug.serving import make_server
+
+    out = tmp_path / "run"
+    shutil.copytree(empty_run, out)
+    app = create_app([out], refresh_ms=300, warm=False, host="127.0.0.1")
+    server = make_server("127.0.0.1", _free_port(), app.server, threaded=True)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True)
+            page = browser.new_page()
+            page.goto(f"http://127.0.0.1:{server.server_port}/")
+            page.wait_for_selector("#front .js-plotly-plot")
+            assert "no feasible design yet" in page.inner_text("#run-status")
+            page.wait_for_function("document.querySelector('#front').innerText.includes('no feasible design yet')")
+            for name in ("pareto.csv", "history.csv", "run.json"):
+                shutil.copy(FIXTURE / name, out / name)
+            page.wait_for_function("document.querySelector('#front .scatterlayer .trace') && document"
+                                   ".querySelector('#front .scatterlayer .trace').querySelectorAll('path.point')"
+                                   ".length === 158", timeout=30_000)
+            assert "no feasible design yet" not in page.inner_text("#run-status")
+            browser.close()
+    finally:
+        server.shutdown()
