@@ -23,7 +23,7 @@ from typer.testing import CliRunner
 
 from mechatron.cli import app as cli_app
 from mechatron.experiments import RunConfig, start_run
-from mechatron.explore import create_app
+from mechatron.explore import create_app, figures
 from mechatron.explore.runs import RunView, mcdm_picks, parse_weights, read_csv_table
 
 FIXTURE = Path(__file__).parent / "data" / "explore_run"
@@ -434,7 +434,7 @@ def test_host_header_must_name_the_bound_address(zdt1_run):
     names = allowed_hosts("192.168.1.5", ["tunnel.example"])
     assert host_allowed("192.168.1.5:8050", names, 8050) and host_allowed("tunnel.example:8050", names, 8050)
     assert not host_allowed("localhost:8050", names, 8050) and not host_allowed("attacker.example:8050", names, 8050)
-    assert "localhost" in allowed_hosts("0.0.0.0") and host_allowed("localhost", allowed_hosts("::1"), 80)
+    assert {"localhost", "0.0.0.0"} <= allowed_hosts("0.0.0.0") and host_allowed("localhost", allowed_hosts("::1"), 80)
     assert split_host("[::1]:8050") == ("[::1]", 8050) and split_host("a b") is None
     # port None (a server on a free port chosen later): the name is checked, any port passes
     assert create_app([zdt1_run], warm=False).server.test_client().get(
@@ -626,7 +626,7 @@ def test_objectives_that_are_not_positive_are_drawn(negative_run):
     assert front["layout"]["yaxis"]["type"] == "linear" and front["data"][0]["y"] == run.F[:, 0].tolist()
     assert "linear axis" in drawn["control-message"]["children"]
     # the history: best J per generation, its last the best design's J
-    history = json.loads(json.dumps(__import__("mechatron.explore.figures", fromlist=["x"]).history_figure(app.explorer.runs)))
+    history = figures.history_figure(app.explorer.runs)
     best = next(t for t in history["data"] if t["yaxis"] == "y")
     assert history["layout"]["yaxis"]["title"]["text"] == "best J"
     assert len(best["x"]) == len(run.history["generation"]) > 10 and best["y"][-1] == pytest.approx(run.F[0, 0])

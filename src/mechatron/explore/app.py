@@ -434,7 +434,7 @@ def create_app(run_dirs, *, refresh_ms: int = REFRESH_MS, warm: bool = True, hos
                   State({"type": "fmin", "name": ALL}, "id"), prevent_initial_call=True)
     def draw(_, xname, yname, logs, weights, lows, highs, ids):
         x_options, names = explorer.axis_options()
-        if xname not in x_options or yname not in names:
+        if xname not in x_options + [figures.MEMBER] or yname not in names + [""]:  # "": no run named any yet
             raise BadCallback(f"x-axis/y-axis: give objective names of these runs ({', '.join(x_options)[:MAX_TEXT]})")
         if not (logs is None or (isinstance(logs, list) and len(logs) <= 2 and all(v in ("x", "y") for v in logs))):
             raise BadCallback("log-axes: give a list of 'x' and 'y'")

@@ -62,7 +62,7 @@ def allowed_hosts(host: str, extra=()) -> set[str]:
     if _is_loopback(host):
         return names | set(LOOPBACK_NAMES)
     if host.strip("[]") in ("0.0.0.0", "::", ""):
-        names |= set(LOOPBACK_NAMES)
+        names |= set(LOOPBACK_NAMES) | ({_bracket(host)} if host else set())  # the address printed
         for name in {socket.gethostname(), socket.getfqdn()}:
             names.add(name.lower())
             try:
