@@ -431,8 +431,13 @@ def test_host_header_must_name_the_bound_address(zdt1_run):
         assert response.status_code == 400 and b"Host header" in response.data, host
         assert response.data.count(b"\n") == 1 and b"attacker" not in response.data, host
     # bound elsewhere: that address (and --allow-host names), not loopback names
-    names = allowed_hosts("192.168.1.5", ["tunnel.example"])
+    names = allowed_hosts("192.168.1.5", ["tunnel.example", "localhost:9000"])
     assert host_allowed("192.168.1.5:8050", names, 8050) and host_allowed("tunnel.example:8050", names, 8050)
+    assert host_allowed("localhost:9000", names, 8050) and not host_allowed("localhost:9001", names, 8050)
+    with pytest.raises(ValueError, match="--allow-host"):
+        allowed_hosts("127.0.0.1", ["a b"])
+    result = CliRunner().invoke(cli_app, ["explore", str(zdt1_run), "--allow-host", "a/b"])
+    assert result.exit_code == 2 and "--allow-host: give a host name" in result.output
     assert not host_allowed("localhost:8050", names, 8050) and not host_allowed("attacker.example:8050", names, 8050)
     assert {"localhost", "0.0.0.0"} <= allowed_hosts("0.0.0.0") and host_allowed("localhost", allowed_hosts("::1"), 80)
     assert split_host("[::1]:8050") == ("[::1]", 8050) and split_host("a b") is None

@@ -1035,10 +1035,11 @@ def explore(
                                                         "followed live, if it is not there yet."),
     demo_out: Path = typer.Option(DEMO_DIR, "--demo-out", help="Run directory of --demo."),
     refresh: float = typer.Option(2.0, "--refresh", help="Seconds between checks for new checkpoints."),
-    allow_host: Optional[list[str]] = typer.Option(None, "--allow-host", metavar="NAME",
-                                                   help="Another name the page may be opened under (a tunnel, a "
-                                                        "proxy); the Host header must name the bound address "
-                                                        "otherwise (DNS rebinding). Repeatable."),
+    allow_host: Optional[list[str]] = typer.Option(None, "--allow-host", metavar="NAME[:PORT]",
+                                                   help="Another name the page may be opened under (a proxy's "
+                                                        "name; localhost:9000 for an SSH tunnel from port 9000); "
+                                                        "the Host header must name the bound address otherwise "
+                                                        "(DNS rebinding). Repeatable."),
 ) -> None:
     """Serve the interactive Pareto explorer: fronts, histories, design cards, exports (Dash, local).
 
@@ -1063,13 +1064,14 @@ def explore(
         if not run.is_dir():
             raise _fail(f"no run directory {run}" + (" (it is a file)" if run.exists() else "")
                         + "; give directories written by `mechatron optimize` or `mechatron demo`")
-    extra = list(allow_host or [])
-    from mechatron.explore.guard import split_host
+    from mechatron.explore.guard import allowed_hosts
 
-    for name in extra:
-        if split_host(name) is None or split_host(name)[1] is not None:
-            raise _fail(f"--allow-host must be a host name or address without a port, got {name!r}")
-    application = create_app(runs, refresh_ms=int(refresh * 1000), host=host, port=port, allow_hosts=extra)
+    try:
+        allowed_hosts(host, allow_host or [])
+    except ValueError as error:
+        raise _fail(str(error)) from None
+    application = create_app(runs, refresh_ms=int(refresh * 1000), host=host, port=port,
+                             allow_hosts=list(allow_host or []))
     for view in application.explorer.runs:
         if view.message:
             err_console.print(f"[yellow]warning:[/yellow] {escape(view.message)}", soft_wrap=True)

@@ -57,8 +57,14 @@ def allowed_hosts(host: str, extra=()) -> set[str]:
     """Host names (lower case, IPv6 in brackets, no port) a server bound to ``host`` answers to:
     127.0.0.1, localhost and [::1] when ``host`` is a loopback address; ``host`` itself otherwise,
     and for the any-address (``0.0.0.0``, ``::``) this machine's loopback names, host name, full
-    name and addresses; plus the names in ``extra`` (``--allow-host``)."""
-    names = {_bracket(h) for h in extra}
+    name and addresses; plus the entries of ``extra`` (``--allow-host``: ``NAME`` at the bound
+    port, or ``NAME:PORT``, kept as ``"name:port"``). ValueError for an entry that is not one."""
+    names = set()
+    for entry in extra:
+        parsed = split_host(entry)
+        if parsed is None:
+            raise ValueError(f"--allow-host: give a host name or address, optionally with :PORT, got {entry!r}")
+        names.add(parsed[0] if parsed[1] is None else f"{parsed[0]}:{parsed[1]}")
     if _is_loopback(host):
         return names | set(LOOPBACK_NAMES)
     if host.strip("[]") in ("0.0.0.0", "::", ""):
@@ -96,12 +102,13 @@ def split_host(header: str) -> tuple[str, int | None] | None:
 
 def host_allowed(header: str, names: set[str], port: int | None) -> bool:
     """Whether the Host ``header`` names one of ``names`` at ``port`` (None: any port; a header
-    without a port means 80)."""
+    without a port means 80), or a ``"name:port"`` entry of ``names`` exactly."""
     parsed = split_host(header)
     if parsed is None:
         return False
     name, given = parsed
-    return name in names and (port is None or (given if given is not None else 80) == port)
+    given = given if given is not None else 80
+    return (name in names and (port is None or given == port)) or f"{name}:{given}" in names
 
 
 # -- callback bodies ------------------------------------------------------------------------------
