@@ -459,12 +459,14 @@ def test_malformed_callback_bodies_get_a_clear_4xx(zdt1_run):
     token = app.explorer.token
     assert _post(client, _follow(token)).status_code == 200  # the page's own request goes through
     marker = "ECHO" * 10
+    earlier = create_app([zdt1_run], warm=False).explorer  # the same server before a restart
+    stale = earlier.open_card(0, 0)
     robust_stale = _callback('{"card":["MATCH"],"type":"robust-out"}.children',
-                             {"id": {"card": "0bad-1", "type": "robust-out"}, "property": "children"},
-                             [{"id": {"card": "0bad-1", "type": "robust"}, "property": "n_clicks", "value": 1}],
-                             None, ['{"card":"0bad-1","type":"robust"}.n_clicks'])
+                             {"id": {"card": stale, "type": "robust-out"}, "property": "children"},
+                             [{"id": {"card": stale, "type": "robust"}, "property": "n_clicks", "value": 1}],
+                             None, [json.dumps({"card": stale, "type": "robust"}, separators=(",", ":")) + ".n_clicks"])
     bodies = {
-        "not JSON": "{" + marker, "a list": json.dumps([marker]), "nested too deep": "[" * 100_000,
+        "not JSON": "{" + marker, "a list": json.dumps([marker]), "nested too deep": "[" * 100_000 + "]" * 100_000,
         "unknown output": _callback(marker, {}, []),
         "wrong number of inputs": _callback(FOLLOW, FOLLOW_OUT, []),
         "wrong id": _callback(FOLLOW, FOLLOW_OUT, [{"id": marker, "property": "n_intervals", "value": 1}]),
@@ -473,9 +475,9 @@ def test_malformed_callback_bodies_get_a_clear_4xx(zdt1_run):
         "unknown axis": _draw(marker, "f2"),
         "bad click": _click([marker, 0]),
         "click on no run": _click([7, 0, 1.0, 1.0]),
-        "stale card ids": _click([0, 0], ids=[f"0bad-{n}" for n in range(1, 3)]),
+        "stale card ids": _click([0, 0], ids=[stale]),
         "stale card": robust_stale,
-        "a card id of another kind": robust_stale.replace('"0bad-1"', "[1]"),
+        "a card id of another kind": robust_stale.replace(f'"{stale}"', "[1]"),
     }
     for what, body in bodies.items():
         response = _post(client, body)
@@ -489,7 +491,7 @@ def test_malformed_callback_bodies_get_a_clear_4xx(zdt1_run):
     assert "409" in _post(client, robust_stale).get_data(as_text=True)
     assert "reload the page" in _post(client, robust_stale).get_data(as_text=True)
     # a tab from an earlier start of the server is told so in its page
-    assert "restarted since this page was loaded" in _post(client, _follow("0bad")).get_data(as_text=True)
+    assert "restarted since this page was loaded" in _post(client, _follow(earlier.token)).get_data(as_text=True)
 
 
 def test_cards_are_kept_in_a_bounded_cache(zdt1_run):
