@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mechatron.problems.base import FAILED_OBJECTIVE
+from mechatron.problems.base import CLIP
 
 COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf", "#7f7f7f",
            "#bcbd22")
@@ -101,8 +101,9 @@ HISTORY_PANELS = (("best_J", "best J"), ("archive_size", "archive size"), ("feas
 
 
 def _history_values(column: str, values: np.ndarray) -> list:
-    """(n,) values as a list for plotly, None (a gap) where not finite or a failed design's J."""
-    bad = ~np.isfinite(values) | ((values >= FAILED_OBJECTIVE) if column == "best_J" else False)
+    """(n,) values as a list for plotly, None (a gap) where not finite, or for best J where it is
+    clipped or a failed design's (|J| >= CLIP: no design had a J yet)."""
+    bad = ~np.isfinite(values) | ((np.abs(values) >= CLIP) if column == "best_J" else False)
     return [None if b else float(v) for v, b in zip(values, bad)]
 
 
