@@ -668,6 +668,8 @@ def test_a_truncated_pareto_csv_is_said(fixture_run, monkeypatch):
     monkeypatch.setattr(dash.Dash, "run", lambda self, **kwargs: None)  # start, do not serve
     result = CliRunner().invoke(cli_app, ["explore", str(fixture_run)])
     assert result.exit_code == 0 and "disagree" in result.output and "records 158" in result.output
+    (fixture_run / "pareto.csv").write_text(text + "1," * 100 + "x" * 200_000 + "\n")  # csv's field limit
+    assert "pareto.csv is unreadable (field larger than field limit" in RunView(fixture_run).message
     (fixture_run / "pareto.csv").write_text(text)  # whole again: nothing said
     assert RunView(fixture_run).message == ""
 

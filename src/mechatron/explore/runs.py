@@ -199,7 +199,7 @@ class RunView:
             return []  # not yet written (before the first checkpoint)
         try:
             header, table = read_csv_table(path.read_text(encoding="utf-8"), HISTORY_TEXT_COLUMNS)
-        except (OSError, UnicodeDecodeError) as error:
+        except (OSError, UnicodeDecodeError, csv.Error) as error:  # csv.Error: e.g. a NUL byte
             return [f"{path} is unreadable ({error})"]
         self.history = {name: table[:, k] for k, name in enumerate(header)}
         return []
@@ -225,7 +225,7 @@ class RunView:
     def _read_pareto(self, path: Path) -> list[str]:
         try:
             header, table, dropped = read_csv_rows(path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError) as error:
+        except (OSError, UnicodeDecodeError, csv.Error) as error:  # csv.Error: e.g. a NUL byte
             self._stamps[PARETO] = None
             return [f"{path} is unreadable ({error})"]
         missing = [n for n in self.variable_names + self.objective_names if n not in header]
@@ -253,15 +253,17 @@ class RunView:
                                    f"({BEST}; open its card with the button)"]
         self._set_front(X, F, rows, "pareto.csv")
         if not len(self.F):
-            evaluations = (self.info.get("summary") or {}).get("evaluations")
+            summary = self.info.get("summary")
+            evaluations = summary.get("evaluations") if isinstance(summary, dict) else None
             problems.append(f"{NO_FRONT_YET}: the run is complete and its archive is empty"
                             + (f" after {evaluations:,} evaluations" if isinstance(evaluations, int) else "")
-                            + " (pareto.csv has no rows); a larger budget or another seed may find one")
+                            + (" (pareto.csv has no rows)" if not len(table) else " (no row of pareto.csv is feasible)")
+                            + "; a larger budget or another seed may find one")
         return problems
 
     def _read_best(self) -> tuple[dict | None, str]:
-        """``best.json`` checked: (``{"x": (n_var,) list, "F": (n_obj,) list or None, "status"}``, "")
-        or (None, what is wrong)."""
+        """``best.json`` checked: (``{"x": (n_var,) floats, "F": (n_obj,) floats (NaN where null),
+        "status"}``, "") or (None, what is wrong)."""
         path = self.path / BEST
         try:
             best = json.loads(path.read_text(encoding="utf-8"))
