@@ -37,7 +37,7 @@ REFRESH_MS = 2000
 MAX_CARDS = 3  # cards side by side in the page
 MAX_CACHED_CARDS = 24
 """Cards the server keeps (least recently used dropped first): a page left open, or a flood of
-card requests, holds the server to this many (a 3-DOF card is about 0.3 MB)."""
+card requests, holds the server to this many (a 3-DOF card with its layout: about 0.13 MB)."""
 CALLBACK_PATH = "/_dash-update-component"
 _STYLE_ROW = {"display": "flex", "gap": "12px", "flexWrap": "wrap", "alignItems": "flex-start"}
 _CELL = {"padding": "2px 8px", "borderBottom": "1px solid #ddd", "fontSize": "12px", "textAlign": "left"}
@@ -149,6 +149,8 @@ class Explorer:
                                           "file": "best"})
 
     def _build_card(self, r: int, x, F, fields: dict) -> str:
+        """Simulate design ``x`` (n_var,) of run ``r`` (objectives ``F`` (n_obj,)) into a card with
+        ``fields`` (k, row, source, what, origin, file), cache it (LRU) and return its new id."""
         run = self.runs[r]
         card = {"run": r, "x": x, "F": F, "error": "", **fields}
         try:
