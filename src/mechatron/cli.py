@@ -1074,7 +1074,7 @@ def explore(
                              allow_hosts=list(allow_host or []))
     for view in application.explorer.runs:
         if view.message:
-            err_console.print(f"[yellow]warning:[/yellow] {escape(view.message)}", soft_wrap=True)
+            err_console.print(f"[yellow]warning:[/yellow] {escape(view.label)}: {escape(view.message)}", soft_wrap=True)
     console.print(f"mechatron explore · {len(runs)} run(s) · http://{host}:{port}/  (Ctrl-C stops)")
     import logging
 
