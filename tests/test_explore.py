@@ -87,7 +87,7 @@ def test_live_run_is_followed_from_its_checkpoints(tmp_path):
     info = json.loads((out / "run.json").read_text())
     info["status"] = "running"
     (out / "run.json").write_text(json.dumps(info))
-    (out / "checkpoint.pkl").write_bytes((out / "checkpoint.pkl").read_bytes()[:100])
+    (out / "checkpoint.npz").write_bytes((out / "checkpoint.npz").read_bytes()[:100])
     (out / "history.csv").write_text((out / "history.csv").read_text()[:-7])
     assert view.refresh()
     assert "corrupt or truncated" in view.message and np.array_equal(view.F, before)
@@ -129,7 +129,7 @@ def test_only_run_files_are_served(fixture_run, tmp_path):
     client = create_app([fixture_run], warm=False).server.test_client()
     assert client.get("/files/0/pareto.csv").data == (fixture_run / "pareto.csv").read_bytes()
     for url in ("/files/0/../secret.txt", "/files/0/%2e%2e/secret.txt", "/files/0/..%2fsecret.txt",
-                "/files/0/checkpoint.pkl", "/files/1/run.json", "/files/-1/run.json", "/files/0//etc/passwd"):
+                "/files/0/checkpoint.npz", "/files/1/run.json", "/files/-1/run.json", "/files/0//etc/passwd"):
         response = client.get(url)
         assert response.status_code == 404 and b"secret" not in response.data, url
     for url in (f"/{tmp_path / 'secret.txt'}", "/../secret.txt", f"/_dash-component-suites/{tmp_path}/secret.txt"):

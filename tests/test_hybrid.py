@@ -337,7 +337,7 @@ def test_hybrid_resume_is_identical(g1_reference, tmp_path):
 
         with pytest.raises(_Stop):
             start_run(G1, run, progress=progress)
-        assert load_checkpoint(run / "checkpoint.pkl")["state"].generation == min(stop_at, 19)
+        assert load_checkpoint(run / "checkpoint.npz")["state"].generation == min(stop_at, 19)
         resume_run(run)
         for name in ("pareto.csv", "best.json"):
             assert (run / name).read_bytes() == (out / name).read_bytes(), (stop_at, name)

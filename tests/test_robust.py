@@ -287,7 +287,7 @@ def test_robust_run_records_its_scenarios_and_resumes_identically(short, tmp_pat
 
     with pytest.raises(Stop):
         start_run(config, tmp_path / "cut", progress=stop)
-    assert load_checkpoint(tmp_path / "cut" / "checkpoint.pkl")["config"]["robust"] == config.robust
+    assert load_checkpoint(tmp_path / "cut" / "checkpoint.npz")["config"]["robust"] == config.robust
     resume_run(tmp_path / "cut")
     assert (tmp_path / "cut" / "pareto.csv").read_bytes() == (tmp_path / "full" / "pareto.csv").read_bytes()
     assert full.evaluations >= 300

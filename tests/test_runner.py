@@ -35,7 +35,7 @@ from mechatron.experiments import (
 )
 
 runner = CliRunner()
-RUN_FILES = ("run.json", "checkpoint.pkl", "history.csv", "pareto.csv")
+RUN_FILES = ("run.json", "checkpoint.npz", "history.csv", "pareto.csv")
 ZDT1 = RunConfig(problem="pymoo:zdt1", evaluations=3000, seed=1,
                  algorithm_options={"pop_size": 20, "second_pop_size": 40})
 
@@ -102,7 +102,7 @@ def test_run_completes_and_writes_all_files(reference):
     assert info["summary"]["archive_size"] == summary.archive_size
     assert info["timings"]["finished"] is not None
 
-    checkpoint = load_checkpoint(out / "checkpoint.pkl")
+    checkpoint = load_checkpoint(out / "checkpoint.npz")
     assert checkpoint["state"].generation == summary.generations
     assert len(checkpoint["history"]) == len(history)
 
@@ -158,7 +158,7 @@ def test_resume_after_sigkill_is_identical(reference, tmp_path):
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and process.poll() is None:
             history = run / "history.csv"
-            if (run / "checkpoint.pkl").exists() and history.exists() and len(history.read_text().splitlines()) > 15:
+            if (run / "checkpoint.npz").exists() and history.exists() and len(history.read_text().splitlines()) > 15:
                 break
             time.sleep(0.01)
         assert process.poll() is None, "the run ended before it could be killed"
@@ -170,7 +170,7 @@ def test_resume_after_sigkill_is_identical(reference, tmp_path):
             process.wait()
     assert process.returncode == -signal.SIGKILL
     assert read_run_info(run)["status"] == "running" and not (run / "pareto.csv").exists()
-    saved = load_checkpoint(run / "checkpoint.pkl")
+    saved = load_checkpoint(run / "checkpoint.npz")
     assert 10 <= saved["state"].generation < ZDT1.engine_config().max_generations
 
     summary = resume_run(run)
@@ -187,7 +187,7 @@ def test_resume_after_interrupt_in_process(reference, tmp_path):
     with pytest.raises(_Stop):
         start_run(ZDT1, run, progress=_stop_after(30))  # no periodic checkpoint: the interrupt saves one
     assert read_run_info(run)["status"] == "interrupted"
-    saved = load_checkpoint(run / "checkpoint.pkl")
+    saved = load_checkpoint(run / "checkpoint.npz")
     assert saved["state"].generation == 30
     assert len(_rows(run / "history.csv")) == len(saved["history"]) == 31  # history matches the checkpoint
     assert not (run / "pareto.csv").exists()
@@ -206,7 +206,7 @@ def test_resume_twice_interrupted_and_before_first_checkpoint(reference, tmp_pat
         start_run(ZDT1, run, progress=_stop_after(10))
     with pytest.raises(_Stop):
         resume_run(run, progress=_stop_after(70))  # into phase 2
-    assert load_checkpoint(run / "checkpoint.pkl")["state"].generation == 70
+    assert load_checkpoint(run / "checkpoint.npz")["state"].generation == 70
     resume_run(run)
     assert (run / "pareto.csv").read_bytes() == (out / "pareto.csv").read_bytes()
 
@@ -214,8 +214,8 @@ def test_resume_twice_interrupted_and_before_first_checkpoint(reference, tmp_pat
     fresh = tmp_path / "fresh"
     with pytest.raises(_Stop):
         start_run(ZDT1, fresh, progress=_stop_after(5))
-    (fresh / "checkpoint.pkl").unlink()
-    (fresh / "history.csv").unlink()
+    for name in ("checkpoint.npz", "front_live.npz", "history.csv"):  # what its first checkpoint wrote
+        (fresh / name).unlink()
     resume_run(fresh)
     assert (fresh / "pareto.csv").read_bytes() == (out / "pareto.csv").read_bytes()
 
@@ -242,7 +242,7 @@ def test_start_into_a_used_directory_touches_nothing(reference, tmp_path):
 
     partial = tmp_path / "partial"  # a checkpoint alone is a run too
     partial.mkdir()
-    (partial / "checkpoint.pkl").write_bytes(b"anything")
+    (partial / "checkpoint.npz").write_bytes(b"anything")
     before = _snapshot(partial)
     with pytest.raises(RunExistsError):
         start_run(ZDT1, partial)
@@ -271,13 +271,13 @@ def test_corrupt_checkpoint_is_reported_and_left_alone(tmp_path):
     run = tmp_path / "run"
     with pytest.raises(_Stop):
         start_run(ZDT1, run, progress=_stop_after(20))
-    checkpoint = run / "checkpoint.pkl"
+    checkpoint = run / "checkpoint.npz"
     data = checkpoint.read_bytes()
     for damaged in (data[: len(data) // 2], data[:-1], data[:100] + bytes([data[100] ^ 0xFF]) + data[101:],
                     data[: len(data) - 40] + bytes(40), b""):
         checkpoint.write_bytes(damaged)
         before = _snapshot(run)
-        with pytest.raises(CheckpointError, match="checkpoint.pkl") as error:
+        with pytest.raises(CheckpointError, match="checkpoint.npz") as error:
             resume_run(run)
         assert "untouched" in str(error.value) or "corrupt" in str(error.value)
         assert _snapshot(run) == before
@@ -292,31 +292,29 @@ def test_run_json_and_checkpoint_of_different_runs_are_refused(tmp_path):
         start_run(ZDT1, run, progress=_stop_after(10))
     with pytest.raises(_Stop):
         start_run(replace(ZDT1, seed=2), other, progress=_stop_after(10))
-    (run / "checkpoint.pkl").write_bytes((other / "checkpoint.pkl").read_bytes())
+    (run / "checkpoint.npz").write_bytes((other / "checkpoint.npz").read_bytes())
     before = _snapshot(run)
     with pytest.raises(CheckpointError, match="describe different runs; nothing was changed") as error:
         resume_run(run)
-    assert str(run / "run.json") in str(error.value) and str(run / "checkpoint.pkl") in str(error.value)
+    assert str(run / "run.json") in str(error.value) and str(run / "checkpoint.npz") in str(error.value)
     assert _snapshot(run) == before
 
 
 def test_checkpoint_of_another_format_version_is_refused(tmp_path):
-    """A well-formed checkpoint (digest intact) of format version 2 names both versions; nothing changes."""
-    import hashlib
-    import pickle
-
-    from mechatron.experiments.runner import CHECKPOINT_VERSION
+    """A well-formed checkpoint (digest intact) of format version 3 names both versions; nothing changes."""
+    from mechatron.experiments.runner import CHECKPOINT_FORMAT, CHECKPOINT_VERSION
+    from mechatron.statedata import data_file_bytes, read_data_file
 
     run = tmp_path / "run"
     with pytest.raises(_Stop):
         start_run(ZDT1, run, progress=_stop_after(10))
-    checkpoint = run / "checkpoint.pkl"
-    envelope = pickle.loads(checkpoint.read_bytes())
-    assert envelope["version"] == CHECKPOINT_VERSION == 1
-    assert envelope["sha256"] == hashlib.sha256(envelope["payload"]).hexdigest()
-    checkpoint.write_bytes(pickle.dumps({**envelope, "version": 2}))
+    checkpoint = run / "checkpoint.npz"
+    assert CHECKPOINT_VERSION == 2
+    tree = read_data_file(checkpoint.read_bytes(), CHECKPOINT_FORMAT, CHECKPOINT_VERSION)
+    checkpoint.write_bytes(data_file_bytes(tree, CHECKPOINT_FORMAT, 3))
     before = _snapshot(run)
-    with pytest.raises(CheckpointError, match=r"checkpoint.pkl has format version 2; .* reads version 1"):
+    with pytest.raises(CheckpointError, match=r"checkpoint.npz cannot be used: it has format version 3; "
+                                              r"this mechatron reads version 2"):
         resume_run(run)
     assert _snapshot(run) == before
 
@@ -334,7 +332,7 @@ def test_kill_mid_write_leaves_a_temporary_that_resume_removes(reference, tmp_pa
         from mechatron.experiments import RunConfig, start_run
         real_replace, calls = os.replace, []
         def replace_then_die(src, dst):
-            if Path(dst).name == "checkpoint.pkl":
+            if Path(dst).name == "checkpoint.npz":
                 calls.append(dst)
                 if len(calls) == 3:  # a kill mid-write: the temporary holds half the new checkpoint
                     data = Path(src).read_bytes()
@@ -346,9 +344,9 @@ def test_kill_mid_write_leaves_a_temporary_that_resume_removes(reference, tmp_pa
     """)
     process = subprocess.run([sys.executable, "-c", code], timeout=300)
     assert process.returncode == -signal.SIGKILL
-    stale = list(run.glob(".checkpoint.pkl.*.tmp"))
+    stale = list(run.glob(".checkpoint.npz.*.tmp"))
     assert len(stale) == 1 and stale[0].stat().st_size > 0
-    assert 0 < load_checkpoint(run / "checkpoint.pkl")["state"].generation < 15  # the second one, intact
+    assert 0 < load_checkpoint(run / "checkpoint.npz")["state"].generation < 15  # the second one, intact
     summary = resume_run(run)
     assert summary.status == "complete"
     assert not list(run.glob(".*.tmp"))
@@ -492,7 +490,7 @@ def test_an_error_between_generations_is_checkpointed(reference, tmp_path):
         start_run(ZDT1, run, progress=explode)
     info = read_run_info(run)
     assert info["status"] == "failed" and "progress callback failed" in info["error"]
-    assert load_checkpoint(run / "checkpoint.pkl")["state"].generation == 12
+    assert load_checkpoint(run / "checkpoint.npz")["state"].generation == 12
     resume_run(run)
     assert "error" not in read_run_info(run)
     assert (run / "pareto.csv").read_bytes() == (out / "pareto.csv").read_bytes()
@@ -612,7 +610,7 @@ def test_a_run_recorded_before_the_v2_kernel_resumes_on_v1(tmp_path, monkeypatch
                        algorithm_options={"pop_size": 20, "second_pop_size": 40})
     v1 = replace(config, problem_options={**options, "kernel": "v1"})
     def final(run):  # the last population's objectives and constraint distances
-        ev = load_checkpoint(run / "checkpoint.pkl")["state"].evaluation
+        ev = load_checkpoint(run / "checkpoint.npz")["state"].evaluation
         return np.concatenate([ev.F.ravel(), ev.constraint_distance.ravel()]).tobytes()
 
     start_run(v1, tmp_path / "v1")
@@ -652,5 +650,5 @@ def test_a_run_recorded_on_the_v2_kernel_resumes_on_v2(tmp_path, monkeypatch):
     assert read_run_info(old)["problem"]["kernel"] == "v2" and "kernel" not in read_run_info(old)["config"]["problem_options"]
     resume_run(old)
     assert (old / "pareto.csv").read_bytes() == (tmp_path / "v2" / "pareto.csv").read_bytes()
-    assert load_checkpoint(old / "checkpoint.pkl")["state"].evaluation.F.tobytes() == \
-        load_checkpoint(tmp_path / "v2" / "checkpoint.pkl")["state"].evaluation.F.tobytes()
+    assert load_checkpoint(old / "checkpoint.npz")["state"].evaluation.F.tobytes() == \
+        load_checkpoint(tmp_path / "v2" / "checkpoint.npz")["state"].evaluation.F.tobytes()

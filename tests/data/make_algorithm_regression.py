@@ -22,7 +22,7 @@ with tempfile.TemporaryDirectory() as tmp:
                            algorithm=algorithm, algorithm_options=options, evaluations=640, seed=7,
                            checkpoint_seconds=None)
         start_run(config, f"{tmp}/{algorithm}")
-        state = load_checkpoint(f"{tmp}/{algorithm}/checkpoint.pkl")["state"]
+        state = load_checkpoint(f"{tmp}/{algorithm}/checkpoint.npz")["state"]
         out[f"{algorithm}_archive_X"] = state.archive.X
         out[f"{algorithm}_archive_F"] = state.archive.F
         out[f"{algorithm}_population_X"] = state.X

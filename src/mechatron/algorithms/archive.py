@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mechatron.metrics import non_dominated
+from mechatron.statedata import array_field
 
 
 @dataclass
@@ -34,6 +35,16 @@ class Archive:
 
     def __len__(self) -> int:
         return len(self.F)
+
+    def to_data(self) -> dict:
+        """``{"X", "F"}``, for :mod:`mechatron.statedata` (the inverse of :meth:`from_data`)."""
+        return {"X": self.X, "F": self.F}
+
+    @classmethod
+    def from_data(cls, data: dict, where: str = "archive", n_var: int | None = None) -> "Archive":
+        """An Archive from :meth:`to_data`'s dict, shapes checked (``DataError`` naming ``where``)."""
+        X = array_field(data, "X", where, 2, shape=(None, n_var))
+        return cls(X, array_field(data, "F", where, 2, shape=(len(X), None)))
 
 
 def grid_cells(F: np.ndarray, divisions: int) -> np.ndarray:

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mechatron.statedata import array_field
+
 FEASIBLE, INFEASIBLE, FAILED = 0, 1, 2
 
 
@@ -34,6 +36,19 @@ class Evaluation:
 
     def __len__(self) -> int:
         return len(self.tier)
+
+    def to_data(self) -> dict:
+        """The four arrays, for :mod:`mechatron.statedata` (the inverse of :meth:`from_data`)."""
+        return {"F": self.F, "violation_count": self.violation_count,
+                "constraint_distance": self.constraint_distance, "tier": self.tier}
+
+    @classmethod
+    def from_data(cls, data: dict, where: str = "evaluation") -> "Evaluation":
+        """An Evaluation from :meth:`to_data`'s dict, its shapes checked (``DataError`` naming ``where``)."""
+        F = array_field(data, "F", where, 2)
+        n = (len(F),)
+        return cls(F, array_field(data, "violation_count", where, 1, "i", n),
+                   array_field(data, "constraint_distance", where, 1, "f", n), array_field(data, "tier", where, 1, "i", n))
 
     def take(self, index) -> "Evaluation":
         return Evaluation(self.F[index], self.violation_count[index], self.constraint_distance[index],

@@ -50,7 +50,8 @@ from pymoo.core.termination import NoTermination
 from mechatron.algorithms.de import BOUND_HANDLING, handle_bounds, rand1_bin
 from mechatron.algorithms.dominance import (FAILED, FEASIBLE, Evaluation, best_index, constrained_dominates,
                                             population_evaluation)
-from mechatron.algorithms.moeed import PYMOO_OPTIONS, _interval, refuse_unknown_options
+from mechatron.algorithms.moeed import PYMOO_OPTIONS, _interval, _population_state, refuse_unknown_options
+from mechatron.statedata import field as _field
 
 SQP_METHODS = ("SLSQP", "trust-constr")
 SQP_SCALING = ("box", "none")
@@ -128,6 +129,27 @@ class HybridState:
     sqp: dict = field(default_factory=dict)  # the fine search's outcome (iterations, message, x, ...)
     pending: dict = field(default_factory=dict)
     last: dict = field(default_factory=dict)  # statistics of the last step
+
+    def to_data(self) -> dict:
+        """The state as a :mod:`mechatron.statedata` tree (the generator as its bit generator's state)."""
+        sqp = dict(self.sqp)
+        if isinstance(sqp.get("evaluation"), Evaluation):
+            sqp["evaluation"] = sqp["evaluation"].to_data()
+        return {"rng": self.rng, "xl": self.xl, "xu": self.xu, "generation": self.generation,
+                "n_evaluations": self.n_evaluations, "n_completed": self.n_completed, "n_failed": self.n_failed,
+                "n_unsimulated": self.n_unsimulated, "X": self.X,
+                "evaluation": None if self.evaluation is None else self.evaluation.to_data(),
+                "sqp_done": self.sqp_done, "sqp": sqp, "pending": self.pending, "last": self.last}
+
+    @classmethod
+    def from_data(cls, data: dict, where: str = "state") -> "HybridState":
+        """The state :meth:`to_data` wrote, types and shapes checked (``DataError`` naming the field)."""
+        sqp = dict(_field(data, "sqp", dict, where))
+        if isinstance(sqp.get("evaluation"), dict):
+            sqp["evaluation"] = Evaluation.from_data(sqp["evaluation"], f"{where}.sqp.evaluation")
+        counts = {name: _field(data, name, int, where, minimum=0) for name in ("n_completed", "n_failed", "n_unsimulated")}
+        return cls(**_population_state(data, where), **counts, sqp_done=_field(data, "sqp_done", bool, where),
+                   sqp=sqp, pending=_field(data, "pending", dict, where), last=_field(data, "last", dict, where))
 
 
 @dataclass

@@ -48,6 +48,7 @@ from pymoo.core.population import Population
 from pymoo.termination.max_gen import MaximumGenerationTermination
 
 from mechatron.algorithms.archive import Archive, accept, grid_cells
+from mechatron.statedata import DataError, array_field, field as _field
 from mechatron.algorithms.de import BOUND_HANDLING, binomial_crossover, distinct_indices, handle_bounds, rand1_bin
 from mechatron.algorithms.dominance import (FEASIBLE, Evaluation, constrained_dominates, crowded_survivors,
                                            pareto_dominates, population_evaluation)
@@ -209,6 +210,43 @@ class EngineState:
     archive: Archive | None = None
     pending: dict = field(default_factory=dict)  # what the last ask produced
     last: dict = field(default_factory=dict)  # statistics of the last tell
+
+    def to_data(self) -> dict:
+        """The state as a :mod:`mechatron.statedata` tree (the generator as its bit generator's state)."""
+        return {"rng": self.rng, "xl": self.xl, "xu": self.xu, "generation": self.generation,
+                "n_evaluations": self.n_evaluations, "n_failed": self.n_failed, "X": self.X,
+                "evaluation": None if self.evaluation is None else self.evaluation.to_data(),
+                "archive": None if self.archive is None else self.archive.to_data(),
+                "pending": self.pending, "last": self.last}
+
+    @classmethod
+    def from_data(cls, data: dict, where: str = "state") -> "EngineState":
+        """The state :meth:`to_data` wrote, types and shapes checked (``DataError`` naming the field)."""
+        common = _population_state(data, where)
+        return cls(**common, n_failed=_field(data, "n_failed", int, where, minimum=0),
+                   archive=_optional(Archive.from_data, data, "archive", where, n_var=len(common["xl"])),
+                   pending=_field(data, "pending", dict, where), last=_field(data, "last", dict, where))
+
+
+def _optional(from_data, data: dict, name: str, where: str, **options):
+    value = _field(data, name, dict, where, optional=True)
+    return None if value is None else from_data(value, f"{where}.{name}", **options)
+
+
+def _population_state(data: dict, where: str) -> dict:
+    """The fields MOEED's and the hybrid's states share (generator, bounds, counts, population), checked."""
+    rng = _field(data, "rng", np.random.Generator, where)
+    xl = array_field(data, "xl", where, 1)
+    xu = array_field(data, "xu", where, 1, shape=xl.shape)
+    X = array_field(data, "X", where, 2, shape=(None, len(xl)), optional=True)
+    evaluation = _optional(Evaluation.from_data, data, "evaluation", where)
+    if (X is None) != (evaluation is None) or (X is not None and len(X) != len(evaluation)):
+        raise DataError(f"{where}: the population X and its evaluation disagree")
+    return {"rng": rng, "xl": xl, "xu": xu, "X": X, "evaluation": evaluation,
+            "generation": _field(data, "generation", int, where, minimum=0),
+            "n_evaluations": _field(data, "n_evaluations", int, where, minimum=0)}
+
+
 
 
 class MOEEDEngine:

@@ -11,10 +11,14 @@ algorithm's ``opt`` (its final population's best): never an infeasible design.
 
 from __future__ import annotations
 
+import io
 import pickle
-from dataclasses import dataclass, field
+import types
+from dataclasses import dataclass, field as dataclass_field
 
 import numpy as np
+
+from mechatron.statedata import NUMPY_PICKLE_GLOBALS, DataError, array_field, field, restricted_loads
 
 PYMOO_ALGORITHMS = {
     "nsga2": ("pymoo.algorithms.moo.nsga2", "NSGA2"),
@@ -48,7 +52,7 @@ class PymooConfig:
     (at most one generation more). ValueError naming the option and the valid ones."""
 
     name: str
-    options: dict = field(default_factory=dict)
+    options: dict = dataclass_field(default_factory=dict)
     evaluations: int = 0
 
     def __post_init__(self):
@@ -76,6 +80,102 @@ class PymooConfig:
             raise ValueError(f"algorithm_options: {self.name} refuses {self.options}: {error}") from None
 
 
+PYMOO_PICKLE_GLOBALS = frozenset({
+    "pymoo.algorithms.moo.age.AGEMOEA", "pymoo.algorithms.moo.age.AGEMOEASurvival",
+    "pymoo.algorithms.moo.gde3.GDE3", "pymoo.algorithms.moo.nsde.VariantDE",
+    "pymoo.algorithms.moo.nsga2.NSGA2", "pymoo.algorithms.moo.nsga2.binary_tournament",
+    "pymoo.algorithms.moo.nsga3.HyperplaneNormalization",
+    "pymoo.algorithms.moo.sms.LeastHypervolumeContributionSurvival", "pymoo.algorithms.moo.sms.SMSEMOA",
+    "pymoo.algorithms.moo.sms.cv_and_dom_tournament",
+    "pymoo.algorithms.moo.spea2.SPEA2", "pymoo.algorithms.moo.spea2.SPEA2Survival",
+    "pymoo.algorithms.moo.spea2.spea_binary_tournament",
+    "pymoo.core.callback.Callback", "pymoo.core.duplicate.DefaultDuplicateElimination",
+    "pymoo.core.duplicate.NoDuplicateElimination", "pymoo.core.duplicate.default_attr",
+    "pymoo.core.evaluator.Evaluator", "pymoo.core.individual.Individual", "pymoo.core.initialization.Initialization",
+    "pymoo.core.mating.Mating", "pymoo.core.population.Population", "pymoo.core.repair.NoRepair",
+    "pymoo.core.termination.NoTermination", "pymoo.core.variable.Real",
+    "pymoo.operators.crossover.dex.bounce_back", "pymoo.operators.crossover.sbx.SBX",
+    "pymoo.operators.mutation.nom.NoMutation", "pymoo.operators.mutation.pm.PM",
+    "pymoo.operators.sampling.lhs.LHS", "pymoo.operators.sampling.lhs.criterion_maxmin",
+    "pymoo.operators.sampling.rnd.FloatRandomSampling", "pymoo.operators.selection.des.DES",
+    "pymoo.operators.selection.tournament.TournamentSelection",
+    "pymoo.operators.survival.rank_and_crowding.classes.RankAndCrowding",
+    "pymoo.operators.survival.rank_and_crowding.metrics.FunctionalDiversity",
+    "pymoo.operators.survival.rank_and_crowding.metrics.calc_crowding_distance",
+    "pymoo.termination.cv.ConstraintViolationTermination", "pymoo.termination.default.DefaultMultiObjectiveTermination",
+    "pymoo.termination.ftol.MultiObjectiveSpaceTermination", "pymoo.termination.max_eval.MaximumFunctionCallTermination",
+    "pymoo.termination.max_gen.MaximumGenerationTermination", "pymoo.termination.robust.RobustTermination",
+    "pymoo.termination.xtol.DesignSpaceTermination",
+    "pymoo.util.display.column.Column", "pymoo.util.display.display.Display",
+    "pymoo.util.display.multi.MultiObjectiveOutput", "pymoo.util.display.multi.NumberOfNondominatedSolutions",
+    "pymoo.util.display.output.NumberOfEvaluations", "pymoo.util.display.output.NumberOfGenerations",
+    "pymoo.util.display.single.AverageConstraintViolation", "pymoo.util.display.single.MinimumConstraintViolation",
+    "pymoo.util.nds.non_dominated_sorting.NonDominatedSorting", "pymoo.util.sliding_window.SlidingWindow",
+    "numpy.sum",
+    "mechatron.algorithms.pymoo_engine._pymoo_global",
+})
+"""Every class and function a pickled, set-up pymoo algorithm of :data:`PYMOO_ALGORITHMS` refers to
+(pymoo 0.6.2; its problem detached), found by recording them over runs of all five on ZDT1, ZDT3 and
+``serial-parallel-3dof`` (``tests/test_checkpoint_data.py`` checks it still covers them). With
+:data:`mechatron.statedata.NUMPY_PICKLE_GLOBALS`, the only globals :func:`load_algorithm` resolves."""
+
+
+def _pymoo_global(name: str):
+    """The allowed pymoo function ``name`` (``module.name``); how a decorated one (whose own name is a
+    closure's, e.g. SMS-EMOA's tournament) is pickled."""
+    import importlib
+
+    if name not in PYMOO_PICKLE_GLOBALS or name.startswith("mechatron."):
+        raise ValueError(f"{name} is not an allowed pymoo function")
+    module, _, attribute = name.rpartition(".")
+    return getattr(importlib.import_module(module), attribute)
+
+
+class _AlgorithmPickler(pickle.Pickler):
+    """Pickles decorated pymoo functions by their allowed name (:func:`_pymoo_global`)."""
+
+    def reducer_override(self, obj):
+        if isinstance(obj, types.FunctionType) and "<locals>" in obj.__qualname__:
+            for name in PYMOO_PICKLE_GLOBALS:
+                if name.startswith("pymoo.") and _resolves_to(name, obj):
+                    return _pymoo_global, (name,)
+        return NotImplemented
+
+
+def _resolves_to(name: str, obj) -> bool:
+    import importlib
+    import sys
+
+    module, _, attribute = name.rpartition(".")
+    if module not in sys.modules:
+        return False
+    return getattr(importlib.import_module(module), attribute, None) is obj
+
+
+def dump_algorithm(algorithm) -> bytes:
+    """The pickle of a set-up pymoo ``algorithm`` without its problem (rebuilt from the run's configuration)."""
+    problem = getattr(algorithm, "problem", None)
+    algorithm.problem = None
+    try:
+        buffer = io.BytesIO()
+        _AlgorithmPickler(buffer, protocol=5).dump(algorithm)
+        return buffer.getvalue()
+    finally:
+        algorithm.problem = problem
+
+
+def load_algorithm(data: bytes):
+    """The pymoo algorithm :func:`dump_algorithm` wrote, resolving only :data:`PYMOO_PICKLE_GLOBALS` and
+    numpy's data constructors; ``pickle.UnpicklingError`` (before anything is called) for anything else,
+    ValueError if it is not a pymoo algorithm."""
+    from pymoo.core.algorithm import Algorithm
+
+    algorithm = restricted_loads(data, PYMOO_PICKLE_GLOBALS | NUMPY_PICKLE_GLOBALS)
+    if not isinstance(algorithm, Algorithm):
+        raise ValueError(f"expected a pymoo algorithm, got {type(algorithm).__name__}")
+    return algorithm
+
+
 @dataclass
 class _Front:
     X: np.ndarray
@@ -87,7 +187,10 @@ class _Front:
 
 @dataclass
 class PymooState:
-    """The set-up pymoo algorithm and the counts of the run (picklable; the problem is re-attached)."""
+    """The set-up pymoo algorithm and the counts of the run (the problem is re-attached at the next step).
+
+    As data (:meth:`to_data`), the algorithm is its pickle (:func:`dump_algorithm`) in a uint8 array,
+    read back by :func:`load_algorithm` (allowed classes only)."""
 
     algorithm: object
     generation: int = 0  # completed generations (0: initial population evaluated)
@@ -96,22 +199,38 @@ class PymooState:
     n_feasible: int = 0  # feasible designs evaluated so far
     archive: _Front | None = None
 
-    def __getstate__(self):
+    def to_data(self) -> dict:
+        """The state as a :mod:`mechatron.statedata` tree."""
+        return {"algorithm_pickle": np.frombuffer(dump_algorithm(self.algorithm), dtype=np.uint8),
+                "generation": self.generation, "n_evaluations": self.n_evaluations, "n_failed": self.n_failed,
+                "n_feasible": self.n_feasible,
+                "archive": None if self.archive is None else {"X": self.archive.X, "F": self.archive.F}}
+
+    @classmethod
+    def from_data(cls, data: dict, where: str = "state") -> "PymooState":
+        """The state :meth:`to_data` wrote, checked (``DataError`` naming the field or the refused class)."""
+        raw = array_field(data, "algorithm_pickle", where, 1, "u")
+        try:
+            algorithm = load_algorithm(raw.tobytes())
+        except Exception as error:  # UnpicklingError, ValueError, EOFError, ...
+            raise DataError(f"{where}.algorithm_pickle: not a pymoo algorithm of the allowed classes "
+                            f"({type(error).__name__}: {error})") from None
+        archive = field(data, "archive", dict, where, optional=True)
+        if archive is not None:
+            X = array_field(archive, "X", f"{where}.archive", 2)
+            archive = _Front(X, array_field(archive, "F", f"{where}.archive", 2, shape=(len(X), None)))
+        counts = {name: field(data, name, int, where, minimum=0)
+                  for name in ("generation", "n_evaluations", "n_failed", "n_feasible")}
+        return cls(algorithm=algorithm, archive=archive, **counts)
+
+    def __getstate__(self):  # pickling (e.g. old checkpoints): the algorithm's own pickle, without its problem
         state = self.__dict__.copy()
-        algorithm = state["algorithm"]
-        problem = getattr(algorithm, "problem", None)
-        if problem is not None:  # the problem is rebuilt from the run's configuration
-            algorithm.problem = None
-            try:
-                state["algorithm_bytes"] = pickle.dumps(algorithm, protocol=5)
-            finally:
-                algorithm.problem = problem
-            del state["algorithm"]
+        state["algorithm_bytes"] = dump_algorithm(state.pop("algorithm"))
         return state
 
     def __setstate__(self, state):
         if "algorithm_bytes" in state:
-            state["algorithm"] = pickle.loads(state.pop("algorithm_bytes"))
+            state["algorithm"] = load_algorithm(state.pop("algorithm_bytes"))
         self.__dict__.update(state)
 
 

@@ -140,7 +140,7 @@ def _first_feasible(out: Path) -> int | None:
 
 
 def _snapshots(out: Path) -> tuple[np.ndarray, list[np.ndarray]]:
-    with np.load(out / FRONTS) as data:
+    with np.load(out / FRONTS, allow_pickle=False) as data:
         evaluations = data["evaluations"]
         return evaluations, [data[f"F_{k}"] for k in range(len(evaluations))]
 

@@ -22,14 +22,27 @@ Files in the run directory:
   ``"complete"``) and timings.
   Written at the start (and at each resume) and last of all at the end: ``"complete"`` in
   ``run.json`` means every other file is final.
-- ``checkpoint.pkl``: configuration, engine state (with its random generator) and the
+- ``checkpoint.npz``: configuration, engine state (with its random generator) and the
   history so far, written atomically (temporary file, fsync, ``os.replace``, directory
   fsync) every ``checkpoint_seconds`` and/or every ``checkpoint_generations`` generations,
-  and at the end. It is a pickle of an envelope ``{"format", "version", "sha256",
-  "payload"}`` whose ``payload`` (the pickled checkpoint) is checked against its digest
-  before it is unpickled, so a truncated or damaged file is reported, never half-read.
-  Load one with :func:`load_checkpoint`. Pickles execute code when loaded: resume only
-  run directories you trust.
+  and at the end. It is data (:mod:`mechatron.statedata`): a JSON tree and numpy arrays in
+  an uncompressed ``.npz``, read with ``allow_pickle=False``, each state from its engine's
+  ``to_data``/``from_data`` (a generator as its ``bit_generator.state``), checked against a
+  sha256 of the tree and the arrays, so a truncated or damaged file is reported, never
+  half-read. The digest sits in the same file: it detects damage, not tampering. Safe to open
+  from anywhere: a crafted file can at worst be refused. One exception is data only in part:
+  a pymoo engine's ``Algorithm`` object is stored as its pickle (a uint8 array), read by an
+  unpickler that resolves only the classes and functions named in
+  :data:`~mechatron.algorithms.pymoo_engine.PYMOO_PICKLE_GLOBALS` (pymoo's operators, numpy's
+  array constructors), never ``os``, ``subprocess``, ``builtins.eval`` or the like.
+  Load one with :func:`load_checkpoint`. Earlier runs wrote ``checkpoint.pkl``
+  (format version 1, a pickle): :func:`resume_run` still reads it, with the same kind of
+  unpickler restricted to our state classes, numpy and that pymoo list, and replaces it by
+  ``checkpoint.npz`` at its first checkpoint.
+- ``front_live.npz`` (at each checkpoint): the front of the moment, data only, for the
+  explorer: ``X`` (n, n_var), ``F`` (n, n_obj), ``generation``, ``n_evaluations`` and
+  ``archive`` (False for hybrid and de, which keep none; X and F are then empty). Read it with
+  :func:`load_live_front`.
 - ``history.csv``: one row per generation (:meth:`MOEEDEngine.history_row` plus
   ``elapsed_seconds``), rewritten atomically right after each checkpoint (and at each
   resume, from the checkpoint), so it matches the checkpoint.
@@ -59,7 +72,10 @@ never affects results. A run killed at any moment (SIGKILL included) and resumed
 with the same ``pareto.csv``, byte for byte, and the same history (``elapsed_seconds``
 aside) as an uninterrupted run. An exception between generations (Ctrl-C, or an error
 raised by the ``progress`` callback) checkpoints the last completed generation before it
-propagates.
+propagates; ``run.json`` then says ``"interrupted"`` (``"failed"`` with the error for any other
+exception, a write that failed included: :class:`RunWriteError` names the file and the way out).
+``resume`` never reruns a complete run, and refuses an incomplete one whose checkpoint is gone
+(``restart=True`` starts it again from zero, removing :func:`restart_overwrites`).
 
 This module imports neither the command line nor plotting.
 """
@@ -85,12 +101,16 @@ from typing import Any, Callable
 import numpy as np
 
 from mechatron import __version__
-from mechatron.algorithms.dominance import evaluate
+from mechatron.algorithms.archive import Archive
+from mechatron.algorithms.dominance import Evaluation, evaluate
 from mechatron.algorithms.hybrid import HybridConfig, HybridEngine, HybridState
 from mechatron.algorithms.moeed import EngineState, MOEEDConfig, MOEEDEngine, check_moeed_eef
 from mechatron.algorithms import ALGORITHMS as _ALGORITHM_CLASSES, SINGLE_OBJECTIVE
-from mechatron.algorithms.pymoo_engine import PYMOO_ALGORITHMS, PymooConfig, PymooEngine, PymooState
+from mechatron.algorithms.pymoo_engine import (PYMOO_ALGORITHMS, PYMOO_PICKLE_GLOBALS, PymooConfig, PymooEngine,
+                                               PymooState, _Front)
 from mechatron.io import write_bytes_atomic, write_json_atomic
+from mechatron.statedata import (NUMPY_PICKLE_GLOBALS, DataError, data_file_bytes, load_npz, read_data_file,
+                                 restricted_loads)
 from mechatron.problems import get_problem, problem_names
 
 __all__ = [
@@ -102,11 +122,14 @@ __all__ = [
     "RunExistsError",
     "RunInUseError",
     "RunSummary",
+    "RunWriteError",
     "check_new_run_dir",
     "design_from_pareto",
     "load_checkpoint",
     "load_front",
+    "load_live_front",
     "read_run_info",
+    "restart_overwrites",
     "resume_run",
     "run_design",
     "start_run",
@@ -117,13 +140,21 @@ ALGORITHMS = tuple(_ALGORITHM_CLASSES) + tuple(PYMOO_ALGORITHMS)
 
 PYMOO_PREFIX = "pymoo:"
 CHECKPOINT_FORMAT = "mechatron.run-checkpoint"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2  # 2: checkpoint.npz (data); 1: checkpoint.pkl (a pickle; read with an allow-list)
+LEGACY_CHECKPOINT_VERSION = 1
 
 RUN_JSON, CHECKPOINT, HISTORY, PARETO, PARETO_PARQUET, LOCK = (
-    "run.json", "checkpoint.pkl", "history.csv", "pareto.csv", "pareto.parquet", ".lock")
+    "run.json", "checkpoint.npz", "history.csv", "pareto.csv", "pareto.parquet", ".lock")
+LEGACY_CHECKPOINT, FRONT_LIVE = "checkpoint.pkl", "front_live.npz"
 BEST, FRONTS = "best.json", "fronts.npz"
 FRONT_SNAPSHOTS = 40  # fronts.npz: the front each time another 1/40 of the budget is spent
-_RUN_FILES = (RUN_JSON, CHECKPOINT, HISTORY, PARETO, PARETO_PARQUET, BEST, FRONTS)
+_RUN_FILES = (RUN_JSON, CHECKPOINT, LEGACY_CHECKPOINT, FRONT_LIVE, HISTORY, PARETO, PARETO_PARQUET, BEST, FRONTS)
+_STATE_CLASSES = {"moeed": EngineState, "hybrid": HybridState, "pymoo": PymooState}  # engine kind -> state
+_LEGACY_GLOBALS = NUMPY_PICKLE_GLOBALS | PYMOO_PICKLE_GLOBALS | {
+    f"{cls.__module__}.{cls.__qualname__}" for cls in (EngineState, HybridState, PymooState, _Front, Evaluation,
+                                                        Archive)}
+"""What a version-1 ``checkpoint.pkl`` may refer to: our state classes, numpy's data and pymoo's
+algorithms (:data:`~mechatron.algorithms.pymoo_engine.PYMOO_PICKLE_GLOBALS`); nothing else is resolved."""
 _ENGINE_FIELDS = tuple(f.name for f in fields(MOEEDConfig))
 _OPTION_FIELDS = tuple(n for n in _ENGINE_FIELDS if n not in ("max_generations", "max_evaluations"))  # the budget's
 _HYBRID_OPTIONS = tuple(f.name for f in fields(HybridConfig) if f.name != "switch_generation")  # derived from the budget
@@ -145,6 +176,10 @@ class RunExistsError(RunError):
 
 class CheckpointError(RunError):
     """A checkpoint (or ``run.json``) is unreadable, corrupt or inconsistent; nothing was changed."""
+
+
+class RunWriteError(RunError):
+    """A file of the run could not be written (e.g. the disk is full); the message names it and the way out."""
 
 
 # -- configuration ----------------------------------------------------------------------
@@ -525,30 +560,74 @@ class _EnvelopeUnpickler(pickle.Unpickler):
         raise pickle.UnpicklingError(f"unexpected object {module}.{name} in the checkpoint envelope")
 
 
+def _engine_kind(state) -> str:
+    for kind, cls in _STATE_CLASSES.items():
+        if isinstance(state, cls):
+            return kind
+    raise TypeError(f"not an engine state: {type(state).__name__}")
+
+
 def _checkpoint_bytes(config: RunConfig, state: EngineState | HybridState | PymooState, history: list,
                       elapsed: float, fronts: list | None = None) -> bytes:
-    payload = pickle.dumps({"config": config.to_dict(), "state": state, "history": history,
-                            "elapsed_seconds": float(elapsed), "mechatron_version": __version__,
-                            "fronts": fronts or []},
-                           protocol=pickle.HIGHEST_PROTOCOL)
-    envelope = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
-                "sha256": hashlib.sha256(payload).hexdigest(), "payload": payload}
-    return pickle.dumps(envelope, protocol=pickle.HIGHEST_PROTOCOL)
+    """``checkpoint.npz``: the checkpoint as data (:func:`mechatron.statedata.data_file_bytes`)."""
+    tree = {"config": config.to_dict(), "engine": _engine_kind(state), "state": state.to_data(),
+            "history": history, "elapsed_seconds": float(elapsed), "mechatron_version": __version__,
+            "fronts": list(fronts or [])}
+    return data_file_bytes(tree, CHECKPOINT_FORMAT, CHECKPOINT_VERSION)
+
+
+_CHECKPOINT_HINT = "it was left untouched; restore it from a copy, or start the run again (`mechatron resume RUN --restart`)"
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict:
-    """The checkpoint in ``path``: ``{"config" (dict), "state" (EngineState or HybridState), "history" (list of
-    dicts), "elapsed_seconds", "mechatron_version"}``.
+    """The checkpoint in ``path``: ``{"config" (dict), "state" (EngineState, HybridState or PymooState),
+    "history" (list of dicts), "elapsed_seconds", "mechatron_version", "fronts"}``.
 
+    ``checkpoint.npz`` (version 2) is data, read without pickle; a ``.pkl`` path is read as a version-1
+    checkpoint (:func:`_load_legacy_checkpoint`: a pickle resolving only :data:`_LEGACY_GLOBALS`).
     Raises :class:`CheckpointError` naming the file if it is unreadable, truncated, damaged
-    (digest mismatch) or of another format version; the file is never modified.
+    (digest mismatch), of another format version or malformed; the file is never modified.
     """
     path = Path(path)
-    hint = "it was left untouched; restore it from a copy, or start the run again into another --out"
     try:
         raw = path.read_bytes()
     except OSError as error:
         raise CheckpointError(f"cannot read the checkpoint {path}: {error}") from None
+    if path.suffix == ".pkl":
+        return _load_legacy_checkpoint(path, raw)
+    try:
+        data = read_data_file(raw, CHECKPOINT_FORMAT, CHECKPOINT_VERSION)
+    except DataError as error:
+        raise CheckpointError(f"the checkpoint {path} cannot be used: {error}; "
+                              f"{_CHECKPOINT_HINT.replace('RUN', str(path.parent))}") from None
+    return _checked_checkpoint(path, data)
+
+
+def _checked_checkpoint(path: Path, data) -> dict:
+    """``data`` (a decoded checkpoint tree) with its state built by the engine's ``from_data``."""
+    hint = _CHECKPOINT_HINT.replace("RUN", str(path.parent))
+    if not (isinstance(data, dict) and isinstance(data.get("config"), dict) and isinstance(data.get("history"), list)
+            and data.get("engine") in _STATE_CLASSES and isinstance(data.get("state"), dict)
+            and all(isinstance(row, dict) for row in data["history"])
+            and isinstance(data.get("elapsed_seconds", 0.0), (int, float)) and isinstance(data.get("fronts", []), list)):
+        raise CheckpointError(f"the checkpoint {path} does not hold a run (config, engine, state, history); {hint}")
+    try:
+        data["state"] = _STATE_CLASSES[data["engine"]].from_data(data["state"])
+        fronts = data.get("fronts", [])
+        for k, entry in enumerate(fronts):
+            if not (isinstance(entry, tuple) and len(entry) == 2 and isinstance(entry[0], int)
+                    and isinstance(entry[1], np.ndarray) and entry[1].ndim == 2):
+                raise DataError(f"fronts[{k}]: expected (evaluations, F (n, n_obj))")
+    except DataError as error:
+        raise CheckpointError(f"the checkpoint {path} is malformed ({error}); {hint}") from None
+    return data
+
+
+def _load_legacy_checkpoint(path: Path, raw: bytes) -> dict:
+    """A version-1 ``checkpoint.pkl``: an envelope pickle (no classes at all) whose payload is checked
+    against its digest, then unpickled resolving only :data:`_LEGACY_GLOBALS` (no function of the
+    standard library, nothing of os, subprocess, builtins' eval...), then checked like a version-2 one."""
+    hint = _CHECKPOINT_HINT.replace("RUN", str(path.parent))
     try:
         envelope = _EnvelopeUnpickler(io.BytesIO(raw)).load()
     except Exception as error:
@@ -556,21 +635,46 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
                               f"{error}); {hint}") from None
     if not (isinstance(envelope, dict) and envelope.get("format") == CHECKPOINT_FORMAT):
         raise CheckpointError(f"{path} is not a mechatron run checkpoint; {hint}")
-    if envelope.get("version") != CHECKPOINT_VERSION:
+    if envelope.get("version") != LEGACY_CHECKPOINT_VERSION:
         raise CheckpointError(f"the checkpoint {path} has format version {envelope.get('version')!r}; this "
-                              f"mechatron ({__version__}) reads version {CHECKPOINT_VERSION}")
+                              f"mechatron ({__version__}) reads version {LEGACY_CHECKPOINT_VERSION} from a .pkl, "
+                              f"{CHECKPOINT_VERSION} from {CHECKPOINT}")
     payload = envelope.get("payload")
     if not isinstance(payload, bytes) or hashlib.sha256(payload).hexdigest() != envelope.get("sha256"):
         raise CheckpointError(f"the checkpoint {path} is corrupt (its digest does not match); {hint}")
     try:
-        data = pickle.loads(payload)
-    except Exception as error:
+        data = restricted_loads(payload, _LEGACY_GLOBALS)
+        if not (isinstance(data, dict) and isinstance(data.get("state"), tuple(_STATE_CLASSES.values()))):
+            raise DataError("it holds no engine state")
+        state = data["state"]
+        data = {**data, "engine": _engine_kind(state), "state": state.to_data()}  # checked as version 2 is
+    except Exception as error:  # UnpicklingError (a refused class), DataError, AttributeError, ...
         raise CheckpointError(f"the checkpoint {path} cannot be loaded ({type(error).__name__}: {error}); "
                               f"{hint}") from None
-    if not (isinstance(data, dict) and isinstance(data.get("config"), dict)
-            and isinstance(data.get("state"), (EngineState, HybridState, PymooState)) and isinstance(data.get("history"), list)):
-        raise CheckpointError(f"the checkpoint {path} does not hold a run (config, engine state, history); {hint}")
-    return data
+    return _checked_checkpoint(path, data)
+
+
+def load_live_front(out_dir: str | os.PathLike) -> dict:
+    """``out_dir/front_live.npz``, the front at the last checkpoint (data only, no pickle):
+    ``{"X" (n, n_var), "F" (n, n_obj), "generation", "n_evaluations", "archive"}`` (``archive``
+    False for engines that keep none: hybrid, de; X and F are then empty). CheckpointError naming
+    the file if it is missing, unreadable or malformed."""
+    path = Path(out_dir) / FRONT_LIVE
+    try:
+        arrays = load_npz(path.read_bytes(), max_members=8)
+        X, F = arrays["X"], arrays["F"]
+        if X.ndim != 2 or F.ndim != 2 or len(X) != len(F) or X.dtype.kind != "f" or F.dtype.kind != "f":
+            raise DataError(f"X {X.shape} and F {F.shape} must be float arrays (n, n_var), (n, n_obj)")
+        counts = {k: arrays[k] for k in ("generation", "n_evaluations", "archive")}
+        if any(v.shape != () for v in counts.values()) or counts["generation"].dtype.kind not in "iu" \
+                or counts["n_evaluations"].dtype.kind not in "iu" or counts["archive"].dtype.kind != "b":
+            raise DataError("generation, n_evaluations (integers) and archive (bool) must be scalars")
+    except OSError as error:
+        raise CheckpointError(f"cannot read {path}: {error}") from None
+    except (DataError, KeyError) as error:
+        raise CheckpointError(f"{path} is malformed ({error})") from None
+    return {"X": X, "F": F, "generation": int(counts["generation"]), "n_evaluations": int(counts["n_evaluations"]),
+            "archive": bool(counts["archive"])}
 
 
 def read_run_info(out_dir: str | os.PathLike) -> dict:
@@ -783,22 +887,51 @@ class _Driver:
     def elapsed(self) -> float:
         return self.elapsed_before + (time.perf_counter() - self.started)
 
+    def write(self, name: str, data: bytes | None = None, info: dict | None = None) -> None:
+        """``data`` (or ``info`` as JSON) into the run's file ``name``, atomically; an OSError (disk full,
+        read-only directory, ...) becomes a :class:`RunWriteError` naming the file and the way out."""
+        path = self.out / name
+        try:
+            if info is not None:
+                write_json_atomic(path, info)
+            else:
+                write_bytes_atomic(path, data)
+        except OSError as error:
+            why = "the disk is full" if error.errno in (errno.ENOSPC, errno.EDQUOT) else \
+                (error.strerror or str(error))
+            free = "free some space" if error.errno in (errno.ENOSPC, errno.EDQUOT) else "fix that"
+            raise RunWriteError(f"cannot write {path}: {why} ({type(error).__name__} {error.errno}); the last "
+                                f"checkpoint is intact: {free}, then `mechatron resume {self.out}`") from None
+
     def checkpoint(self) -> None:
-        write_bytes_atomic(self.out / CHECKPOINT,
-                            _checkpoint_bytes(self.config, self.state, self.history, self.elapsed(), self.fronts))
+        self.write(CHECKPOINT, _checkpoint_bytes(self.config, self.state, self.history, self.elapsed(), self.fronts))
         self.saved_rows = len(self.history)
+        if (self.out / LEGACY_CHECKPOINT).exists():  # superseded by the data checkpoint just written
+            with contextlib.suppress(OSError):
+                (self.out / LEGACY_CHECKPOINT).unlink()
+        self.write_live_front()
         self.write_history()
+
+    def write_live_front(self) -> None:
+        """``front_live.npz``: the front at this checkpoint, data only, for the explorer (module docstring)."""
+        state, n_var, n_obj = self.state, int(self.problem.n_var), int(self.problem.n_obj)
+        archive = getattr(state, "archive", None) if not isinstance(self.engine, HybridEngine) else None
+        X = np.zeros((0, n_var)) if archive is None else np.asarray(archive.X, dtype=float).reshape(-1, n_var)
+        F = np.zeros((0, n_obj)) if archive is None else np.asarray(archive.F, dtype=float).reshape(-1, n_obj)
+        buffer = io.BytesIO()
+        np.savez(buffer, X=X, F=F, generation=np.int64(state.generation), n_evaluations=np.int64(state.n_evaluations),
+                 archive=np.bool_(archive is not None))
+        self.write(FRONT_LIVE, buffer.getvalue())
 
     def write_history(self) -> None:
         columns: list[str] = []
         for row in self.history:
             columns.extend(k for k in row if k not in columns and k != "elapsed_seconds")
         columns.append("elapsed_seconds")
-        write_bytes_atomic(self.out / HISTORY,
-                            _csv_bytes(columns, ([row.get(k) for k in columns] for row in self.history)))
+        self.write(HISTORY, _csv_bytes(columns, ([row.get(k) for k in columns] for row in self.history)))
 
     def write_info(self) -> None:
-        write_json_atomic(self.out / RUN_JSON, self.info)
+        self.write(RUN_JSON, info=self.info)
 
     def run(self) -> RunSummary:
         c, engine, state = self.config, self.engine, self.state
@@ -825,18 +958,25 @@ class _Driver:
                     last_time, since = time.perf_counter(), 0
                 if self.progress is not None:
                     self.progress(dict(row))
+            return self.finish()  # a write that fails here (disk full) leaves run.json "failed", not "running"
         except BaseException as error:
-            with contextlib.suppress(Exception):
-                if consistent and self.saved_rows != len(self.history):
-                    self.checkpoint()  # the last completed generation (mid-generation: the last checkpoint)
-                if isinstance(error, (KeyboardInterrupt, SystemExit)):
-                    self.info["status"] = "interrupted"
-                else:
-                    self.info.update(status="failed", error=f"{type(error).__name__}: {error}")
-                self.info["timings"]["elapsed_seconds"] = self.elapsed()
-                self.write_info()
+            self.record_stop(error, consistent)
             raise
-        return self.finish()
+
+    def record_stop(self, error: BaseException, consistent: bool) -> None:
+        """After ``error`` stopped the run: checkpoint the last completed generation if it is not saved
+        (mid-generation: the last checkpoint stands), then ``run.json`` says interrupted (Ctrl-C, SIGTERM,
+        SIGHUP) or failed with the error, even when the checkpoint could not be written (disk full)."""
+        with contextlib.suppress(Exception):
+            if consistent and self.saved_rows != len(self.history):
+                self.checkpoint()
+        with contextlib.suppress(Exception):
+            if isinstance(error, (KeyboardInterrupt, SystemExit)):
+                self.info["status"] = "interrupted"
+            else:
+                self.info.update(status="failed", error=f"{type(error).__name__}: {error}")
+            self.info["timings"]["elapsed_seconds"] = self.elapsed()
+            self.write_info()
 
     def snapshot(self) -> None:
         """Keep the front's objectives each time another ``1 / FRONT_SNAPSHOTS`` of the budget is spent."""
@@ -853,7 +993,7 @@ class _Driver:
         arrays.update({f"F_{k}": F for k, (_, F) in enumerate(self.fronts)})
         buffer = io.BytesIO()
         np.savez(buffer, **arrays)
-        write_bytes_atomic(self.out / FRONTS, buffer.getvalue())
+        self.write(FRONTS, buffer.getvalue())
 
     def finish(self) -> RunSummary:
         state, out = self.state, self.out
@@ -867,12 +1007,12 @@ class _Driver:
             best = _best_record(self.problem, self.config, self.engine, state)
             X, ev = self.engine.best(state)
             front_X, front_F = X[None], ev.F
-            write_json_atomic(out / BEST, best)
+            self.write(BEST, info=best)
         else:
             front_X, front_F = state.archive.X, state.archive.F
         header, columns = _pareto_table(self.problem, front_X, front_F)
-        write_bytes_atomic(out / PARETO, _csv_bytes(header, zip(*columns) if len(front_X) else []))
-        parquet = _write_parquet(out / PARETO_PARQUET, header, columns)
+        self.write(PARETO, _csv_bytes(header, zip(*columns) if len(front_X) else []))
+        parquet = _write_parquet(out / PARETO_PARQUET, header, columns, self.write)
         if not hybrid:
             self.write_fronts()
         elapsed = self.elapsed()
@@ -894,7 +1034,7 @@ class _Driver:
                           best=summary.get("best"))
 
 
-def _write_parquet(path: Path, header: list[str], columns: list[np.ndarray]) -> bool:
+def _write_parquet(path: Path, header: list[str], columns: list[np.ndarray], write) -> bool:
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -903,7 +1043,7 @@ def _write_parquet(path: Path, header: list[str], columns: list[np.ndarray]) -> 
     table = pa.table({name: pa.array(np.asarray(col, dtype=float)) for name, col in zip(header, columns)})
     buffer = pa.BufferOutputStream()
     pq.write_table(table, buffer)
-    write_bytes_atomic(path, buffer.getvalue().to_pybytes())
+    write(path.name, buffer.getvalue().to_pybytes())
     return True
 
 
@@ -964,18 +1104,35 @@ def start_run(config: RunConfig, out_dir: str | os.PathLike,
         return driver.run()
 
 
+def _result_files(info: dict) -> dict:
+    """The result files ``run.json`` lists (name -> file name), the checkpoint aside: a complete run
+    does not need it."""
+    files = info.get("files") if isinstance(info.get("files"), dict) else {}
+    return {k: v for k, v in files.items() if k != "checkpoint" and isinstance(v, str)}
+
+
 def _completed_summary(out: Path, info: dict) -> RunSummary | None:
     summary = info.get("summary") or {}
-    files = info.get("files") or {}
-    paths = {k: out / v for k, v in files.items()}
+    paths = {k: out / v for k, v in _result_files(info).items()}
     if info.get("status") != "complete" or not paths or not all(p.exists() for p in paths.values()):
         return None
+    if (out / CHECKPOINT).exists():
+        paths["checkpoint"] = out / CHECKPOINT
     return RunSummary(out_dir=out, status="complete", generations=int(summary.get("generations", 0)),
                       evaluations=int(summary.get("evaluations", 0)),
                       archive_size=int(summary.get("archive_size", 0)),
                       elapsed_seconds=float(summary.get("elapsed_seconds", 0.0)), paths=paths,
                       already_complete=True, message=f"the run in {out} is already complete; nothing to do",
                       budget=(info.get("config") or {}).get("evaluations"), best=summary.get("best"))
+
+
+_PROGRESS_FILES = (CHECKPOINT, LEGACY_CHECKPOINT, FRONT_LIVE, HISTORY, FRONTS, PARETO, PARETO_PARQUET, BEST)
+
+
+def restart_overwrites(out_dir: str | os.PathLike) -> list[str]:
+    """The files of ``out_dir`` that ``resume_run(out_dir, restart=True)`` removes before starting the run
+    again from zero (its checkpoint, history and any results)."""
+    return [name for name in _PROGRESS_FILES if (Path(out_dir) / name).exists()]
 
 
 def _problem_as_recorded(config: RunConfig, info: dict | None):
@@ -994,13 +1151,16 @@ def _problem_as_recorded(config: RunConfig, info: dict | None):
 
 
 def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | None = None,
-               executor=None) -> RunSummary:
+               executor=None, restart: bool = False) -> RunSummary:
     """Continue the run in ``out_dir`` from its last checkpoint (or from the start if it was
     killed before its first checkpoint) to completion.
 
-    A completed run is not rerun: its summary comes back with ``already_complete=True``.
-    A corrupt checkpoint or ``run.json`` raises :class:`CheckpointError` naming the file,
-    and nothing in the directory is changed.
+    A completed run is never rerun: its summary comes back with ``already_complete=True`` (or, with a
+    result file missing, :class:`RunError`). An incomplete run whose checkpoint is gone after it had
+    checkpointed (``history.csv`` is there) raises :class:`RunError` naming the way out:
+    ``restart=True`` removes :func:`restart_overwrites` and starts it again from zero (same seed,
+    same results). A corrupt checkpoint or ``run.json`` raises :class:`CheckpointError` naming the
+    file. Whatever is refused changes nothing in the directory.
     """
     out = Path(out_dir)
     if not out.is_dir():
@@ -1010,29 +1170,50 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
                        f"--out {out}`")
     with _RunLock(out):
         info = read_run_info(out) if (out / RUN_JSON).exists() else None
-        if info is not None:
+        if info is not None and info.get("status") == "complete":  # left as it is, always
             done = _completed_summary(out, info)
             if done is not None:
                 return done
-        if (out / CHECKPOINT).exists():
-            data = load_checkpoint(out / CHECKPOINT)
+            missing = [v for v in _result_files(info).values() if not (out / v).exists()] or ["its list of files"]
+            raise RunError(f"the run in {out} is complete, but {', '.join(missing)} is missing; nothing was changed "
+                           f"(a complete run is never run again): restore the file from a copy, or start the run "
+                           f"anew into another --out with the configuration in {out / RUN_JSON}")
+        checkpoint = next((out / n for n in (CHECKPOINT, LEGACY_CHECKPOINT) if (out / n).exists()), None)
+        if restart:
+            if info is None:
+                raise RunError(f"{out} has no {RUN_JSON}, so it cannot be started again; nothing was changed")
+            checkpoint = None
+        if checkpoint is not None:
+            data = load_checkpoint(checkpoint)
             try:
                 config = RunConfig.from_dict(data["config"])
             except ValueError as error:
-                raise CheckpointError(f"the checkpoint {out / CHECKPOINT} holds an invalid configuration: "
+                raise CheckpointError(f"the checkpoint {checkpoint} holds an invalid configuration: "
                                       f"{error}") from None
             if info is not None and info["config"] != config.to_dict():
-                raise CheckpointError(f"{out / RUN_JSON} and {out / CHECKPOINT} describe different runs; "
+                raise CheckpointError(f"{out / RUN_JSON} and {checkpoint} describe different runs; "
                                       "nothing was changed")
             state, history, elapsed = data["state"], data["history"], float(data.get("elapsed_seconds", 0.0))
             fronts = data.get("fronts", [])
-        elif info is not None:  # killed before the first checkpoint: start again (same seed, same run)
-            try:
+        elif info is not None:
+            lost = restart_overwrites(out)
+            if lost and not restart:  # it had checkpointed: starting over would overwrite its history
+                raise RunError(f"the run in {out} is {info.get('status', 'incomplete')} and its checkpoint "
+                               f"{CHECKPOINT} is missing, so it cannot continue; nothing was changed. "
+                               f"`mechatron resume {out} --restart` starts it again from zero (same configuration "
+                               f"and seed, same results) and overwrites {', '.join(lost)}")
+            try:  # killed before its first checkpoint, or --restart: start again (same seed, same run)
                 config = RunConfig.from_dict(info["config"])
             except ValueError as error:
                 raise CheckpointError(f"{out / RUN_JSON} holds an invalid configuration: {error}") from None
-            state, history, elapsed = None, [], float(info.get("timings", {}).get("elapsed_seconds", 0.0))
-            fronts = []
+            timings = info.get("timings") if isinstance(info.get("timings"), dict) else {}
+            elapsed = 0.0 if restart else timings.get("elapsed_seconds", 0.0)
+            state, history, fronts = None, [], []
+            elapsed = float(elapsed) if isinstance(elapsed, (int, float)) and not isinstance(elapsed, bool) else 0.0
+            if restart:
+                config.build_problem()  # before anything is removed
+                for name in lost:
+                    (out / name).unlink()
         else:
             raise RunError(f"{out} holds no {RUN_JSON} or {CHECKPOINT} to resume from")
         problem = _with_executor(_problem_as_recorded(config, info), executor)

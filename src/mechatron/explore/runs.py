@@ -2,11 +2,11 @@
 
 A :class:`RunView` follows one run directory (:mod:`mechatron.experiments.runner`):
 ``run.json``, ``history.csv`` and the front, from ``pareto.csv`` once the run is complete,
-else from the archive in the latest ``checkpoint.pkl`` (a live run). A file that is missing,
-half-written or corrupt never raises: the view keeps what it last read and says what is
-wrong in ``message``. Checkpoints are pickles, checked against their digest before they are
-unpickled (:func:`~mechatron.experiments.runner.load_checkpoint`): explore only run
-directories you trust, as for ``mechatron resume``.
+else from ``front_live.npz``, the front the runner writes at each checkpoint (a live run;
+:func:`~mechatron.experiments.runner.load_live_front`). A file that is missing, half-written
+or corrupt never raises: the view keeps what it last read and says what is wrong in
+``message``. Every file is read as data (JSON, CSV, ``.npz`` without pickle); the checkpoint
+is never read, so opening a run directory from anywhere runs none of its contents.
 
 This module imports no web framework and no plotting library.
 """
@@ -24,13 +24,13 @@ import numpy as np
 
 from mechatron.experiments.runner import (
     BEST,
-    CHECKPOINT,
+    FRONT_LIVE,
     HISTORY,
     PARETO,
     RUN_JSON,
     CheckpointError,
     RunConfig,
-    load_checkpoint,
+    load_live_front,
 )
 from mechatron.problems.base import FAILED_OBJECTIVE
 
@@ -105,7 +105,7 @@ class RunView:
     def refresh(self) -> bool:
         """Re-read what changed on disk; True if anything did."""
         with self._lock:
-            stamps = {name: _stamp(self.path / name) for name in (RUN_JSON, HISTORY, PARETO, CHECKPOINT, BEST)}
+            stamps = {name: _stamp(self.path / name) for name in (RUN_JSON, HISTORY, PARETO, FRONT_LIVE, BEST)}
             if stamps == self._stamps:
                 return False
             changed = {name for name in stamps if stamps[name] != self._stamps.get(name)}
@@ -124,7 +124,7 @@ class RunView:
                 return True
             if HISTORY in changed:
                 problems += self._read_history()
-            if changed & {PARETO, CHECKPOINT, BEST, RUN_JSON}:
+            if changed & {PARETO, FRONT_LIVE, BEST, RUN_JSON}:
                 problems += self._read_front()
             self.message = "; ".join(p for p in problems if p)
             self.version += 1
@@ -164,11 +164,11 @@ class RunView:
         return []
 
     def _read_front(self) -> list[str]:
-        pareto, checkpoint = self.path / PARETO, self.path / CHECKPOINT
+        pareto, live = self.path / PARETO, self.path / FRONT_LIVE
         if self.status == "complete" and pareto.exists():
             return self._read_pareto(pareto)
-        if checkpoint.exists():
-            return self._read_checkpoint(checkpoint)
+        if live.exists():
+            return self._read_live_front()
         if self.status == "complete":
             return [f"the run is complete but {pareto} is missing: the directory is damaged"]
         return []  # a run that has not checkpointed yet
@@ -202,19 +202,17 @@ class RunView:
         self._set_front(X, F, rows, "pareto.csv")
         return [] if len(self.F) else ["the archive is empty: the run found no feasible design"]
 
-    def _read_checkpoint(self, path: Path) -> list[str]:
+    def _read_live_front(self) -> list[str]:
         try:
-            data = load_checkpoint(path)
+            live = load_live_front(self.path)
         except CheckpointError as error:
-            self._stamps[CHECKPOINT] = None
+            self._stamps[FRONT_LIVE] = None
             return [f"{error} (showing what was read before)" if len(self.F) else str(error)]
-        state = data["state"]
-        archive = getattr(state, "archive", None)
-        if archive is None:  # hybrid, de: the best design is known at the end
-            self._set_front(np.zeros((0, 0)), np.zeros((0, 0)), [], f"checkpoint (generation {state.generation})")
+        if not live["archive"]:  # hybrid, de: the best design is known at the end
+            self._set_front(np.zeros((0, 0)), np.zeros((0, 0)), [], f"checkpoint (generation {live['generation']})")
             return ["the front appears when the run completes (hybrid/de runs keep no archive)"]
-        self._set_front(archive.X, archive.F, np.arange(len(archive.X)),
-                        f"checkpoint (generation {state.generation}, live)")
+        self._set_front(live["X"], live["F"], np.arange(len(live["X"])),
+                        f"checkpoint (generation {live['generation']}, live)")
         return []
 
     # -- the problem ------------------------------------------------------------------------
