@@ -87,10 +87,10 @@ def test_live_run_is_followed_from_its_checkpoints(tmp_path):
     info = json.loads((out / "run.json").read_text())
     info["status"] = "running"
     (out / "run.json").write_text(json.dumps(info))
-    (out / "checkpoint.npz").write_bytes((out / "checkpoint.npz").read_bytes()[:100])
+    (out / "front_live.npz").write_bytes((out / "front_live.npz").read_bytes()[:100])
     (out / "history.csv").write_text((out / "history.csv").read_text()[:-7])
     assert view.refresh()
-    assert "corrupt or truncated" in view.message and np.array_equal(view.F, before)
+    assert "front_live.npz is malformed" in view.message and np.array_equal(view.F, before)
     (out / "run.json").write_text(json.dumps(info)[:50])
     assert view.refresh() and "could not be read just now" in view.message and view.status == "running"
 

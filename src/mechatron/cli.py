@@ -24,6 +24,7 @@ current generation, checkpointed; twice: at once) exits with 130.
 
 from __future__ import annotations
 
+import contextlib
 import statistics
 import time
 from enum import Enum
@@ -507,18 +508,68 @@ def _warn(summary) -> None:
         err_console.print(f"[yellow]warning:[/yellow] {escape(warning)}", soft_wrap=True)
 
 
-def _drive(action, total: int | None, description: str, out: Path, resume_hint: str | None = None):
-    """Run ``action(progress_callback)`` under a progress bar; usage errors exit 2, Ctrl-C 130."""
-    from mechatron.experiments import RunError
+STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
+"""Signals that stop a run as Ctrl-C does (batch schedulers send SIGTERM, a closed terminal SIGHUP)."""
 
+
+@contextlib.contextmanager
+def _stop_signals(handler=None, graceful: bool = False):
+    """For the ``with`` block (in the main thread): :data:`STOP_SIGNALS` call ``handler(signum, frame)``;
+    by default they raise KeyboardInterrupt as Ctrl-C does or, ``graceful``, the first asks the runs of
+    this process to stop after their generation (:func:`~mechatron.experiments.request_stop`, with a
+    final checkpoint) and a second raises. The previous handlers come back after. Yields
+    ``{"signal": number}``, set by the default handler to the first signal that came."""
     import signal
     import threading
 
-    progress, update = _run_progress(total, description)
-    stop = {"requested": False}
+    from mechatron.experiments import request_stop
 
-    def on_sigint(signum, frame):  # first Ctrl-C: stop after this generation (checkpointed); second: now
-        if stop["requested"]:
+    seen = {"signal": None}
+
+    def interrupt(signum, frame):
+        first = seen["signal"] is None
+        seen["signal"] = seen["signal"] or signum
+        if graceful and first:
+            request_stop()
+            return
+        raise KeyboardInterrupt
+
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for name in STOP_SIGNALS:
+            number = getattr(signal, name, None)
+            if number is not None:
+                previous[number] = signal.signal(number, handler or interrupt)
+    request_stop(False)
+    try:
+        yield seen
+    finally:
+        request_stop(False)
+        for number, old in previous.items():
+            signal.signal(number, old)
+
+
+def _stop_code(signum: int | None) -> int:
+    """The exit status of a run stopped by ``signum`` (128 + its number; Ctrl-C: 130)."""
+    import signal
+
+    return 128 + int(signum if signum is not None else signal.SIGINT)
+
+
+def _drive(action, total: int | None, description: str, out: Path, resume_hint: str | None = None,
+           graceful: bool = True):
+    """Run ``action(progress_callback)`` under a progress bar; usage errors exit 2, a file that cannot be
+    written 1, Ctrl-C, SIGTERM or SIGHUP 128 + the signal's number, after a final checkpoint (the first
+    signal stops the run after its generation; a second, or any when not ``graceful`` (a run on a
+    cluster's worker, which the signal does not reach), raises at once)."""
+    from mechatron.experiments import RunError, RunWriteError
+
+    progress, update = _run_progress(total, description)
+    stop = {"requested": False, "signal": None}
+
+    def on_signal(signum, frame):  # first Ctrl-C (or SIGTERM, SIGHUP): stop after this generation
+        stop["signal"] = stop["signal"] or signum  # (checkpointed); a second: now
+        if stop["requested"] or not graceful:
             raise KeyboardInterrupt
         stop["requested"] = True
 
@@ -529,16 +580,16 @@ def _drive(action, total: int | None, description: str, out: Path, resume_hint: 
         if stop["requested"]:
             raise KeyboardInterrupt  # between generations: the runner checkpoints this one
 
-    previous = None
-    if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGINT, on_sigint)
-
     def hide() -> None:
         if progress.live.is_started:
             progress.stop()
 
     try:
-        return action(show)
+        with _stop_signals(on_signal):
+            return action(show)
+    except RunWriteError as error:  # e.g. the disk is full: the message names the file and the way out
+        hide()
+        raise _fail(str(error), code=1) from None
     except (ValueError, RunError) as error:
         hide()
         raise _fail(str(error)) from None
@@ -548,12 +599,10 @@ def _drive(action, total: int | None, description: str, out: Path, resume_hint: 
     except KeyboardInterrupt:
         hide()
         hint = resume_hint or f"mechatron resume {out}"
-        err_console.print(f"[yellow]interrupted[/yellow]; continue with: {escape(hint)}")
-        raise typer.Exit(130) from None
+        err_console.print(f"[yellow]interrupted[/yellow]; continue with: {escape(hint)}", soft_wrap=True)
+        raise typer.Exit(_stop_code(stop["signal"])) from None
     finally:
         hide()
-        if previous is not None:
-            signal.signal(signal.SIGINT, previous)
 
 
 def _write_front(out: Path, plot: Path) -> None:
@@ -627,7 +676,7 @@ def optimize(
     cluster's workers (a pymoo test problem's whole run goes to one worker); the results are the same.
 
     It spends the evaluation budget given (hybrid: the DE phase); the hybrid (DE + SQP) and DE take
-    one objective. The directory gets run.json, checkpoint.pkl, history.csv, pareto.csv (best.json for hybrid and
+    one objective. The directory gets run.json, checkpoint.npz, history.csv, pareto.csv (best.json for hybrid and
     de; and .lock, held while a process runs there). Continue an interrupted run with `mechatron resume`."""
     from mechatron.experiments import RunConfig, start_run
 
@@ -689,7 +738,7 @@ def optimize(
     with _cluster(scheduler, local_cluster) as client:
         if client is not None and config.problem.startswith("pymoo:"):
             summary = _drive(lambda update: client.submit(start_run, config, out, pure=False).result(), None,
-                             config.algorithm, out)
+                             config.algorithm, out, graceful=False)
         else:
             summary = _drive(lambda update: start_run(config, out, progress=update, executor=client), total,
                              config.algorithm, out)
@@ -702,19 +751,30 @@ def optimize(
 def resume(
     out: Path = typer.Argument(..., metavar="RUN_DIR", help="Run directory written by optimize or demo."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Also write the front figure (PNG, PDF, SVG)."),
+    restart: bool = typer.Option(False, "--restart",
+                                 help="Start an incomplete run again from zero (same configuration and seed, "
+                                      "same results) when its checkpoint is gone or unusable; removes its "
+                                      "checkpoint, history and results first (it names them). A complete run "
+                                      "is never restarted."),
 ) -> None:
     """Continue an interrupted run from its last checkpoint (a completed run is left as it is)."""
-    from mechatron.experiments import RunConfig, RunError, read_run_info, resume_run
+    from mechatron.experiments import RunConfig, RunError, read_run_info, restart_overwrites, resume_run
 
     _check_plot(plot)
     _refuse_missing_folders(plot)  # before resuming, so a typo costs nothing
-    total = None
+    total, status = None, None
     try:
         info = read_run_info(out)
+        status = info.get("status")
         total = RunConfig.from_dict(info["config"]).evaluations
     except (RunError, ValueError):
         pass  # resume_run reports what is wrong (or resumes from the checkpoint alone)
-    summary = _drive(lambda update: resume_run(out, progress=update), total, "resume", out)
+    if restart and status != "complete" and out.is_dir():
+        removed = restart_overwrites(out)
+        err_console.print(f"[yellow]restarting[/yellow] {escape(str(out))} from zero; this removes "
+                          f"{escape(', '.join(removed)) if removed else 'nothing (no checkpoint, history or results)'}",
+                          soft_wrap=True)
+    summary = _drive(lambda update: resume_run(out, progress=update, restart=restart), total, "resume", out)
     if summary.already_complete:
         console.print(escape(summary.message))
     _print_summary(summary)
@@ -820,18 +880,20 @@ def _run_on_cluster(client, plan, hint: str) -> None:
 
     futures = client.map(paper1.run_one, [c for _, c, _ in plan], [d for *_, d in plan], pure=False)
     names = {f.key: (name, c) for f, (name, c, _) in zip(futures, plan)}
+    seen = {"signal": None}
     try:
-        for future in as_completed(futures):
-            summary = future.result()
-            name, config = names[future.key]
-            console.print(f"[bold]{name}[/bold] run {config.seed}: {summary.status}, archive {summary.archive_size}, "
-                          f"{summary.elapsed_seconds:,.0f} s")
-            _warn(summary)
+        with _stop_signals() as seen:
+            for future in as_completed(futures):
+                summary = future.result()
+                name, config = names[future.key]
+                console.print(f"[bold]{name}[/bold] run {config.seed}: {summary.status}, archive "
+                              f"{summary.archive_size}, {summary.elapsed_seconds:,.0f} s")
+                _warn(summary)
     except (ValueError, RunError) as error:
         raise _fail(str(error)) from None
     except KeyboardInterrupt:
-        err_console.print(f"[yellow]interrupted[/yellow]; continue with: {escape(hint)}")
-        raise typer.Exit(130) from None
+        err_console.print(f"[yellow]interrupted[/yellow]; continue with: {escape(hint)}", soft_wrap=True)
+        raise typer.Exit(_stop_code(seen["signal"])) from None
 
 
 def _reproduce_paper1_runs(plan, scale: float, runs: int, out: Path) -> None:
@@ -977,7 +1039,7 @@ def _reproduce_paper2(out: Path, scale: float, runs: int, table2_scale: float | 
                           f"{config.evaluations:,} evaluations")
             if client is not None:  # one task at a time: the next budget depends on this run
                 summary = _drive(lambda update: client.submit(paper1.run_one, config, run_dir, pure=False).result(),
-                                 None, label, run_dir, resume_hint=hint)
+                                 None, label, run_dir, resume_hint=hint, graceful=False)
             else:
                 summary = _drive(lambda update: paper1.run_one(config, run_dir, progress=update), config.evaluations,
                                  label, run_dir, resume_hint=hint)
@@ -1122,7 +1184,7 @@ def compare(
     problem has a reference front, evaluations to the first feasible design, front size, wall time),
     compare.json, fronts.png and hypervolume.png. With --scheduler or --local-cluster each run is a task on
     the cluster's workers (OUT on a file system they share); the table is the same."""
-    from mechatron.experiments import RunError
+    from mechatron.experiments import RunError, RunWriteError
     from mechatron.experiments.compare import compare as run_compare, parse_algorithms, run_configs
 
     problem_options = {k: v.value for k, v in (("variant", variant), ("integrator", integrator)) if v is not None}
@@ -1142,17 +1204,21 @@ def compare(
         console.print(f"  {escape(label)} seed {seed}: {summary.status}, front {summary.archive_size}, "
                       f"{summary.evaluations:,} evaluations, {summary.elapsed_seconds:,.1f} s")
 
+    seen = {"signal": None}
     try:
-        with _cluster(scheduler, local_cluster) as client:
+        with _cluster(scheduler, local_cluster) as client, _stop_signals(graceful=client is None) as seen:
+            # the first Ctrl-C, SIGTERM or SIGHUP: stop after the generation, checkpointed
             result = run_compare(problem_name, specs, seeds, evaluations, out, problem_options=problem_options,
                                  client=client, progress=report)
+    except RunWriteError as error:  # e.g. the disk is full: the message names the file and the way out
+        raise _fail(str(error), code=1) from None
     except (ValueError, RunError) as error:
         raise _fail(str(error)) from None
     except OSError as error:
         raise _fail(f"cannot use {out}: {error}") from None
     except KeyboardInterrupt:
         err_console.print(f"[yellow]interrupted[/yellow]; continue with the same command")
-        raise typer.Exit(130) from None
+        raise typer.Exit(_stop_code(seen["signal"])) from None
     table = Table("algorithm", "feasible runs", "hypervolume", "IGD", "first feasible", "front size", "wall (s)")
     for row in result.summary:
         def pm(key, digits=4):

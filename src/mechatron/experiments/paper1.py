@@ -106,7 +106,7 @@ def run_one(config: RunConfig, run_dir: Path, progress=None):
             raise ValueError(f"{run_dir} holds a run of another configuration ({stored.evaluations:,} evaluations, "
                              f"{stored.algorithm_options}) than planned ({config.evaluations:,}, "
                              f"{config.algorithm_options}); use another --out")
-    if (run_dir / "run.json").exists() or (run_dir / "checkpoint.pkl").exists():
+    if any((run_dir / name).exists() for name in ("run.json", "checkpoint.npz", "checkpoint.pkl")):
         return resume_run(run_dir, progress=progress)
     return start_run(config, run_dir, progress=progress)
 

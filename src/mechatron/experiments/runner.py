@@ -93,6 +93,7 @@ import math
 import os
 import pickle
 import platform
+import threading
 import time
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
@@ -129,6 +130,7 @@ __all__ = [
     "load_front",
     "load_live_front",
     "read_run_info",
+    "request_stop",
     "restart_overwrites",
     "resume_run",
     "run_design",
@@ -180,6 +182,19 @@ class CheckpointError(RunError):
 
 class RunWriteError(RunError):
     """A file of the run could not be written (e.g. the disk is full); the message names it and the way out."""
+
+
+_STOP = threading.Event()
+
+
+def request_stop(stop: bool = True) -> None:
+    """Ask every run going on in this process to stop after its current generation: it checkpoints
+    it, ``run.json`` says interrupted and KeyboardInterrupt propagates (what the command line does on
+    a first Ctrl-C, SIGTERM or SIGHUP). Safe to call from a signal handler. ``stop=False`` withdraws it."""
+    if stop:
+        _STOP.set()
+    else:
+        _STOP.clear()
 
 
 # -- configuration ----------------------------------------------------------------------
@@ -958,6 +973,8 @@ class _Driver:
                     last_time, since = time.perf_counter(), 0
                 if self.progress is not None:
                     self.progress(dict(row))
+                if _STOP.is_set():
+                    raise KeyboardInterrupt  # between generations (request_stop): this one is checkpointed
             return self.finish()  # a write that fails here (disk full) leaves run.json "failed", not "running"
         except BaseException as error:
             self.record_stop(error, consistent)
