@@ -116,7 +116,7 @@ def main() -> None:
             except RunError as error:
                 ok, killed = False, f"{killed}: {error}"
             results["kill"].append(ok)
-            print(f"kill {k}: at call {target}/{n_calls} {when}{' (temporary cut)' if cut else ''}, "
+            print(f"kill {k}: at call {target}/{n_calls} {when}{' (temporary cut)' if cut and when == 'before' else ''}, "
                   f"killed={killed}, identical={ok}", flush=True)
         real = runner.write_bytes_atomic
         for kind, code in (("enospc", errno.ENOSPC), ("erofs", errno.EROFS)):

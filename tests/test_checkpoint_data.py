@@ -169,6 +169,22 @@ def test_a_crafted_checkpoint_in_any_file_resume_or_explore_reads_runs_nothing(t
         assert isinstance(view.message, str)
 
 
+def test_the_explorer_reads_a_live_front_from_front_live_npz_never_the_checkpoint(tmp_path, monkeypatch):
+    run = _interrupted(ZDT, tmp_path / "run")
+    archive = load_checkpoint(run / "checkpoint.npz")["state"].archive
+
+    def never(*args, **kwargs):
+        raise AssertionError("the explorer unpickled or read a checkpoint")
+
+    for name in ("load_checkpoint", "_load_legacy_checkpoint", "restricted_loads"):
+        monkeypatch.setattr(runner_module, name, never)
+    monkeypatch.setattr(pickle, "loads", never)
+    (run / "checkpoint.npz").unlink()
+    view = RunView(run)
+    assert view.source == "checkpoint (generation 7, live)" and view.message == ""
+    assert len(archive.F) > 0 and np.array_equal(view.F, archive.F) and np.array_equal(view.X, archive.X)
+
+
 # -- the format ----------------------------------------------------------------------------------
 def test_checkpoint_is_data_read_without_pickle(tmp_path):
     run = _interrupted(ZDT, tmp_path / "run")
@@ -312,12 +328,13 @@ def test_resume_of_an_incomplete_run_without_its_checkpoint_is_refused_with_the_
 # -- point 12: disk full ---------------------------------------------------------------------------
 @pytest.mark.parametrize("target, nth", [("checkpoint.npz", 2), ("pareto.csv", 1)])
 def test_disk_full_names_the_file_and_the_way_out(whole, tmp_path, monkeypatch, target, nth):
+    """From its nth write on, ``target`` cannot be written (the disk stays full; smaller files still fit)."""
     real, calls = runner_module.write_bytes_atomic, []
 
     def full(path, data):
         if Path(path).name == target:
             calls.append(path)
-            if len(calls) == nth:
+            if len(calls) >= nth:
                 raise OSError(errno.ENOSPC, "No space left on device")
         real(path, data)
 
