@@ -12,14 +12,16 @@
     mechatron optimize --problem PROBLEM --algorithm hybrid --switch-generation 1600 --population 100
                        [--sqp-max-iter 50] --seed 4 --out runs/NAME      (or --evaluations N for the DE phase)
     mechatron optimize --problem PROBLEM --algorithm de --evaluations 160100 --seed 4 --out runs/NAME
-    mechatron resume runs/NAME [--plot front.png]
+    mechatron resume runs/NAME [--plot front.png] [--restart]
     mechatron demo [--out runs/demo] [--evaluations 960000]
     mechatron explore RUN_DIR [RUN_DIR ...] [--port 8050] [--host 127.0.0.1]   (or --demo)
     mechatron --version
 
 Usage errors (unknown problem, invalid design file, bad run options, a run directory
-already used or in use) exit with code 2; an interrupted run (Ctrl-C: it stops after the
-current generation, checkpointed; twice: at once) exits with 130.
+already used or in use) exit with code 2; a run file that cannot be written (a full disk)
+exits with 1, naming the file; an interrupted run (Ctrl-C, SIGTERM or SIGHUP: it stops after
+the current generation, checkpointed; twice: at once) exits with 128 + the signal's number
+(130 for Ctrl-C, 143 for SIGTERM, 129 for SIGHUP).
 """
 
 from __future__ import annotations

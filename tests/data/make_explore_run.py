@@ -4,7 +4,7 @@
 
 30,000 evaluations (eef 0.54, seed 1, checkpoints every 20 generations), about 20 s on 2 cores;
 158 feasible non-dominated designs. Only run.json, history.csv and pareto.csv are kept (the
-checkpoint is a pickle and not needed to explore a completed run).
+checkpoint is not needed to explore a completed run).
 """
 
 import shutil
