@@ -6,7 +6,7 @@ and ``history.csv`` (``elapsed_seconds`` aside) with an uninterrupted run, byte 
 
 - ``kill``: a child process SIGKILLs itself at a random ``os.fsync`` / ``os.replace`` of the run directory
   (before or after the call, chosen at random; a fsync kill may first cut the temporary file in half);
-- ``enospc`` / ``erofs``: the k-th atomic write raises ``OSError(ENOSPC)`` / ``OSError(EROFS)`` (a full disk,
+- ``enospc`` / ``erofs``: the k-th atomic write (run.json included) raises ``OSError(ENOSPC)`` / ``OSError(EROFS)`` (a full disk,
   a directory remounted read-only; simulated: root ignores permissions and no small tmpfs is at hand);
   run.json must then say ``failed`` (never ``running``) and the error must name the file.
 
@@ -118,25 +118,27 @@ def main() -> None:
             results["kill"].append(ok)
             print(f"kill {k}: at call {target}/{n_calls} {when}{' (temporary cut)' if cut and when == 'before' else ''}, "
                   f"killed={killed}, identical={ok}", flush=True)
-        real = runner.write_bytes_atomic
+        real_bytes, real_json = runner.write_bytes_atomic, runner.write_json_atomic
         for kind, code in (("enospc", errno.ENOSPC), ("erofs", errno.EROFS)):
             for k in range(args.trials):
                 run, target, seen = tmp / f"{kind}{k}", rng.randint(1, n_writes), []
 
-                def broken(path, data):
-                    seen.append(path)
-                    if len(seen) == target:
-                        raise OSError(code, os.strerror(code))
-                    real(path, data)
+                def broken(real):
+                    def write(path, data):
+                        seen.append(path)
+                        if len(seen) == target:
+                            raise OSError(code, os.strerror(code))
+                        real(path, data)
+                    return write
 
-                runner.write_bytes_atomic = broken
+                runner.write_bytes_atomic, runner.write_json_atomic = broken(real_bytes), broken(real_json)
                 message = ""
                 try:
                     runner.start_run(RunConfig.from_dict(CONFIG), run)
                 except RunError as error:
                     message = str(error)
                 finally:
-                    runner.write_bytes_atomic = real
+                    runner.write_bytes_atomic, runner.write_json_atomic = real_bytes, real_json
                 info = json.loads((run / "run.json").read_text()) if (run / "run.json").exists() else {}
                 named = str(seen[target - 1]) in message if len(seen) >= target else False
                 status = info.get("status")

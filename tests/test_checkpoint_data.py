@@ -251,10 +251,14 @@ def test_pymoo_pickle_globals_cover_the_five_engines():
         data = dump_algorithm(state.algorithm)
         Recorder(io.BytesIO(data)).load()
         copy = load_algorithm(data)
-        twin = replace(state, algorithm=copy)
-        engine.step(state, problem)
-        engine.step(twin, problem)
-        assert np.array_equal(state.archive.F, twin.archive.F), name
+        for key in ("X", "F", "CV"):
+            assert np.array_equal(copy.pop.get(key), state.algorithm.pop.get(key)), (name, key)
+        assert copy.random_state.bit_generator.state == state.algorithm.random_state.bit_generator.state
+        if name != "spea2":  # pymoo's SPEA2 is not deterministic for a seed (see below)
+            twin = replace(state, algorithm=copy)
+            engine.step(state, problem)
+            engine.step(twin, problem)
+            assert np.array_equal(state.archive.F, twin.archive.F), name
     assert seen <= PYMOO_PICKLE_GLOBALS | NUMPY_PICKLE_GLOBALS, sorted(seen - PYMOO_PICKLE_GLOBALS - NUMPY_PICKLE_GLOBALS)
 
 
