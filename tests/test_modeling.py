@@ -251,10 +251,12 @@ def test_pack_parameters_by_name(model):
 
 
 @pytest.mark.parametrize("changes, message", [
-    (dict(kinetic_energy=m1 * dq1 ** 3 / 2), r"kinetic_energy is not quadratic in the velocities: d2T/ddq1 ddq1 = "
-                                            r"3\*dq1\*m1 depends on dq1"),
-    (dict(kinetic_energy=m1 * dq1 ** 2 / 2 + m2 * dq1), r"kinetic_energy is not quadratic in the velocities: "
-                                                     r"T - dq\^T M dq / 2 = dq1\*m2"),
+    (dict(kinetic_energy=m1 * dq1 ** 3 / 2), r"kinetic_energy is not quadratic in the velocities: its term "
+                                            r"dq1\*\*3\*m1/2 has degree 3 in dq1, dq2"),
+    (dict(kinetic_energy=m1 * dq1 ** 2 / 2 + m2 * dq1), r"kinetic_energy is not quadratic in the velocities: its term "
+                                                     r"dq1\*m2 has degree 1"),
+    (dict(kinetic_energy=m1 * sp.sqrt(dq1 ** 2 + 1)), r"kinetic_energy is not quadratic in the velocities \(not a "
+                                                     r"polynomial in dq1, dq2\)"),
     (dict(outputs=[l1 * sp.cos(q1), dq2]), r"outputs\[1\] = dq2 must not depend on the velocities"),
     (dict(potential_energy=g * m1 * lc1 * sp.sin(q1) * sp.Symbol("k")),
      r"potential_energy = .* uses symbol\(s\) k that are in none of coordinates, velocities, parameters"),
@@ -270,3 +272,30 @@ def test_pack_parameters_by_name(model):
 def test_bad_models_fail_at_build_time_naming_the_expression(changes, message):
     with pytest.raises(ModelError, match=message):
         two_link(**changes)
+
+
+def test_the_modelling_guide_example_runs():
+    """docs/modelling.md's one-file machine: it builds, its design map packs theta by name, and its
+    loop simulates (the plain-Python twin over the generated parts); extending.md points there."""
+    import re
+    from pathlib import Path
+
+    from mechatron.problems import _REGISTRY
+
+    root = Path(__file__).resolve().parents[1]
+    assert "(modelling.md)" in (root / "docs" / "extending.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", (root / "docs" / "modelling.md").read_text(), re.S)
+    namespace = {"__name__": "modelling_guide"}
+    try:
+        code = blocks[0].replace("cache=True", "cache=False")  # exec'd code has no file for numba's cache
+        exec(compile(code, "docs/modelling.md", "exec"), namespace)
+        problem = _REGISTRY["my-arm"]()
+    finally:
+        _REGISTRY.pop("my-arm", None)
+    x = np.array([[0.3, 0.3, 400.0, 200.0, 20.0, 400.0, 200.0, 20.0]])
+    theta = problem.design_map(x)
+    assert theta.shape == (1, 14) and theta[0, 2] == 0.3 and theta[0, 8:].tolist() == x[0, 2:].tolist()
+    settings = dataclasses.replace(problem.settings, final_time=0.5)
+    run = simulate_reference(problem.closed_loop, theta[0], settings)
+    assert run["status"] == COMPLETED and np.all(run["costs"] > 0)
+    assert problem.closed_loop.lanes == 16

@@ -6,8 +6,9 @@ controlled output), so any plant can be paired with any controller.
 """
 
 from mechatron.controllers.pid import (dead_zone, dead_zone_inverse, joint_pid, joint_pid_dead_zone, joint_pid_lanes,
-                                      operational_space_pid, operational_space_pid_lanes, pid_gain_names)
+                                      operational_space_pid, operational_space_pid_lanes, pid_gain_names, summed_pid,
+                                      summed_pid_lanes)
 
 __all__ = ["dead_zone", "dead_zone_inverse", "joint_pid", "joint_pid_dead_zone", "joint_pid_lanes", "operational_space_pid",
            "operational_space_pid_lanes",
-           "pid_gain_names"]
+           "pid_gain_names", "summed_pid", "summed_pid_lanes"]

@@ -82,6 +82,15 @@ def joint_pid_dead_zone(theta, e, de, ie, Jy, u):
         u[i] = v
 
 
+@numba.njit(cache=True, inline="always")
+def summed_pid(theta, e, de, ie, Jy, u):
+    """One input driven by a PID on every output, summed: ``u_0 = sum_i (kp_i e_i + ki_i int e_i +
+    kd_i de_i)`` (n_inputs == 1; full state feedback of an under-actuated machine, a cart-pole)."""
+    u[0] = 0.0
+    for i in range(e.size):
+        u[0] += _pid_force(theta, e, de, ie, i)
+
+
 # Lane versions (see mechatron.simulation.LaneParts): lane ``l`` of the flat lane buffer ``S``
 # laid out by ``at`` (a mechatron.simulation.LaneLayout): entry k of block b at S[(at.b + k) * at.lanes + l].
 
@@ -111,3 +120,12 @@ def operational_space_pid_lanes(S, at, l):
         force = _pid_force_lanes(S, at, i, l)
         for j in range(at.n_inputs):
             S[u + j * L] += S[jy + (i * at.n_joints + j) * L] * force
+
+
+@numba.njit(cache=True, inline="always")
+def summed_pid_lanes(S, at, l):
+    """:func:`summed_pid` on lane ``l`` of the lane buffer."""
+    total = 0.0
+    for i in range(at.n_outputs):
+        total += _pid_force_lanes(S, at, i, l)
+    S[at.u * at.lanes + l] = total

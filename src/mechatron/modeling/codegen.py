@@ -120,8 +120,8 @@ class _Prepared:
 
     def _constant(self, coeff: sp.Expr) -> sp.Expr:
         """A parameter-only coefficient as a number, a parameter, or +-k_j (hoisted, deduplicated)."""
-        if coeff.is_Number or coeff in self.params or -coeff in self.params:
-            return coeff
+        if not coeff.free_symbols or coeff in self.params or -coeff in self.params:
+            return coeff  # a number (pi too) or a parameter: inline
         if coeff in self._constant_of:
             return self._constant_of[coeff]
         if -coeff in self._constant_of:

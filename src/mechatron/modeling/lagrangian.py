@@ -136,19 +136,24 @@ class LagrangianModel:
                 self._check_symbols(f"viscous_friction[{i}]", b, known, without=q + dq,
                                     without_what="coordinates or velocities")
 
-        # M = Hessian of T in the velocities; T must equal dq^T M dq / 2 exactly
-        M = sp.Matrix(n, n, lambda i, j: sp.diff(T, dq[i], dq[j]))
-        for i in range(n):
-            for j in range(n):
-                moving = sorted(s.name for s in M[i, j].free_symbols & set(dq))
-                if moving:
-                    raise ModelError(f"kinetic_energy is not quadratic in the velocities: d2T/d{dq[i]} d{dq[j]} = "
-                                     f"{M[i, j]} depends on {', '.join(moving)} (T = {T})")
+        # T as a polynomial in the velocities: every term of degree 2, M_ij from its coefficients
+        try:
+            quadratic = sp.Poly(sp.expand(T), *dq)
+        except sp.PolynomialError:
+            raise ModelError(f"kinetic_energy is not quadratic in the velocities (not a polynomial in "
+                             f"{', '.join(s.name for s in dq)}): T = {T}") from None
+        M = sp.zeros(n, n)
+        for monom, coeff in quadratic.terms():
+            if sum(monom) != 2:
+                term = coeff * sp.Mul(*[v ** k for v, k in zip(dq, monom)])
+                raise ModelError(f"kinetic_energy is not quadratic in the velocities: its term {term} has degree "
+                                 f"{sum(monom)} in {', '.join(s.name for s in dq)} (T = {T})")
+            i, j = [k for k, e in enumerate(monom) for _ in range(e)]
+            if i == j:
+                M[i, i] = 2 * coeff  # T holds M_ii dq_i^2 / 2
+            else:
+                M[i, j] = M[j, i] = coeff  # and M_ij dq_i dq_j once for i < j
         dqv = sp.Matrix(dq)
-        rest = sp.expand(T - (dqv.T * M * dqv)[0, 0] / 2)
-        if rest != 0 and sp.simplify(rest) != 0:
-            raise ModelError(f"kinetic_energy is not quadratic in the velocities: T - dq^T M dq / 2 = {rest} "
-                             f"(terms linear in or free of the velocities; T = {T})")
         momentum = M * dqv
         coriolis = momentum.jacobian(q) * dqv - sp.Matrix([sp.diff(T, s) for s in q])
         G = sp.Matrix([sp.diff(V, s) for s in q])
@@ -165,17 +170,24 @@ class LagrangianModel:
         taken: set = set()
         self.parameter_names = [s.name for s in p]
         self._identifiers = {s: _identifier(s.name, taken) for s in q + dq + p}
-        args = (p, q)
-        self._numeric = {
-            "M": sp.lambdify(args, M, modules="numpy", cse=True),
-            "h": sp.lambdify((p, q, dq), coriolis + G + sp.Matrix([f * v for f, v in zip(friction, dq)]),
-                             modules="numpy", cse=True),
-            "B": sp.lambdify(args, B, modules="numpy", cse=True),
-            "y": sp.lambdify(args, self.outputs_expr, modules="numpy", cse=True),
-            "Jy": sp.lambdify(args, self.output_jacobian_expr, modules="numpy", cse=True),
-            "E": sp.lambdify((p, q, dq), T + V, modules="numpy", cse=True),
-        }
         self._generated: dict = {}
+        self._lambdified: dict | None = None
+
+    @property
+    def _numeric(self) -> dict:
+        """The derived expressions as numpy functions (``sympy.lambdify``), made at first use."""
+        if self._lambdified is None:
+            p, q, dq = self.parameters, self.coordinates, self.velocities
+            bias = self.coriolis_expr + self.gravity_expr + sp.Matrix([b * v for b, v in zip(self.friction_expr, dq)])
+            self._lambdified = {
+                "M": sp.lambdify((p, q), self.mass_matrix_expr, modules="numpy", cse=True),
+                "h": sp.lambdify((p, q, dq), bias, modules="numpy", cse=True),
+                "B": sp.lambdify((p, q), self.input_matrix_expr, modules="numpy", cse=True),
+                "y": sp.lambdify((p, q), self.outputs_expr, modules="numpy", cse=True),
+                "Jy": sp.lambdify((p, q), self.output_jacobian_expr, modules="numpy", cse=True),
+                "E": sp.lambdify((p, q, dq), self.kinetic_energy + self.potential_energy, modules="numpy", cse=True),
+            }
+        return self._lambdified
 
     @staticmethod
     def _check_symbols(name, expr, known, without=(), without_what=""):
@@ -286,7 +298,7 @@ class LagrangianModel:
         designs at a time; else it runs one design at a time.
         """
         from mechatron.controllers import (joint_pid, joint_pid_lanes, operational_space_pid,
-                                           operational_space_pid_lanes)
+                                           operational_space_pid_lanes, summed_pid, summed_pid_lanes)
         from mechatron.simulation import (ClosedLoop, LaneParts, tracking_and_effort_cost,
                                           tracking_and_effort_cost_lanes)
 
@@ -297,7 +309,7 @@ class LagrangianModel:
             raise ValueError(f"n_costs must be an integer >= 1, got {n_costs!r}")
         module = self.generated(n_gains)
         twins = {joint_pid: joint_pid_lanes, operational_space_pid: operational_space_pid_lanes,
-                 tracking_and_effort_cost: tracking_and_effort_cost_lanes}
+                 summed_pid: summed_pid_lanes, tracking_and_effort_cost: tracking_and_effort_cost_lanes}
         lane_control = lane_control or twins.get(control)
         lane_running_cost = lane_running_cost or twins.get(running_cost)
         use_lanes = bool(lanes) and reference_is_time_only and lane_control is not None and \
