@@ -130,6 +130,19 @@ CLEAR_LOOP = dataclasses.replace(CLOSED_LOOP_V1, output=plant.output_reference, 
 """The clear numpy plant in the same loop, for :func:`mechatron.simulation.simulate_reference` (the oracle)."""
 
 KERNELS = {"v3": CLOSED_LOOP, "v2": CLOSED_LOOP_V2, "v1": CLOSED_LOOP_V1}
+KERNEL_NAMES = (*KERNELS, "generated")
+"""Accepted ``kernel`` options: the hand-written loops and ``"generated"``, the same machine from its
+Lagrangian through :mod:`mechatron.modeling` (:mod:`mechatron.plants.serial_parallel_3dof_model`,
+built at first use)."""
+
+
+def closed_loop_of(kernel: str) -> ClosedLoop:
+    """The closed loop of a ``kernel`` name (:data:`KERNEL_NAMES`)."""
+    if kernel == "generated":
+        from mechatron.plants.serial_parallel_3dof_model import closed_loop
+
+        return closed_loop()
+    return KERNELS[kernel]
 
 
 class SerialParallel3DOF(CoDesignProblem):
@@ -145,7 +158,8 @@ class SerialParallel3DOF(CoDesignProblem):
     initial_state : (9,) ``[q, dq, int e]``; torque_limit : N m
     executor : None or a ``distributed.Client``
     kernel : "v3" (default: v2 on 16 designs at a time in vector registers), "v2" (one design at a
-        time) or "v1" (the earlier loop); each gives its earlier results bit for bit
+        time) or "v1" (the earlier loop); each gives its earlier results bit for bit; "generated": the
+        plant parts generated from the arm's Lagrangian (:mod:`mechatron.modeling`), with lanes
     """
 
     def __init__(self, variant: str = "corrected", *, integrator: str = "euler", dt: float = 0.005,
@@ -153,8 +167,8 @@ class SerialParallel3DOF(CoDesignProblem):
                  lumped: Callable | None = None, initial_state=INITIAL_STATE,
                  torque_limit: float = TORQUE_LIMIT, executor=None, kernel: str = "v3"):
         xl, xu = bounds(variant)
-        if kernel not in KERNELS:
-            raise ValueError(f"kernel must be one of {tuple(KERNELS)}, got {kernel!r}")
+        if kernel not in KERNEL_NAMES:
+            raise ValueError(f"kernel must be one of {KERNEL_NAMES}, got {kernel!r}")
         self.kernel = kernel
         if not (np.isfinite(density) and density > 0):
             raise ValueError(f"density must be a positive number (kg/m^3), got {density!r}")
@@ -170,7 +184,7 @@ class SerialParallel3DOF(CoDesignProblem):
             objective_labels=OBJECTIVE_LABELS,
             static_constraint_names=names,
             static_constraint_scale=np.concatenate([(xu - xl)[35:55]]),
-            closed_loop=KERNELS[kernel],
+            closed_loop=closed_loop_of(kernel),
             settings=SimulationSettings(initial_state=tuple(initial_state), input_limit=(torque_limit,) * 3,
                                         dt=dt, final_time=final_time, integrator=integrator),
             executor=executor,
