@@ -42,7 +42,21 @@ def _five_bar(**options):
     return FiveBar(**options)
 
 
+def _planar_rr(**options):
+    from mechatron.problems.planar_rr import PlanarRR
+
+    return PlanarRR(**options)
+
+
+def _cart_pole(**options):
+    from mechatron.problems.cart_pole import CartPole
+
+    return CartPole(**options)
+
+
 register_problem("serial-parallel-3dof", _serial_parallel_3dof)
 register_problem("five-bar", _five_bar)
+register_problem("planar-rr", _planar_rr)
+register_problem("cart-pole", _cart_pole)
 
 __all__ = ["CoDesignProblem", "SimulationResult", "get_problem", "problem_names", "register_problem"]
