@@ -299,3 +299,15 @@ def test_the_modelling_guide_example_runs():
     run = simulate_reference(problem.closed_loop, theta[0], settings)
     assert run["status"] == COMPLETED and np.all(run["costs"] > 0)
     assert problem.closed_loop.lanes == 16
+
+
+def test_the_layer_imports_no_plotting_or_cli():
+    import subprocess
+    import sys
+
+    code = ("import sys, mechatron.modeling, mechatron.problems.planar_rr as rr; rr.closed_loop(); "
+            "print(sorted(m for m in ('dash', 'plotly', 'flask', 'matplotlib', 'typer', 'mechatron.cli', "
+            "'mechatron.plotting') if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
