@@ -1,5 +1,7 @@
 """MOEED / MODE: operators, constrained dominance, archive, engine bookkeeping, pymoo runs."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from pymoo.core.problem import Problem
@@ -567,3 +569,65 @@ def test_zdt2_no_longer_collapses_under_the_improved_preset():
     assert np.all(span >= 0.95), span
     assert igd(R, F) < 0.01  # convergence (GD)
     assert igd(F, R) < 0.05 * igd(ends, R)
+
+
+# -- budgets as pymoo users set them (issue 19, point 1) ---------------------------------------
+NON_DEFAULT = {"pop_size": 37, "second_pop_size": 51, "archive_size": 333, "grid_divisions": 7, "cell_capacity": 9,
+               "eef": 0.3, "max_generations": 77, "F": (0.4, 0.8), "CR": (0.5, 0.6), "bound_handling": "reflect",
+               "phase2_selection": "dominates-base", "archive_initial": False, "phase1_selection": "crowding",
+               "preset": "improved", "max_evaluations": 5000}
+"""A valid value other than the default for every :class:`MOEEDConfig` field."""
+
+
+@pytest.mark.parametrize("cls", [MOEED, MODE])
+def test_every_config_field_given_to_the_constructor_reaches_the_config(cls):
+    from dataclasses import fields
+
+    assert set(NON_DEFAULT) == {f.name for f in fields(MOEEDConfig)}, "a new field needs a value here"
+    default = cls().config
+    for name, value in NON_DEFAULT.items():
+        if cls is MODE and name == "eef":
+            with pytest.raises(TypeError, match="MODE has no eef option"):
+                cls(eef=value)
+            continue
+        assert getattr(default, name) != value, name
+        config = cls(**{name: value}).config
+        assert getattr(config, name) == value, name
+        if name == "max_evaluations":  # the budget plans the horizon, as for_budget does
+            planned = MOEEDConfig.for_budget(value, eef=default.eef)
+            assert config.max_generations == planned.max_generations and config.evaluations() >= value
+            assert replace(config, max_generations=config.max_generations - 1).evaluations() < value
+
+
+def test_max_evaluations_and_the_n_eval_termination_spend_the_budget_and_reach_phase_2():
+    problem = pymoo_problem("zdt1")
+    for algorithm, termination in ((MOEED(max_evaluations=3000), None), (MOEED(), ("n_eval", 3000))):
+        res = minimize(problem, algorithm, termination, seed=1)
+        state, config = res.algorithm.state, res.algorithm.config
+        assert config.max_evaluations == 3000 and config.max_generations == MOEEDConfig.for_budget(3000).max_generations
+        assert 3000 <= state.n_evaluations < 3000 + config.second_pop_size  # less than one generation more
+        assert res.algorithm.evaluator.n_eval == state.n_evaluations
+        assert state.last["phase"] == 2 and config.phase1_generations < state.generation
+    mode = minimize(problem, MODE(pop_size=20, max_evaluations=1000), seed=1).algorithm
+    assert 1000 <= mode.state.n_evaluations < 1020 and mode.config.eef == 1.0
+    # a termination given to minimize wins over the constructor's budget (pymoo's rule) and sets the horizon
+    res = minimize(problem, MOEED(pop_size=20, second_pop_size=20, max_evaluations=3000), ("n_gen", 11), seed=1)
+    assert res.algorithm.config.max_generations == 10 and res.algorithm.config.max_evaluations is None
+    assert res.algorithm.state.n_evaluations == 20 * 11
+
+
+@pytest.mark.parametrize("options, match", [
+    (dict(max_evaluations=150), r"max_evaluations=150 cannot be planned: evaluations must be >= 300 \(the initial "
+                                r"population of pop_size 100 and one generation\)"),
+    (dict(max_evaluations=2.5), "max_evaluations=2.5 cannot be planned: evaluations must be a positive integer"),
+    (dict(max_evaluations=0), "max_evaluations=0 cannot be planned"),
+    (dict(max_evaluations=3000, max_generations=20), "max_generations and max_evaluations: give one, not both"),
+    (dict(max_evaluations=3000, termination=("n_gen", 5)), "max_evaluations and termination: give one"),
+])
+def test_budgets_that_cannot_be_planned_are_refused(options, match):
+    with pytest.raises(ValueError, match=match):
+        MOEED(eef=0.001, **options)  # eef 0.001: the one planned generation is a phase-2 one of 200 trials
+    with pytest.raises(TypeError, match=r"MOEED: unknown option\(s\) 'max_evaluation'; valid options: pop_size"):
+        MOEED(max_evaluation=3000)
+    with pytest.raises(ValueError, match=r"termination \('n_eval', 150\) cannot be planned: evaluations must be >= 300"):
+        minimize(pymoo_problem("zdt1"), MOEED(eef=0.001), ("n_eval", 150), seed=1)

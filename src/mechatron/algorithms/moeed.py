@@ -45,6 +45,7 @@ import numpy as np
 from pymoo.core.algorithm import Algorithm
 from pymoo.core.evaluator import Evaluator
 from pymoo.core.population import Population
+from pymoo.termination.max_eval import MaximumFunctionCallTermination
 from pymoo.termination.max_gen import MaximumGenerationTermination
 
 from mechatron.algorithms.archive import Archive, accept, grid_cells
@@ -347,47 +348,80 @@ class MOEEDEngine:
         return row
 
 
+def budget_config(options: dict, max_generations, max_evaluations, termination, default_max_generations: int
+                  ) -> MOEEDConfig:
+    """The :class:`MOEEDConfig` of a constructor's ``options``: ``max_generations`` (default
+    ``default_max_generations``), or ``MOEEDConfig.for_budget(max_evaluations, **options)``.
+
+    ValueError naming the fields when both, or a budget and a ``termination``, are given, and
+    when the budget cannot be planned (with the reason)."""
+    if max_evaluations is None:
+        return MOEEDConfig(**options, max_generations=default_max_generations if max_generations is None
+                           else max_generations)
+    if max_generations is not None:
+        raise ValueError(f"max_generations and max_evaluations: give one, not both (the budget "
+                         f"max_evaluations={max_evaluations!r} plans max_generations)")
+    if termination is not None:
+        raise ValueError("max_evaluations and termination: give one, not both (max_evaluations=N is the "
+                         "termination ('n_eval', N))")
+    try:
+        return MOEEDConfig.for_budget(max_evaluations, **options)
+    except ValueError as error:
+        raise ValueError(f"max_evaluations={max_evaluations!r} cannot be planned: {error}") from None
+
+
 class MOEED(Algorithm):
     """Multi-objective exhaustive-exploitation DE as a pymoo algorithm.
 
     ``minimize(problem, MOEED(eef=0.54, max_generations=6000), seed=1)`` runs it on any
     pymoo problem; ``res.X``/``res.F`` are the final external archive. Options are the
     fields of :class:`MOEEDConfig`; the default termination is ``max_generations``
-    generations after the initial population.
+    generations after the initial population (default 6000). ``max_evaluations=N`` is a
+    budget instead: the configuration is ``MOEEDConfig.for_budget(N, ...)`` (the phase switch
+    planned from it) and the run stops at the first generation reaching N evaluations, as
+    ``minimize(problem, MOEED(), ("n_eval", N))`` does. A termination given to ``minimize``
+    wins over the constructor's (pymoo's rule) and sets the horizon again.
     """
 
+    default_max_generations = 6000
+
     def __init__(self, pop_size=100, second_pop_size=200, archive_size=1000, grid_divisions=10, cell_capacity=40,
-                 eef=None, max_generations=6000, F=(0.3, 0.9), CR=None, bound_handling="clip",
+                 eef=None, max_generations=None, F=(0.3, 0.9), CR=None, bound_handling="clip",
                  phase2_selection="non-dominated", archive_initial=True, phase1_selection=None, preset="paper",
-                 termination=None, **kwargs):
+                 max_evaluations=None, termination=None, **kwargs):
         refuse_unknown_options(type(self).__name__, kwargs,
                                [*(f.name for f in fields(MOEEDConfig)), "termination", *PYMOO_OPTIONS])
         if type(self) is MOEED and eef is not None:
             check_moeed_eef(eef)
-        self.config = MOEEDConfig(pop_size=pop_size, second_pop_size=second_pop_size, archive_size=archive_size,
-                                  grid_divisions=grid_divisions, cell_capacity=cell_capacity, eef=eef,
-                                  max_generations=max_generations, F=F, CR=CR, bound_handling=bound_handling,
-                                  phase2_selection=phase2_selection, archive_initial=archive_initial,
-                                  phase1_selection=phase1_selection, preset=preset)
+        options = dict(pop_size=pop_size, second_pop_size=second_pop_size, archive_size=archive_size,
+                       grid_divisions=grid_divisions, cell_capacity=cell_capacity, eef=eef, F=F, CR=CR,
+                       bound_handling=bound_handling, phase2_selection=phase2_selection,
+                       archive_initial=archive_initial, phase1_selection=phase1_selection, preset=preset)
+        self.config = budget_config(options, max_generations, max_evaluations, termination,
+                                    self.default_max_generations)
         if termination is None:
-            termination = MaximumGenerationTermination(max_generations + 1)  # pymoo counts the initial population
+            termination = (MaximumGenerationTermination(self.config.max_generations + 1)  # pymoo counts the
+                           if max_evaluations is None else MaximumFunctionCallTermination(max_evaluations))  # initial pop.
         super().__init__(termination=termination, **kwargs)
         self.engine = MOEEDEngine(self.config)
         self.state: EngineState | None = None
 
     def _setup(self, problem, **kwargs):
-        from pymoo.termination.max_eval import MaximumFunctionCallTermination
-
         from mechatron.problems.base import CoDesignProblem
 
         # a termination given to minimize() sets the horizon the phase switch is taken from
+        options = {k: v for k, v in self.config.__dict__.items() if k not in ("max_generations", "max_evaluations")}
         if isinstance(self.termination, MaximumGenerationTermination):
             generations = max(1, int(self.termination.n_max_gen) - 1)
-            if generations != self.config.max_generations:
-                self.config = replace(self.config, max_generations=generations)
-        elif isinstance(self.termination, MaximumFunctionCallTermination):
-            options = {k: v for k, v in self.config.__dict__.items() if k not in ("max_generations", "max_evaluations")}
-            self.config = MOEEDConfig.for_budget(int(self.termination.n_max_evals), **options)
+            if generations != self.config.max_generations or self.config.max_evaluations is not None:
+                self.config = MOEEDConfig(**options, max_generations=generations)
+        elif isinstance(self.termination, MaximumFunctionCallTermination) and np.isfinite(self.termination.n_max_evals):
+            budget = self.termination.n_max_evals
+            budget = int(budget) if float(budget).is_integer() else budget  # for_budget refuses a fraction
+            try:
+                self.config = MOEEDConfig.for_budget(budget, **options)
+            except ValueError as error:
+                raise ValueError(f"termination ('n_eval', {budget!r}) cannot be planned: {error}") from None
         self.engine = MOEEDEngine(self.config)
 
         if isinstance(problem, CoDesignProblem):
@@ -425,7 +459,9 @@ class MOEED(Algorithm):
 class MODE(MOEED):
     """The MODE baseline (seed 000 experiment 5): MOEED without exhaustive exploitation (``eef = 1``)."""
 
-    def __init__(self, pop_size=100, max_generations=9600, **kwargs):
+    default_max_generations = 9600
+
+    def __init__(self, pop_size=100, **kwargs):
         if "eef" in kwargs:
             raise TypeError("MODE has no eef option (it is MOEED with eef = 1)")
-        super().__init__(pop_size=pop_size, max_generations=max_generations, eef=1.0, **kwargs)
+        super().__init__(pop_size=pop_size, eef=1.0, **kwargs)
