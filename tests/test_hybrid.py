@@ -6,6 +6,7 @@ x1 + x2 <= 2 (optimum (0.5, 1.5), J* = 0.5), with exact gradients on request, an
 """
 
 import csv
+import inspect
 import json
 from dataclasses import replace
 
@@ -282,6 +283,58 @@ def test_for_budget():
     with pytest.raises(ValueError, match="evaluations must be a positive integer"):
         HybridConfig.for_budget(0)
 
+
+
+# -- budgets and options as pymoo users set them (issue 19, point 1) ----------------------------
+HYBRID_NON_DEFAULT = {"pop_size": 37, "switch_generation": 12, "sqp_max_iter": 7, "sqp_tol": 1e-6, "F": (0.4, 0.8),
+                      "CR": (0.5, 0.6), "bound_handling": "clip", "sqp_method": "trust-constr", "fd_step": 1e-5,
+                      "sqp_margin": 1e-7, "sqp_scaling": "none"}
+"""A valid value other than the default for every :class:`HybridConfig` field."""
+DE_OPTIONS = {"pop_size": "pop_size", "switch_generation": "max_generations", "F": "F", "CR": "CR",
+              "bound_handling": "bound_handling"}  # HybridConfig field -> DE's option
+
+
+def test_every_hybrid_config_field_given_to_the_constructors_reaches_the_config():
+    from dataclasses import fields
+
+    assert set(HYBRID_NON_DEFAULT) == {f.name for f in fields(HybridConfig)}, "a new field needs a value here"
+    for cls, own in ((HybridDESQP, HYBRID_NON_DEFAULT), (DE, DE_OPTIONS.values())):  # every option is walked
+        accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "termination", "kwargs"}
+        assert accepted == {*own, "max_evaluations"}, cls
+    for cls in (HybridDESQP, DE):
+        assert cls(max_evaluations=500).config == HybridConfig.for_budget(
+            500, sqp_max_iter=0 if cls is DE else 50), cls
+    for name, value in HYBRID_NON_DEFAULT.items():
+        assert getattr(HybridDESQP().config, name) != value, name
+        assert getattr(HybridDESQP(**{name: value}).config, name) == value, name
+        if name in DE_OPTIONS:
+            assert getattr(DE(**{DE_OPTIONS[name]: value}).config, name) == value, name
+        else:
+            with pytest.raises(TypeError, match=f"DE: unknown option.*'{name}'.*valid options: pop_size"):
+                DE(**{name: value})
+    assert DE().config.sqp_max_iter == 0 and DE().config.switch_generation == 1600
+
+
+def test_max_evaluations_plans_the_de_phase_and_unplannable_budgets_are_refused():
+    for algorithm in (HybridDESQP(pop_size=10, max_evaluations=101, sqp_max_iter=3, sqp_tol=1e-6),
+                      DE(pop_size=10, max_evaluations=101)):
+        assert algorithm.config.switch_generation == HybridConfig.for_budget(101, pop_size=10).switch_generation == 10
+        res = minimize(Toy(), algorithm, seed=2)
+        rows = res.algorithm.history_rows
+        de_evaluations = [r["evaluations"] for r in rows if r["phase"] == "de"][-1]
+        assert 101 <= de_evaluations < 101 + 10  # the budget and less than one generation more
+        assert res.algorithm.state.sqp_done == (algorithm.config.sqp_max_iter > 0)
+    for cls, generations in ((HybridDESQP, "switch_generation"), (DE, "max_generations")):
+        with pytest.raises(ValueError, match=f"{generations} and max_evaluations: give one, not both"):
+            cls(**{generations: 5, "max_evaluations": 500})
+        with pytest.raises(ValueError, match=r"max_evaluations=50 cannot be planned: it must be >= pop_size 100"):
+            cls(max_evaluations=50)
+        with pytest.raises(ValueError, match="max_evaluations=-3 cannot be planned: evaluations must be a positive"):
+            cls(max_evaluations=-3)
+        with pytest.raises(ValueError, match="max_evaluations and termination: give one"):
+            cls(max_evaluations=500, termination=("n_gen", 3))
+        with pytest.raises(TypeError, match=r"unknown option\(s\) 'max_evals'; valid options: pop_size"):
+            cls(max_evals=500)
 
 # -- runs and the command line ---------------------------------------------------------------------
 G1 = RunConfig(problem="pymoo:g1", algorithm="hybrid", evaluations=400, seed=1,

@@ -495,22 +495,49 @@ class HybridDESQP(Algorithm):
     else after ``switch_generation`` generations. A termination given also stops the hybrid
     early. ``res.algorithm.evaluator.n_eval`` counts every simulation (gradients included).
     Options are the fields of :class:`HybridConfig`, ``termination`` and pymoo's
-    ``PYMOO_OPTIONS``; others raise TypeError.
+    ``PYMOO_OPTIONS``; others raise TypeError. ``max_evaluations=N`` (instead of
+    ``switch_generation``) plans the DE phase as runs do (``HybridConfig.for_budget``: the
+    fewest generations reaching N, the SQP's evaluations on top).
     """
 
-    def __init__(self, pop_size=100, switch_generation=1600, sqp_max_iter=50, sqp_tol=1e-10, F=(0.3, 0.9),
+    def __init__(self, pop_size=100, switch_generation=None, sqp_max_iter=50, sqp_tol=1e-10, F=(0.3, 0.9),
                  CR=(0.8, 1.0), bound_handling="midpoint", sqp_method="SLSQP", fd_step=1.4901161193847656e-08,
-                 sqp_margin=1e-9, sqp_scaling="box", termination=None, **kwargs):
-        refuse_unknown_options(type(self).__name__, kwargs, [*HYBRID_OPTIONS, "termination", *PYMOO_OPTIONS])
-        self.config = HybridConfig(pop_size=pop_size, switch_generation=switch_generation, sqp_max_iter=sqp_max_iter,
-                                   sqp_tol=sqp_tol, F=F, CR=CR, bound_handling=bound_handling, sqp_method=sqp_method,
-                                   fd_step=fd_step, sqp_margin=sqp_margin, sqp_scaling=sqp_scaling)
+                 sqp_margin=1e-9, sqp_scaling="box", max_evaluations=None, termination=None, **kwargs):
+        refuse_unknown_options(type(self).__name__, kwargs,
+                               [*HYBRID_OPTIONS, "max_evaluations", "termination", *PYMOO_OPTIONS])
+        options = dict(pop_size=pop_size, sqp_max_iter=sqp_max_iter, sqp_tol=sqp_tol, F=F, CR=CR,
+                       bound_handling=bound_handling, sqp_method=sqp_method, fd_step=fd_step,
+                       sqp_margin=sqp_margin, sqp_scaling=sqp_scaling)
+        self.config = self._budget_config(options, switch_generation, max_evaluations, termination)
         self.engine_decides = termination is None
         super().__init__(termination=NoTermination() if termination is None else termination, **kwargs)
         self.engine = HybridEngine(self.config)
         self.state: HybridState | None = None
         self.history_rows: list = []  # (pymoo's own ``history`` holds copies with save_history=True)
         self._ranked = False
+
+    _generations_name = "switch_generation"
+
+    def _budget_config(self, options: dict, generations, max_evaluations, termination) -> HybridConfig:
+        """``switch_generation`` (default 1600) or the DE phase planned by ``HybridConfig.for_budget``
+        from ``max_evaluations`` (the SQP's evaluations on top); ValueError naming the fields when both,
+        or a budget and a ``termination``, are given, or the budget is below the initial population."""
+        name = self._generations_name
+        if max_evaluations is None:
+            return HybridConfig(**options, switch_generation=1600 if generations is None else generations)
+        if generations is not None:
+            raise ValueError(f"{name} and max_evaluations: give one, not both (the budget "
+                             f"max_evaluations={max_evaluations!r} plans {name})")
+        if termination is not None:
+            raise ValueError("max_evaluations and termination: give one, not both")
+        try:
+            config = HybridConfig.for_budget(max_evaluations, **options)
+        except ValueError as error:
+            raise ValueError(f"max_evaluations={max_evaluations!r} cannot be planned: {error}") from None
+        if max_evaluations < config.pop_size:
+            raise ValueError(f"max_evaluations={max_evaluations!r} cannot be planned: it must be >= pop_size "
+                             f"{config.pop_size} (the initial population)")
+        return config
 
     def _setup(self, problem, **kwargs):
         from mechatron.problems.base import CoDesignProblem
@@ -569,11 +596,15 @@ class HybridDESQP(Algorithm):
 
 class DE(HybridDESQP):
     """Differential evolution alone with the section 3.1 selection (``HybridDESQP`` with
-    ``sqp_max_iter = 0``): ``max_generations`` generations, or the termination given."""
+    ``sqp_max_iter = 0``): ``max_generations`` generations (default 1600), ``max_evaluations``
+    (the fewest generations reaching it), or the termination given."""
 
-    def __init__(self, pop_size=100, max_generations=1600, F=(0.3, 0.9), CR=(0.8, 1.0), bound_handling="midpoint",
-                 termination=None, **kwargs):
-        refuse_unknown_options("DE", kwargs, ["pop_size", "max_generations", "F", "CR", "bound_handling", "termination",
-                                              *PYMOO_OPTIONS])
+    _generations_name = "max_generations"
+
+    def __init__(self, pop_size=100, max_generations=None, F=(0.3, 0.9), CR=(0.8, 1.0), bound_handling="midpoint",
+                 max_evaluations=None, termination=None, **kwargs):
+        refuse_unknown_options("DE", kwargs, ["pop_size", "max_generations", "F", "CR", "bound_handling",
+                                              "max_evaluations", "termination", *PYMOO_OPTIONS])
         super().__init__(pop_size=pop_size, switch_generation=max_generations, sqp_max_iter=0, F=F, CR=CR,
-                         bound_handling=bound_handling, termination=termination, **kwargs)
+                         bound_handling=bound_handling, max_evaluations=max_evaluations, termination=termination,
+                         **kwargs)
