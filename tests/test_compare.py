@@ -139,3 +139,109 @@ def test_compare_help_is_not_cut():
     result = CliRunner().invoke(app, ["compare", "--help"], terminal_width=80, env={"COLUMNS": "80"})
     assert result.exit_code == 0 and "…" not in result.output
     assert "--local-cluster" in result.output and "--scheduler" in result.output
+
+
+# -- the reference-direction peers: C-TAEA, NSGA-III, MOEA/D (issue 19, point 3) ------------------
+def test_reference_directions_are_the_largest_lattice_within_the_population():
+    from math import comb
+
+    from mechatron.algorithms.pymoo_peers import reference_directions
+
+    for n_obj, pop_size, expected in ((2, 100, 100), (3, 100, 91), (5, 100, 70), (3, 20, 15), (3, 3, 3)):
+        dirs = reference_directions(n_obj, pop_size)
+        assert dirs.shape == (expected, n_obj), (n_obj, pop_size)
+        np.testing.assert_allclose(dirs.sum(axis=1), 1.0)
+        p = round(1 / np.min(dirs[dirs > 0]))  # the lattice's partitions: one more would exceed pop_size
+        assert comb(p + n_obj - 1, n_obj - 1) == expected < pop_size + 1 <= comb(p + n_obj, n_obj - 1)
+    with pytest.raises(ValueError, match="need n_obj >= 2"):
+        reference_directions(1, 100)
+    with pytest.raises(ValueError, match="pop_size must be an integer >= n_obj = 4"):
+        reference_directions(4, 3)
+
+
+@pytest.mark.parametrize("algorithm, problem", [("ctaea", "pymoo:zdt1"), ("ctaea", "pymoo:dtlz2"),
+                                                ("nsga3", "pymoo:dtlz2"), ("moead", "pymoo:dtlz2")])
+def test_peer_run_interrupted_and_resumed_is_identical(tmp_path, algorithm, problem):
+    config = RunConfig(problem=problem, algorithm=algorithm, algorithm_options={"pop_size": 20}, evaluations=400,
+                       seed=3, checkpoint_seconds=None, checkpoint_generations=3)
+    start_run(config, tmp_path / "whole")
+
+    def stop(row):
+        if row["generation"] == 7:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        start_run(config, tmp_path / "cut", progress=stop)
+    summary = resume_run(tmp_path / "cut")
+    assert 400 <= summary.evaluations < 420 and summary.archive_size > 0
+    for name in ("pareto.csv", "fronts.npz"):
+        assert (tmp_path / "whole" / name).read_bytes() == (tmp_path / "cut" / name).read_bytes(), name
+    n_obj = 3 if problem.endswith("dtlz2") else 2
+    algorithm_object = config.engine_config().build(n_obj)
+    assert len(algorithm_object.ref_dirs) == (15 if n_obj == 3 else 20)
+
+
+def test_peers_are_refused_where_they_do_not_apply(tmp_path):
+    with pytest.raises(ValueError, match="algorithm: pymoo's moead handles no constraints and the problem has 1; "
+                                         "use ctaea or nsga3"):
+        RunConfig(problem="pymoo:mw1", algorithm="moead", evaluations=400, seed=1).build_problem()
+    RunConfig(problem="pymoo:mw1", algorithm="ctaea", evaluations=400, seed=1).build_problem()  # C-TAEA: constrained
+    with pytest.raises(ValueError, match="algorithm: nsga3 needs two or more objectives"):
+        RunConfig(problem="pymoo:sphere", algorithm="nsga3", evaluations=400, seed=1).build_problem()
+    with pytest.raises(ValueError, match=r"unknown option\(s\) 'n_neighbours' for moead; valid options: pop_size, "
+                                         r"n_neighbors, prob_neighbor_mating"):
+        run_configs("pymoo:dtlz2", parse_algorithms("moead:n_neighbours=5"), 1, 400)
+    with pytest.raises(ValueError, match="moead handles no constraints"):  # before any run starts
+        compare("pymoo:mw1", parse_algorithms("nsga2:pop_size=20,moead:pop_size=20"), 1, 200, tmp_path / "c",
+                plots=False)
+    assert not (tmp_path / "c" / "nsga2-pop_size=20").exists()
+
+
+def test_peer_pickles_refer_only_to_the_listed_globals():
+    """What a set-up peer's pickle refers to beyond NSGA-II's is in PEER_PICKLE_GLOBALS (for an allow-list)."""
+    import io
+    import pickle
+
+    from pymoo.problems import get_problem
+
+    from mechatron.algorithms.pymoo_engine import PymooConfig, PymooEngine
+    from mechatron.algorithms.pymoo_peers import PEER_PICKLE_GLOBALS, PEERS
+
+    def recorded(name, problem_name):
+        seen = set()
+
+        class Recorder(pickle.Unpickler):
+            def find_class(self, module, attribute):
+                seen.add(f"{module}.{attribute}")
+                return super().find_class(module, attribute)
+
+        problem = get_problem(problem_name)
+        engine = PymooEngine(PymooConfig(name, {"pop_size": 12}, 200))
+        state = engine.start(problem, 5)
+        for _ in range(3):
+            engine.step(state, problem)
+        state.algorithm.problem = None
+        Recorder(io.BytesIO(pickle.dumps(state.algorithm))).load()
+        return {g for g in seen if not g.startswith("numpy")}
+
+    base = recorded("nsga2", "zdt3")
+    for name in PEERS:
+        for problem_name in ("zdt3", "dtlz2"):
+            extra = recorded(name, problem_name) - base
+            assert extra <= PEER_PICKLE_GLOBALS, sorted(extra - PEER_PICKLE_GLOBALS)
+
+
+def test_compare_tables_report_the_median_and_range_over_seeds(tmp_path):
+    specs = parse_algorithms("nsga3:pop_size=20,moead:pop_size=20,ctaea:pop_size=20")
+    result = compare("pymoo:dtlz2", specs, 3, 200, tmp_path / "c", plots=False)
+    table = (tmp_path / "c" / "compare.md").read_text()
+    assert "Median over seeds, and in brackets the range" in table
+    for entry in result.summary:
+        for col in ("hypervolume", "igd"):
+            values = [r[col] for r in result.rows if r["algorithm"] == entry["algorithm"]]
+            assert len(values) == 3 and len(set(values)) > 1  # the seeds differ
+            assert entry[f"{col}_median"] == float(np.median(values))
+            assert (entry[f"{col}_min"], entry[f"{col}_max"]) == (min(values), max(values))
+        text = f"{entry['igd_median']:.4g} ({entry['igd_min']:.4g}–{entry['igd_max']:.4g})"
+        assert f"| {entry['algorithm']} | 3/3 | " in table and text in table, entry["algorithm"]
+    assert result.setup["normalisation"]["from"] == "reference front"  # DTLZ2's front is computed locally

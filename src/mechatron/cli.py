@@ -1123,7 +1123,7 @@ def compare(
     compare.json, fronts.png and hypervolume.png. With --scheduler or --local-cluster each run is a task on
     the cluster's workers (OUT on a file system they share); the table is the same."""
     from mechatron.experiments import RunError
-    from mechatron.experiments.compare import compare as run_compare, parse_algorithms, run_configs
+    from mechatron.experiments.compare import compare as run_compare, median_and_range, parse_algorithms, run_configs
 
     problem_options = {k: v.value for k, v in (("variant", variant), ("integrator", integrator)) if v is not None}
     if problem_options and problem_name.startswith("pymoo:"):
@@ -1154,10 +1154,9 @@ def compare(
         err_console.print(f"[yellow]interrupted[/yellow]; continue with the same command")
         raise typer.Exit(130) from None
     table = Table("algorithm", "feasible runs", "hypervolume", "IGD", "first feasible", "front size", "wall (s)")
-    for row in result.summary:
+    for row in result.summary:  # median over seeds (lowest–highest)
         def pm(key, digits=4):
-            mean, std = row[f"{key}_mean"], row[f"{key}_std"]
-            return "-" if mean is None else f"{mean:.{digits}g}" + ("" if std is None else f" ± {std:.2g}")
+            return median_and_range(row, key, digits)
         table.add_row(row["algorithm"], f"{row['runs_with_feasible']}/{row['runs']}", pm("hypervolume"), pm("igd"),
                       pm("first_feasible_evaluations", 6), pm("front_size"), pm("wall_seconds", 3))
     console.print(table)

@@ -16,12 +16,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mechatron.algorithms.pymoo_peers import PEER_OPTIONS, PEERS, build_peer, check_applies
+
 PYMOO_ALGORITHMS = {
     "nsga2": ("pymoo.algorithms.moo.nsga2", "NSGA2"),
     "gde3": ("pymoo.algorithms.moo.gde3", "GDE3"),
     "spea2": ("pymoo.algorithms.moo.spea2", "SPEA2"),
     "smsemoa": ("pymoo.algorithms.moo.sms", "SMSEMOA"),
     "agemoea": ("pymoo.algorithms.moo.age", "AGEMOEA"),
+    **PEERS,  # ctaea, nsga3, moead: reference directions from n_obj and pop_size (mechatron.algorithms.pymoo_peers)
 }
 """Names accepted by :class:`PymooConfig` -> (module, class) in pymoo."""
 
@@ -31,6 +34,7 @@ PYMOO_ALGORITHM_OPTIONS = {
     "spea2": ("pop_size", "n_offsprings"),
     "smsemoa": ("pop_size", "n_offsprings"),
     "agemoea": ("pop_size", "n_offsprings"),
+    **PEER_OPTIONS,
 }
 """The constructor options a run may set (numbers and strings: they go to ``run.json``)."""
 
@@ -67,10 +71,12 @@ class PymooConfig:
                              f"got {self.evaluations}")
         self.build()  # pymoo checks the values (e.g. GDE3's variant)
 
-    def build(self):
-        """A fresh pymoo algorithm (not set up)."""
+    def build(self, n_obj: int = 2):
+        """A fresh pymoo algorithm (not set up); ``n_obj`` sets a peer's reference directions."""
         cls = pymoo_class(self.name)
         try:
+            if self.name in PEERS:
+                return build_peer(cls, self.name, self.options, n_obj)
             return cls(**self.options)
         except (TypeError, ValueError) as error:
             raise ValueError(f"algorithm_options: {self.name} refuses {self.options}: {error}") from None
@@ -127,7 +133,9 @@ class PymooEngine:
 
         from mechatron.problems.base import CoDesignProblem
 
-        algorithm = self.config.build()
+        if self.config.name in PEERS:
+            check_applies(self.config.name, problem)
+        algorithm = self.config.build(int(problem.n_obj))
         keys = ["F", "G", "H"]
         if isinstance(problem, CoDesignProblem):
             keys = ["F", "G", "tier"]

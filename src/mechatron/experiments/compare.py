@@ -18,8 +18,9 @@ archive, pymoo's feasible non-dominated ``opt``):
   front (archive) is non-empty (generation granularity, the same rule for every algorithm);
 - front size, evaluations spent and wall time (``run.json``; the machine may be shared).
 
-Writes ``OUT/compare.csv`` (one row per run), ``OUT/compare.md`` (means and standard
-deviations over seeds, and the per-run table), ``OUT/compare.json`` (the set-up and the
+Writes ``OUT/compare.csv`` (one row per run), ``OUT/compare.md`` (medians over seeds with
+their range, lowest to highest, and the per-run table; ``compare.json``'s summary also
+holds means and standard deviations), ``OUT/compare.json`` (the set-up and the
 reference point), ``OUT/fronts.png`` (each algorithm's filtered front over its seeds; two
 objectives) and ``OUT/hypervolume.png`` (hypervolume against evaluations, mean over seeds,
 from each run's ``fronts.npz``). This module imports neither the command line nor, until
@@ -39,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mechatron.algorithms.pymoo_peers import PEERS
 from mechatron.experiments.paper1 import run_one
 from mechatron.experiments.runner import FRONTS, HISTORY, RunConfig, load_front, read_run_info
 from mechatron.io import write_bytes_atomic, write_json_atomic
@@ -194,6 +196,9 @@ def compare(problem: str, specs: list[AlgorithmSpec], n_seeds: int, evaluations:
     """
     out = Path(out)
     configs = run_configs(problem, specs, n_seeds, evaluations, problem_options)
+    for spec in specs:  # an algorithm that does not apply to the problem (e.g. MOEA/D, constrained) before any run
+        if spec.name in PEERS:
+            configs[(spec.label, 1)].build_problem()
     out.mkdir(parents=True, exist_ok=True)
     keys = list(configs)
     dirs = [run_dir(out, label, seed) for label, seed in keys]
@@ -242,9 +247,7 @@ def tabulate(out: Path, configs: dict, dirs: list[Path], plots: bool = True) -> 
         entry = {"algorithm": label, "runs": len(mine),
                  "runs_with_feasible": sum(r["front_size"] > 0 for r in mine)}
         for col in ("hypervolume", "igd", "first_feasible_evaluations", "front_size", "wall_seconds"):
-            values = [r[col] for r in mine if r[col] is not None]
-            entry[f"{col}_mean"] = float(np.mean(values)) if values else None
-            entry[f"{col}_std"] = float(np.std(values)) if len(values) > 1 else None
+            entry.update(_spread(col, [r[col] for r in mine if r[col] is not None]))
         summary.append(entry)
     setup = {"problem": first.problem, "problem_options": first.problem_options, "evaluations": first.evaluations,
              "seeds": sorted({k[1] for k in keys}), "objective_names": names,
@@ -272,6 +275,26 @@ def tabulate(out: Path, configs: dict, dirs: list[Path], plots: bool = True) -> 
     return Comparison(rows, summary, setup, paths)
 
 
+def _spread(name: str, values: list) -> dict:
+    """``{name}_median``, ``_min``, ``_max`` (the spread over seeds), ``_mean`` and ``_std`` of ``values``
+    (None where there are none; the standard deviation needs two)."""
+    have = len(values) > 0
+    return {f"{name}_median": float(np.median(values)) if have else None,
+            f"{name}_min": float(np.min(values)) if have else None,
+            f"{name}_max": float(np.max(values)) if have else None,
+            f"{name}_mean": float(np.mean(values)) if have else None,
+            f"{name}_std": float(np.std(values)) if len(values) > 1 else None}
+
+
+def median_and_range(row: dict, name: str, digits: int = 4) -> str:
+    """``"median (min-max)"`` of the summary ``row``'s column ``name`` over seeds; ``-`` without values."""
+    median, low, high = row[f"{name}_median"], row[f"{name}_min"], row[f"{name}_max"]
+    if median is None:
+        return "-"
+    text = f"{median:.{digits}g}"
+    return text if low == high else f"{text} ({low:.{digits}g}–{high:.{digits}g})"
+
+
 def _cell(value) -> str:
     if value is None:
         return ""
@@ -289,27 +312,20 @@ def _csv(rows: list[dict]) -> bytes:
     return buffer.getvalue().encode("utf-8")
 
 
-def _pm(mean, std, digits=4) -> str:
-    if mean is None:
-        return "-"
-    text = f"{mean:.{digits}g}"
-    return text if std is None else f"{text} ± {std:.2g}"
-
-
 def _markdown(setup: dict, summary: list[dict], rows: list[dict]) -> str:
     lines = [f"# {setup['problem']}: {setup['evaluations']:,} evaluations, seeds {setup['seeds']}", "",
              f"Problem options: `{json.dumps(setup['problem_options'])}`. Hypervolume of the front normalised by "
              f"ideal {np.round(setup['normalisation']['ideal'], 6).tolist()} and nadir "
              f"{np.round(setup['normalisation']['nadir'], 6).tolist()} (the {setup['normalisation']['from']}), "
-             f"reference point {setup['hypervolume_reference_point']}. Mean ± standard deviation over seeds.", "",
+             f"reference point {setup['hypervolume_reference_point']}. Median over seeds, and in brackets the "
+             f"range (lowest–highest) where the seeds differ.", "",
              "| algorithm | runs with feasible | hypervolume | IGD | evaluations to first feasible | front size "
              "| wall time (s) |", "|---|---|---|---|---|---|---|"]
     for s in summary:
         lines.append(f"| {s['algorithm']} | {s['runs_with_feasible']}/{s['runs']} | "
-                     f"{_pm(s['hypervolume_mean'], s['hypervolume_std'])} | {_pm(s['igd_mean'], s['igd_std'])} | "
-                     f"{_pm(s['first_feasible_evaluations_mean'], s['first_feasible_evaluations_std'], 6)} | "
-                     f"{_pm(s['front_size_mean'], s['front_size_std'])} | "
-                     f"{_pm(s['wall_seconds_mean'], s['wall_seconds_std'], 3)} |")
+                     f"{median_and_range(s, 'hypervolume')} | {median_and_range(s, 'igd')} | "
+                     f"{median_and_range(s, 'first_feasible_evaluations', 6)} | {median_and_range(s, 'front_size')} | "
+                     f"{median_and_range(s, 'wall_seconds', 3)} |")
     lines += ["", "| algorithm | seed | hypervolume | IGD | first feasible | front size | evaluations | wall (s) |",
               "|---|---|---|---|---|---|---|---|"]
     for r in rows:

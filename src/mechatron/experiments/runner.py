@@ -90,6 +90,7 @@ from mechatron.algorithms.hybrid import HybridConfig, HybridEngine, HybridState
 from mechatron.algorithms.moeed import EngineState, MOEEDConfig, MOEEDEngine, check_moeed_eef
 from mechatron.algorithms import ALGORITHMS as _ALGORITHM_CLASSES, SINGLE_OBJECTIVE
 from mechatron.algorithms.pymoo_engine import PYMOO_ALGORITHMS, PymooConfig, PymooEngine, PymooState
+from mechatron.algorithms.pymoo_peers import PEERS, check_applies
 from mechatron.io import write_bytes_atomic, write_json_atomic
 from mechatron.problems import get_problem, problem_names
 
@@ -206,7 +207,9 @@ class RunConfig:
         ``hybrid``: :class:`~mechatron.algorithms.HybridConfig` fields except
         ``switch_generation`` (derived from the budget), e.g. ``pop_size``, ``sqp_max_iter``;
         ``de``: ``pop_size``, ``F``, ``CR``, ``bound_handling``; pymoo's ``nsga2``, ``gde3``,
-        ``spea2``, ``smsemoa``, ``agemoea``: :data:`~mechatron.algorithms.pymoo_engine.PYMOO_ALGORITHM_OPTIONS`
+        ``spea2``, ``smsemoa``, ``agemoea``, ``ctaea``, ``nsga3``, ``moead`` (reference directions from
+        ``n_obj`` and ``pop_size``: :mod:`mechatron.algorithms.pymoo_peers`):
+        :data:`~mechatron.algorithms.pymoo_engine.PYMOO_ALGORITHM_OPTIONS`
     evaluations : budget; the engine runs ``MOEEDConfig.for_budget(evaluations, **options)``
         until the budget is spent (at most one generation more); at least the initial
         population plus one generation (200 with the defaults); for ``hybrid`` the budget of
@@ -348,6 +351,8 @@ class RunConfig:
         if self.algorithm in SINGLE_OBJECTIVE and int(problem.n_obj) != 1:
             raise ValueError(f"algorithm: {self.algorithm} is single-objective (n_obj == 1), but {self.problem} "
                              f"has {problem.n_obj} objectives; use moeed or mode, or a single-objective form")
+        if self.algorithm in PEERS:
+            check_applies(self.algorithm, problem)  # e.g. MOEA/D on a constrained problem
         return problem
 
     def _build_problem(self):
