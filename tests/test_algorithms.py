@@ -575,7 +575,7 @@ def test_zdt2_no_longer_collapses_under_the_improved_preset():
 NON_DEFAULT = {"pop_size": 37, "second_pop_size": 51, "archive_size": 333, "grid_divisions": 7, "cell_capacity": 9,
                "eef": 0.3, "max_generations": 77, "F": (0.4, 0.8), "CR": (0.5, 0.6), "bound_handling": "reflect",
                "phase2_selection": "dominates-base", "archive_initial": False, "phase1_selection": "crowding",
-               "preset": "improved", "max_evaluations": 5000}
+               "preset": "improved", "max_evaluations": 5000, "adaptation": "jde"}
 """A valid value other than the default for every :class:`MOEEDConfig` field."""
 
 
@@ -631,3 +631,46 @@ def test_budgets_that_cannot_be_planned_are_refused(options, match):
         MOEED(max_evaluation=3000)
     with pytest.raises(ValueError, match=r"termination \('n_eval', 150\) cannot be planned: evaluations must be >= 300"):
         minimize(pymoo_problem("zdt1"), MOEED(eef=0.001), ("n_eval", 150), seed=1)
+
+
+
+# -- a first self-adaptive variant: jDE in phase 1 (issue 19, point 2) -----------------------------
+@pytest.mark.parametrize("selection", ["replace", "crowding"])
+def test_jde_parameters_are_redrawn_at_rate_tau_and_travel_with_surviving_trials(selection):
+    from mechatron.algorithms.moeed import JDE_TAU
+
+    problem = pymoo_problem("zdt1")
+    config = MOEEDConfig(pop_size=200, second_pop_size=20, eef=0.9, max_generations=20, adaptation="jde",
+                         phase1_selection=selection, F=(0.3, 0.9), CR=(0.2, 0.4))
+    engine = MOEEDEngine(config)
+    state = engine.start(problem.xl, problem.xu, np.random.default_rng(2))
+    X = engine.ask(state)
+    engine.tell(state, X, evaluate(problem, X))
+    redrawn = []
+    for _ in range(5):
+        before_X = state.X.copy()
+        before_F = np.full(200, 0.6) if state.member_F is None else state.member_F.copy()
+        X = engine.ask(state)
+        F, CR = state.pending["F"], state.pending["CR"]
+        assert np.all((0.3 <= F) & (F <= 0.9)) and np.all((0 <= CR) & (CR <= 1))
+        redrawn.append(np.mean(F != before_F))
+        engine.tell(state, X, evaluate(problem, X))
+        assert state.member_F.shape == state.member_CR.shape == (200,)
+        for row, x in enumerate(state.X):  # each member's F and CR are those of the trial or target it is
+            trial = np.flatnonzero(np.all(X == x, axis=1))
+            if len(trial):
+                assert (state.member_F[row], state.member_CR[row]) == (F[trial[0]], CR[trial[0]])
+            else:
+                target = np.flatnonzero(np.all(before_X == x, axis=1))[0]
+                assert state.member_F[row] == before_F[target]
+    assert abs(np.mean(redrawn) - JDE_TAU) < 0.04
+
+
+def test_jde_crosses_zdt4s_local_fronts_where_fixed_parameters_stall():
+    """ZDT4, 19,000 evaluations (the issue's budget), seed 1: the improved preset with jDE against without (IGD, true front)."""
+    problem = pymoo_problem("zdt4")
+    result = {a: minimize(problem, MOEED(preset="improved", adaptation=a, max_evaluations=19_000), seed=1)
+              for a in ("none", "jde")}
+    scores = {a: igd(r.F, problem.pareto_front()) for a, r in result.items()}
+    assert scores["jde"] < scores["none"] / 3, scores
+    assert result["none"].algorithm.state.member_F is None  # the default draws F and CR per generation

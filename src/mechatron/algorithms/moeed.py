@@ -31,6 +31,10 @@ selects GDE3's selection in phase 1 (``phase1_selection="crowding"``: a trial an
 that do not dominate each other both stay, and the pool is cut back to BP by non-dominated
 fronts and crowding distance), ``CR = 0.3`` and ``eef = 0.9`` (docs/moeed-improved.md).
 
+``adaptation="jde"`` (an option, default ``"none"``; :data:`ADAPTATION`) gives each base
+member its own ``F`` and ``CR`` in phase 1, self-adapted as in jDE (issue 19; ablation in
+docs/compare/).
+
 The engine's state is a plain picklable value (:class:`EngineState`, holding its own
 ``numpy.random.Generator``), so a checkpoint is the state itself and a resumed run is
 bit-identical to an uninterrupted one.
@@ -55,6 +59,13 @@ from mechatron.algorithms.dominance import (FEASIBLE, Evaluation, constrained_do
 
 PHASE2_SELECTION = ("non-dominated", "dominates-base")
 PHASE1_SELECTION = ("replace", "crowding")
+ADAPTATION = ("none", "jde")
+"""``"none"``: ``F`` and ``CR`` drawn per generation (the paper). ``"jde"`` (Brest et al. 2006):
+in phase 1 each base member carries its own ``F_i`` and ``CR_i`` (starting at the middle of
+the ``F`` and ``CR`` intervals); before a trial is bred, with probability ``JDE_TAU`` each is
+redrawn (``F_i`` from ``U[F]``, ``CR_i`` from ``U[0, 1]``), and the values travel with the trial
+when it survives selection, so settings that breed survivors spread. Phase 2 is unchanged."""
+JDE_TAU = 0.1
 PYMOO_OPTIONS = ("output", "display", "callback", "archive", "save_history", "verbose", "seed", "evaluator")
 """Keyword options passed on to ``pymoo.core.algorithm.Algorithm`` (it would swallow any other)."""
 
@@ -123,6 +134,7 @@ class MOEEDConfig:
     phase1_selection: str | None = None  # paper: "replace"
     preset: str = "paper"
     max_evaluations: int | None = None  # a budget: run until it is spent (see ``for_budget``)
+    adaptation: str = "none"  # "jde": each base member's own F and CR in phase 1 (see ADAPTATION)
 
     def __post_init__(self) -> None:
         def positive_int(name, minimum=1):
@@ -150,6 +162,8 @@ class MOEEDConfig:
             raise ValueError(f"phase1_selection must be one of {PHASE1_SELECTION}, got {self.phase1_selection!r}")
         if self.phase2_selection not in PHASE2_SELECTION:
             raise ValueError(f"phase2_selection must be one of {PHASE2_SELECTION}, got {self.phase2_selection!r}")
+        if self.adaptation not in ADAPTATION:
+            raise ValueError(f"adaptation must be one of {ADAPTATION}, got {self.adaptation!r}")
 
     @property
     def phase1_generations(self) -> int:
@@ -210,6 +224,8 @@ class EngineState:
     archive: Archive | None = None
     pending: dict = field(default_factory=dict)  # what the last ask produced
     last: dict = field(default_factory=dict)  # statistics of the last tell
+    member_F: np.ndarray | None = None  # adaptation "jde": each base member's F (BP,) and CR (BP,)
+    member_CR: np.ndarray | None = None
 
 
 class MOEEDEngine:
@@ -241,6 +257,11 @@ class MOEEDEngine:
             X = state.xl + rng.random((c.pop_size, len(state.xl))) * (state.xu - state.xl)
             state.pending = {"kind": "initial"}
             return X
+        if c.adaptation == "jde" and (self.phase(state) == 1 or len(state.archive) == 0):
+            F, CR = self._jde_parameters(state)
+            trial, parent = rand1_bin(state.X, F[:, None], CR[:, None], rng)
+            state.pending = {"kind": "phase1", "F": F, "CR": CR}
+            return handle_bounds(trial, state.xl, state.xu, c.bound_handling, rng, parent=parent)
         F = rng.uniform(*c.F)
         CR = rng.uniform(*c.CR)
         if self.phase(state) == 1 or len(state.archive) == 0:
@@ -252,6 +273,17 @@ class MOEEDEngine:
             trial = binomial_crossover(base, mutant, CR, rng)
             parent = base
         return handle_bounds(trial, state.xl, state.xu, c.bound_handling, rng, parent=parent)
+
+    def _jde_parameters(self, state: EngineState) -> tuple[np.ndarray, np.ndarray]:
+        """Each target's ``F`` and ``CR`` (BP,) for this generation: its own, each redrawn with
+        probability ``JDE_TAU`` (:data:`ADAPTATION`)."""
+        c, rng, n = self.config, state.rng, len(state.X)
+        if state.member_F is None:
+            state.member_F, state.member_CR = np.full(n, np.mean(c.F)), np.full(n, np.mean(c.CR))
+        u = rng.random((4, n))
+        F = np.where(u[0] < JDE_TAU, c.F[0] + u[1] * (c.F[1] - c.F[0]), state.member_F)
+        CR = np.where(u[2] < JDE_TAU, u[3], state.member_CR)
+        return F, CR
 
     def _phase2_parents(self, state: EngineState):
         c, rng, A = self.config, state.rng, state.archive
@@ -297,6 +329,9 @@ class MOEEDEngine:
             state.generation += 1
         elif kind == "phase1":
             wins = constrained_dominates(evaluation, state.evaluation, rng)
+            if "F" in state.pending:  # adaptation "jde": a winning trial's F and CR replace its target's
+                state.member_F = np.where(wins, state.pending["F"], state.member_F)
+                state.member_CR = np.where(wins, state.pending["CR"], state.member_CR)
             state.X = np.where(wins[:, None], X, state.X)
             state.evaluation = evaluation.where(wins, state.evaluation)
             offered = wins & feasible
@@ -331,10 +366,18 @@ class MOEEDEngine:
         keep_target, keep_trial = ~wins, wins | both
         pool_X = np.concatenate([state.X[keep_target], X[keep_trial]])
         pool = Evaluation.concatenate([old.take(keep_target), evaluation.take(keep_trial)])
+        jde = "F" in state.pending  # adaptation "jde": F and CR travel with their members
+        if jde:
+            pool_F = np.concatenate([state.member_F[keep_target], state.pending["F"][keep_trial]])
+            pool_CR = np.concatenate([state.member_CR[keep_target], state.pending["CR"][keep_trial]])
         if len(pool) > self.config.pop_size:
             survivors = np.sort(crowded_survivors(pool, self.config.pop_size, rng))
             pool_X, pool = pool_X[survivors], pool.take(survivors)
+            if jde:
+                pool_F, pool_CR = pool_F[survivors], pool_CR[survivors]
         state.X, state.evaluation = pool_X, pool
+        if jde:
+            state.member_F, state.member_CR = pool_F, pool_CR
         return keep_trial & (evaluation.tier == FEASIBLE)
 
     def history_row(self, state: EngineState) -> dict:
@@ -388,7 +431,7 @@ class MOEED(Algorithm):
     def __init__(self, pop_size=100, second_pop_size=200, archive_size=1000, grid_divisions=10, cell_capacity=40,
                  eef=None, max_generations=None, F=(0.3, 0.9), CR=None, bound_handling="clip",
                  phase2_selection="non-dominated", archive_initial=True, phase1_selection=None, preset="paper",
-                 max_evaluations=None, termination=None, **kwargs):
+                 max_evaluations=None, adaptation="none", termination=None, **kwargs):
         refuse_unknown_options(type(self).__name__, kwargs,
                                [*(f.name for f in fields(MOEEDConfig)), "termination", *PYMOO_OPTIONS])
         if type(self) is MOEED and eef is not None:
@@ -396,7 +439,8 @@ class MOEED(Algorithm):
         options = dict(pop_size=pop_size, second_pop_size=second_pop_size, archive_size=archive_size,
                        grid_divisions=grid_divisions, cell_capacity=cell_capacity, eef=eef, F=F, CR=CR,
                        bound_handling=bound_handling, phase2_selection=phase2_selection,
-                       archive_initial=archive_initial, phase1_selection=phase1_selection, preset=preset)
+                       archive_initial=archive_initial, phase1_selection=phase1_selection, preset=preset,
+                       adaptation=adaptation)
         self.config = budget_config(options, max_generations, max_evaluations, termination,
                                     self.default_max_generations)
         if termination is None:
