@@ -188,6 +188,9 @@ def test_peers_are_refused_where_they_do_not_apply(tmp_path):
     RunConfig(problem="pymoo:mw1", algorithm="ctaea", evaluations=400, seed=1).build_problem()  # C-TAEA: constrained
     with pytest.raises(ValueError, match="algorithm: nsga3 needs two or more objectives"):
         RunConfig(problem="pymoo:sphere", algorithm="nsga3", evaluations=400, seed=1).build_problem()
+    with pytest.raises(ValueError, match="pop_size must be an integer >= n_obj = 5"):
+        RunConfig(problem="pymoo:dtlz2", problem_options={"n_obj": 5}, algorithm="nsga3",
+                  algorithm_options={"pop_size": 4}, evaluations=400, seed=1).build_problem()
     with pytest.raises(ValueError, match=r"unknown option\(s\) 'n_neighbours' for moead; valid options: pop_size, "
                                          r"n_neighbors, prob_neighbor_mating"):
         run_configs("pymoo:dtlz2", parse_algorithms("moead:n_neighbours=5"), 1, 400)

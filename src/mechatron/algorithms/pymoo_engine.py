@@ -134,7 +134,7 @@ class PymooEngine:
         from mechatron.problems.base import CoDesignProblem
 
         if self.config.name in PEERS:
-            check_applies(self.config.name, problem)
+            check_applies(self.config.name, problem, self.config.options)
         algorithm = self.config.build(int(problem.n_obj))
         keys = ["F", "G", "H"]
         if isinstance(problem, CoDesignProblem):

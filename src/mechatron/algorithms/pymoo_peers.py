@@ -74,8 +74,9 @@ def reference_directions(n_obj: int, pop_size: int) -> np.ndarray:
     return get_reference_directions("das-dennis", int(n_obj), n_partitions=partitions)
 
 
-def check_applies(name: str, problem) -> None:
-    """ValueError (naming ``algorithm``) if the peer ``name`` cannot run on ``problem``."""
+def check_applies(name: str, problem, options: dict | None = None) -> None:
+    """ValueError (naming ``algorithm`` or ``pop_size``) if the peer ``name`` with ``options`` cannot run
+    on ``problem``."""
     n_obj = int(problem.n_obj)
     if n_obj < 2:
         raise ValueError(f"algorithm: {name} needs two or more objectives (reference directions); the problem "
@@ -84,6 +85,7 @@ def check_applies(name: str, problem) -> None:
     if name in UNCONSTRAINED_ONLY and n_constr:
         raise ValueError(f"algorithm: pymoo's {name} handles no constraints and the problem has {n_constr}; "
                          f"use ctaea or nsga3 (they rank by constraint violation)")
+    reference_directions(n_obj, (options or {}).get("pop_size", 100))
 
 
 def ctaea_comparison(pop, P, random_state=None, **kwargs):

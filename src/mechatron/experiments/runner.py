@@ -352,7 +352,7 @@ class RunConfig:
             raise ValueError(f"algorithm: {self.algorithm} is single-objective (n_obj == 1), but {self.problem} "
                              f"has {problem.n_obj} objectives; use moeed or mode, or a single-objective form")
         if self.algorithm in PEERS:
-            check_applies(self.algorithm, problem)  # e.g. MOEA/D on a constrained problem
+            check_applies(self.algorithm, problem, self.algorithm_options)  # e.g. MOEA/D, constrained
         return problem
 
     def _build_problem(self):
