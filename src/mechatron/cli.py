@@ -577,8 +577,8 @@ def optimize(
     problem_name: str = typer.Option("serial-parallel-3dof", "--problem",
                                      help=f"Problem: {', '.join(problem_names())}, or pymoo:NAME (e.g. pymoo:zdt1)."),
     algorithm: str = typer.Option("moeed", "--algorithm", help="moeed, mode (MOEED with eef = 1), pymoo's nsga2, "
-                                                               "gde3, spea2, smsemoa, agemoea, or for one "
-                                                               "objective hybrid (DE then SQP) or de (DE alone)."),
+                                                               "gde3, spea2, smsemoa, agemoea, ctaea, nsga3, "
+                                                               "moead, or for one objective hybrid (DE then SQP) or de (DE alone)."),
     evaluations: Optional[int] = typer.Option(None, "--evaluations", "-n",
                                               help="Evaluation budget (e.g. 960000); hybrid: of the DE phase "
                                                    "(or give --switch-generation)."),
@@ -623,7 +623,7 @@ def optimize(
 ) -> None:
     """Run MOEED, MODE, hybrid or DE in a resumable run directory.
 
-    pymoo's nsga2, gde3, spea2, smsemoa and agemoea run the same way. With --scheduler or --local-cluster, a mechatron problem's evaluations of each generation go to the
+    pymoo's nsga2, gde3, spea2, smsemoa, agemoea, ctaea, nsga3 and moead run the same way. With --scheduler or --local-cluster, a mechatron problem's evaluations of each generation go to the
     cluster's workers (a pymoo test problem's whole run goes to one worker); the results are the same.
 
     It spends the evaluation budget given (hybrid: the DE phase); the hybrid (DE + SQP) and DE take
@@ -1118,8 +1118,8 @@ def compare(
     """Compare algorithms on one problem: the same budget and seeds for all.
 
     Each (algorithm, seed) is a resumable run directory OUT/ALGORITHM/seed-S (open it with explore or
-    resume). Writes OUT/compare.md and compare.csv (hypervolume on a common normalisation, IGD where the
-    problem has a reference front, evaluations to the first feasible design, front size, wall time),
+    resume). Writes OUT/compare.md (medians over seeds with their range) and compare.csv (hypervolume on a
+    common normalisation, IGD where the problem has a reference front, evaluations to the first feasible design, front size, wall time),
     compare.json, fronts.png and hypervolume.png. With --scheduler or --local-cluster each run is a task on
     the cluster's workers (OUT on a file system they share); the table is the same."""
     from mechatron.experiments import RunError
