@@ -1,5 +1,7 @@
 """MOEED / MODE: operators, constrained dominance, archive, engine bookkeeping, pymoo runs."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from pymoo.core.problem import Problem
@@ -567,3 +569,108 @@ def test_zdt2_no_longer_collapses_under_the_improved_preset():
     assert np.all(span >= 0.95), span
     assert igd(R, F) < 0.01  # convergence (GD)
     assert igd(F, R) < 0.05 * igd(ends, R)
+
+
+# -- budgets as pymoo users set them (issue 19, point 1) ---------------------------------------
+NON_DEFAULT = {"pop_size": 37, "second_pop_size": 51, "archive_size": 333, "grid_divisions": 7, "cell_capacity": 9,
+               "eef": 0.3, "max_generations": 77, "F": (0.4, 0.8), "CR": (0.5, 0.6), "bound_handling": "reflect",
+               "phase2_selection": "dominates-base", "archive_initial": False, "phase1_selection": "crowding",
+               "preset": "improved", "max_evaluations": 5000, "adaptation": "jde"}
+"""A valid value other than the default for every :class:`MOEEDConfig` field."""
+
+
+@pytest.mark.parametrize("cls", [MOEED, MODE])
+def test_every_config_field_given_to_the_constructor_reaches_the_config(cls):
+    from dataclasses import fields
+
+    assert set(NON_DEFAULT) == {f.name for f in fields(MOEEDConfig)}, "a new field needs a value here"
+    default = cls().config
+    for name, value in NON_DEFAULT.items():
+        if cls is MODE and name == "eef":
+            with pytest.raises(TypeError, match="MODE has no eef option"):
+                cls(eef=value)
+            continue
+        assert getattr(default, name) != value, name
+        config = cls(**{name: value}).config
+        assert getattr(config, name) == value, name
+        if name == "max_evaluations":  # the budget plans the horizon, as for_budget does
+            planned = MOEEDConfig.for_budget(value, eef=default.eef)
+            assert config.max_generations == planned.max_generations and config.evaluations() >= value
+            assert replace(config, max_generations=config.max_generations - 1).evaluations() < value
+
+
+def test_max_evaluations_and_the_n_eval_termination_spend_the_budget_and_reach_phase_2():
+    problem = pymoo_problem("zdt1")
+    for algorithm, termination in ((MOEED(max_evaluations=3000), None), (MOEED(), ("n_eval", 3000))):
+        res = minimize(problem, algorithm, termination, seed=1)
+        state, config = res.algorithm.state, res.algorithm.config
+        assert config.max_evaluations == 3000 and config.max_generations == MOEEDConfig.for_budget(3000).max_generations
+        assert 3000 <= state.n_evaluations < 3000 + config.second_pop_size  # less than one generation more
+        assert res.algorithm.evaluator.n_eval == state.n_evaluations
+        assert state.last["phase"] == 2 and config.phase1_generations < state.generation
+    mode = minimize(problem, MODE(pop_size=20, max_evaluations=1000), seed=1).algorithm
+    assert 1000 <= mode.state.n_evaluations < 1020 and mode.config.eef == 1.0
+    # a termination given to minimize wins over the constructor's budget (pymoo's rule) and sets the horizon
+    res = minimize(problem, MOEED(pop_size=20, second_pop_size=20, max_evaluations=3000), ("n_gen", 11), seed=1)
+    assert res.algorithm.config.max_generations == 10 and res.algorithm.config.max_evaluations is None
+    assert res.algorithm.state.n_evaluations == 20 * 11
+
+
+@pytest.mark.parametrize("options, match", [
+    (dict(max_evaluations=150), r"max_evaluations=150 cannot be planned: evaluations must be >= 300 \(the initial "
+                                r"population of pop_size 100 and one generation\)"),
+    (dict(max_evaluations=2.5), "max_evaluations=2.5 cannot be planned: evaluations must be a positive integer"),
+    (dict(max_evaluations=0), "max_evaluations=0 cannot be planned"),
+    (dict(max_evaluations=3000, max_generations=20), "max_generations and max_evaluations: give one, not both"),
+    (dict(max_evaluations=3000, termination=("n_gen", 5)), "max_evaluations and termination: give one"),
+])
+def test_budgets_that_cannot_be_planned_are_refused(options, match):
+    with pytest.raises(ValueError, match=match):
+        MOEED(eef=0.001, **options)  # eef 0.001: the one planned generation is a phase-2 one of 200 trials
+    with pytest.raises(TypeError, match=r"MOEED: unknown option\(s\) 'max_evaluation'; valid options: pop_size"):
+        MOEED(max_evaluation=3000)
+    with pytest.raises(ValueError, match=r"termination \('n_eval', 150\) cannot be planned: evaluations must be >= 300"):
+        minimize(pymoo_problem("zdt1"), MOEED(eef=0.001), ("n_eval", 150), seed=1)
+
+
+
+# -- a first self-adaptive variant: jDE in phase 1 (issue 19, point 2) -----------------------------
+@pytest.mark.parametrize("selection", ["replace", "crowding"])
+def test_jde_parameters_are_redrawn_at_rate_tau_and_travel_with_surviving_trials(selection):
+    from mechatron.algorithms.moeed import JDE_TAU
+
+    problem = pymoo_problem("zdt1")
+    config = MOEEDConfig(pop_size=200, second_pop_size=20, eef=0.9, max_generations=20, adaptation="jde",
+                         phase1_selection=selection, F=(0.3, 0.9), CR=(0.2, 0.4))
+    engine = MOEEDEngine(config)
+    state = engine.start(problem.xl, problem.xu, np.random.default_rng(2))
+    X = engine.ask(state)
+    engine.tell(state, X, evaluate(problem, X))
+    redrawn = []
+    for _ in range(5):
+        before_X = state.X.copy()
+        before_F = np.full(200, 0.6) if state.member_F is None else state.member_F.copy()
+        X = engine.ask(state)
+        F, CR = state.pending["F"], state.pending["CR"]
+        assert np.all((0.3 <= F) & (F <= 0.9)) and np.all((0 <= CR) & (CR <= 1))
+        redrawn.append(np.mean(F != before_F))
+        engine.tell(state, X, evaluate(problem, X))
+        assert state.member_F.shape == state.member_CR.shape == (200,)
+        for row, x in enumerate(state.X):  # each member's F and CR are those of the trial or target it is
+            trial = np.flatnonzero(np.all(X == x, axis=1))
+            if len(trial):
+                assert (state.member_F[row], state.member_CR[row]) == (F[trial[0]], CR[trial[0]])
+            else:
+                target = np.flatnonzero(np.all(before_X == x, axis=1))[0]
+                assert state.member_F[row] == before_F[target]
+    assert abs(np.mean(redrawn) - JDE_TAU) < 0.04
+
+
+def test_jde_crosses_zdt4s_local_fronts_where_fixed_parameters_stall():
+    """ZDT4, 19,000 evaluations (the issue's budget), seed 1: the improved preset with jDE against without (IGD, true front)."""
+    problem = pymoo_problem("zdt4")
+    result = {a: minimize(problem, MOEED(preset="improved", adaptation=a, max_evaluations=19_000), seed=1)
+              for a in ("none", "jde")}
+    scores = {a: igd(r.F, problem.pareto_front()) for a, r in result.items()}
+    assert scores["jde"] < scores["none"] / 3, scores
+    assert result["none"].algorithm.state.member_F is None  # the default draws F and CR per generation

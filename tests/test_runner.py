@@ -652,3 +652,19 @@ def test_a_run_recorded_on_the_v2_kernel_resumes_on_v2(tmp_path, monkeypatch):
     assert (old / "pareto.csv").read_bytes() == (tmp_path / "v2" / "pareto.csv").read_bytes()
     assert load_checkpoint(old / "checkpoint.npz")["state"].evaluation.F.tobytes() == \
         load_checkpoint(tmp_path / "v2" / "checkpoint.npz")["state"].evaluation.F.tobytes()
+
+
+@pytest.mark.parametrize("preset", ["paper", "improved"])
+def test_jde_adaptation_resumes_identically(tmp_path, preset):
+    """adaptation="jde": each member's F and CR are part of the checkpointed state, so an interrupted run
+    resumes bit-identically (in phase 1, where they are drawn and inherited)."""
+    config = replace(ZDT1, algorithm_options={"pop_size": 20, "second_pop_size": 40, "preset": preset,
+                                              "adaptation": "jde"})
+    whole = tmp_path / "whole"
+    start_run(config, whole)
+    run = tmp_path / "interrupted"
+    with pytest.raises(_Stop):
+        start_run(config, run, progress=_stop_after(20))
+    resume_run(run)
+    assert (run / "pareto.csv").read_bytes() == (whole / "pareto.csv").read_bytes()
+    assert _history_without_time(run / "history.csv") == _history_without_time(whole / "history.csv")

@@ -31,6 +31,10 @@ selects GDE3's selection in phase 1 (``phase1_selection="crowding"``: a trial an
 that do not dominate each other both stay, and the pool is cut back to BP by non-dominated
 fronts and crowding distance), ``CR = 0.3`` and ``eef = 0.9`` (docs/moeed-improved.md).
 
+``adaptation="jde"`` (an option, default ``"none"``; :data:`ADAPTATION`) gives each base
+member its own ``F`` and ``CR`` in phase 1, self-adapted as in jDE (issue 19; ablation in
+docs/compare/).
+
 The engine's state is a plain picklable value (:class:`EngineState`, holding its own
 ``numpy.random.Generator``), so a checkpoint is the state itself and a resumed run is
 bit-identical to an uninterrupted one.
@@ -45,6 +49,7 @@ import numpy as np
 from pymoo.core.algorithm import Algorithm
 from pymoo.core.evaluator import Evaluator
 from pymoo.core.population import Population
+from pymoo.termination.max_eval import MaximumFunctionCallTermination
 from pymoo.termination.max_gen import MaximumGenerationTermination
 
 from mechatron.algorithms.archive import Archive, accept, grid_cells
@@ -55,6 +60,13 @@ from mechatron.algorithms.dominance import (FEASIBLE, Evaluation, constrained_do
 
 PHASE2_SELECTION = ("non-dominated", "dominates-base")
 PHASE1_SELECTION = ("replace", "crowding")
+ADAPTATION = ("none", "jde")
+"""``"none"``: ``F`` and ``CR`` drawn per generation (the paper). ``"jde"`` (Brest et al. 2006):
+in phase 1 each base member carries its own ``F_i`` and ``CR_i`` (starting at the middle of
+the ``F`` and ``CR`` intervals); before a trial is bred, with probability ``JDE_TAU`` each is
+redrawn (``F_i`` from ``U[F]``, ``CR_i`` from ``U[0, 1]``), and the values travel with the trial
+when it survives selection, so settings that breed survivors spread. Phase 2 is unchanged."""
+JDE_TAU = 0.1
 PYMOO_OPTIONS = ("output", "display", "callback", "archive", "save_history", "verbose", "seed", "evaluator")
 """Keyword options passed on to ``pymoo.core.algorithm.Algorithm`` (it would swallow any other)."""
 
@@ -123,6 +135,7 @@ class MOEEDConfig:
     phase1_selection: str | None = None  # paper: "replace"
     preset: str = "paper"
     max_evaluations: int | None = None  # a budget: run until it is spent (see ``for_budget``)
+    adaptation: str = "none"  # "jde": each base member's own F and CR in phase 1 (see ADAPTATION)
 
     def __post_init__(self) -> None:
         def positive_int(name, minimum=1):
@@ -150,6 +163,8 @@ class MOEEDConfig:
             raise ValueError(f"phase1_selection must be one of {PHASE1_SELECTION}, got {self.phase1_selection!r}")
         if self.phase2_selection not in PHASE2_SELECTION:
             raise ValueError(f"phase2_selection must be one of {PHASE2_SELECTION}, got {self.phase2_selection!r}")
+        if self.adaptation not in ADAPTATION:
+            raise ValueError(f"adaptation must be one of {ADAPTATION}, got {self.adaptation!r}")
 
     @property
     def phase1_generations(self) -> int:
@@ -210,6 +225,8 @@ class EngineState:
     archive: Archive | None = None
     pending: dict = field(default_factory=dict)  # what the last ask produced
     last: dict = field(default_factory=dict)  # statistics of the last tell
+    member_F: np.ndarray | None = None  # adaptation "jde": each base member's F (BP,) and CR (BP,)
+    member_CR: np.ndarray | None = None
 
     def to_data(self) -> dict:
         """The state as a :mod:`mechatron.statedata` tree (the generator as its bit generator's state)."""
@@ -217,7 +234,7 @@ class EngineState:
                 "n_evaluations": self.n_evaluations, "n_failed": self.n_failed, "X": self.X,
                 "evaluation": None if self.evaluation is None else self.evaluation.to_data(),
                 "archive": None if self.archive is None else self.archive.to_data(),
-                "pending": self.pending, "last": self.last}
+                "pending": self.pending, "last": self.last, "member_F": self.member_F, "member_CR": self.member_CR}
 
     @classmethod
     def from_data(cls, data: dict, where: str = "state") -> "EngineState":
@@ -225,7 +242,8 @@ class EngineState:
         common = _population_state(data, where)
         return cls(**common, n_failed=_field(data, "n_failed", int, where, minimum=0),
                    archive=_optional(Archive.from_data, data, "archive", where, n_var=len(common["xl"])),
-                   pending=_field(data, "pending", dict, where), last=_field(data, "last", dict, where))
+                   pending=_field(data, "pending", dict, where), last=_field(data, "last", dict, where),
+                   **{name: array_field(data, name, where, 1, optional=True) for name in ("member_F", "member_CR")})
 
 
 def _optional(from_data, data: dict, name: str, where: str, **options):
@@ -278,6 +296,11 @@ class MOEEDEngine:
             X = state.xl + rng.random((c.pop_size, len(state.xl))) * (state.xu - state.xl)
             state.pending = {"kind": "initial"}
             return X
+        if c.adaptation == "jde" and (self.phase(state) == 1 or len(state.archive) == 0):
+            F, CR = self._jde_parameters(state)
+            trial, parent = rand1_bin(state.X, F[:, None], CR[:, None], rng)
+            state.pending = {"kind": "phase1", "F": F, "CR": CR}
+            return handle_bounds(trial, state.xl, state.xu, c.bound_handling, rng, parent=parent)
         F = rng.uniform(*c.F)
         CR = rng.uniform(*c.CR)
         if self.phase(state) == 1 or len(state.archive) == 0:
@@ -289,6 +312,17 @@ class MOEEDEngine:
             trial = binomial_crossover(base, mutant, CR, rng)
             parent = base
         return handle_bounds(trial, state.xl, state.xu, c.bound_handling, rng, parent=parent)
+
+    def _jde_parameters(self, state: EngineState) -> tuple[np.ndarray, np.ndarray]:
+        """Each target's ``F`` and ``CR`` (BP,) for this generation: its own, each redrawn with
+        probability ``JDE_TAU`` (:data:`ADAPTATION`)."""
+        c, rng, n = self.config, state.rng, len(state.X)
+        if state.member_F is None:
+            state.member_F, state.member_CR = np.full(n, np.mean(c.F)), np.full(n, np.mean(c.CR))
+        u = rng.random((4, n))
+        F = np.where(u[0] < JDE_TAU, c.F[0] + u[1] * (c.F[1] - c.F[0]), state.member_F)
+        CR = np.where(u[2] < JDE_TAU, u[3], state.member_CR)
+        return F, CR
 
     def _phase2_parents(self, state: EngineState):
         c, rng, A = self.config, state.rng, state.archive
@@ -334,6 +368,9 @@ class MOEEDEngine:
             state.generation += 1
         elif kind == "phase1":
             wins = constrained_dominates(evaluation, state.evaluation, rng)
+            if "F" in state.pending:  # adaptation "jde": a winning trial's F and CR replace its target's
+                state.member_F = np.where(wins, state.pending["F"], state.member_F)
+                state.member_CR = np.where(wins, state.pending["CR"], state.member_CR)
             state.X = np.where(wins[:, None], X, state.X)
             state.evaluation = evaluation.where(wins, state.evaluation)
             offered = wins & feasible
@@ -368,10 +405,18 @@ class MOEEDEngine:
         keep_target, keep_trial = ~wins, wins | both
         pool_X = np.concatenate([state.X[keep_target], X[keep_trial]])
         pool = Evaluation.concatenate([old.take(keep_target), evaluation.take(keep_trial)])
+        jde = "F" in state.pending  # adaptation "jde": F and CR travel with their members
+        if jde:
+            pool_F = np.concatenate([state.member_F[keep_target], state.pending["F"][keep_trial]])
+            pool_CR = np.concatenate([state.member_CR[keep_target], state.pending["CR"][keep_trial]])
         if len(pool) > self.config.pop_size:
             survivors = np.sort(crowded_survivors(pool, self.config.pop_size, rng))
             pool_X, pool = pool_X[survivors], pool.take(survivors)
+            if jde:
+                pool_F, pool_CR = pool_F[survivors], pool_CR[survivors]
         state.X, state.evaluation = pool_X, pool
+        if jde:
+            state.member_F, state.member_CR = pool_F, pool_CR
         return keep_trial & (evaluation.tier == FEASIBLE)
 
     def history_row(self, state: EngineState) -> dict:
@@ -385,47 +430,81 @@ class MOEEDEngine:
         return row
 
 
+def budget_config(options: dict, max_generations, max_evaluations, termination, default_max_generations: int
+                  ) -> MOEEDConfig:
+    """The :class:`MOEEDConfig` of a constructor's ``options``: ``max_generations`` (default
+    ``default_max_generations``), or ``MOEEDConfig.for_budget(max_evaluations, **options)``.
+
+    ValueError naming the fields when both, or a budget and a ``termination``, are given, and
+    when the budget cannot be planned (with the reason)."""
+    if max_evaluations is None:
+        return MOEEDConfig(**options, max_generations=default_max_generations if max_generations is None
+                           else max_generations)
+    if max_generations is not None:
+        raise ValueError(f"max_generations and max_evaluations: give one, not both (the budget "
+                         f"max_evaluations={max_evaluations!r} plans max_generations)")
+    if termination is not None:
+        raise ValueError("max_evaluations and termination: give one, not both (max_evaluations=N is the "
+                         "termination ('n_eval', N))")
+    try:
+        return MOEEDConfig.for_budget(max_evaluations, **options)
+    except ValueError as error:
+        raise ValueError(f"max_evaluations={max_evaluations!r} cannot be planned: {error}") from None
+
+
 class MOEED(Algorithm):
     """Multi-objective exhaustive-exploitation DE as a pymoo algorithm.
 
     ``minimize(problem, MOEED(eef=0.54, max_generations=6000), seed=1)`` runs it on any
     pymoo problem; ``res.X``/``res.F`` are the final external archive. Options are the
     fields of :class:`MOEEDConfig`; the default termination is ``max_generations``
-    generations after the initial population.
+    generations after the initial population (default 6000). ``max_evaluations=N`` is a
+    budget instead: the configuration is ``MOEEDConfig.for_budget(N, ...)`` (the phase switch
+    planned from it) and the run stops at the first generation reaching N evaluations, as
+    ``minimize(problem, MOEED(), ("n_eval", N))`` does. A termination given to ``minimize``
+    wins over the constructor's (pymoo's rule) and sets the horizon again.
     """
 
+    default_max_generations = 6000
+
     def __init__(self, pop_size=100, second_pop_size=200, archive_size=1000, grid_divisions=10, cell_capacity=40,
-                 eef=None, max_generations=6000, F=(0.3, 0.9), CR=None, bound_handling="clip",
+                 eef=None, max_generations=None, F=(0.3, 0.9), CR=None, bound_handling="clip",
                  phase2_selection="non-dominated", archive_initial=True, phase1_selection=None, preset="paper",
-                 termination=None, **kwargs):
+                 max_evaluations=None, adaptation="none", termination=None, **kwargs):
         refuse_unknown_options(type(self).__name__, kwargs,
                                [*(f.name for f in fields(MOEEDConfig)), "termination", *PYMOO_OPTIONS])
         if type(self) is MOEED and eef is not None:
             check_moeed_eef(eef)
-        self.config = MOEEDConfig(pop_size=pop_size, second_pop_size=second_pop_size, archive_size=archive_size,
-                                  grid_divisions=grid_divisions, cell_capacity=cell_capacity, eef=eef,
-                                  max_generations=max_generations, F=F, CR=CR, bound_handling=bound_handling,
-                                  phase2_selection=phase2_selection, archive_initial=archive_initial,
-                                  phase1_selection=phase1_selection, preset=preset)
+        options = dict(pop_size=pop_size, second_pop_size=second_pop_size, archive_size=archive_size,
+                       grid_divisions=grid_divisions, cell_capacity=cell_capacity, eef=eef, F=F, CR=CR,
+                       bound_handling=bound_handling, phase2_selection=phase2_selection,
+                       archive_initial=archive_initial, phase1_selection=phase1_selection, preset=preset,
+                       adaptation=adaptation)
+        self.config = budget_config(options, max_generations, max_evaluations, termination,
+                                    self.default_max_generations)
         if termination is None:
-            termination = MaximumGenerationTermination(max_generations + 1)  # pymoo counts the initial population
+            termination = (MaximumGenerationTermination(self.config.max_generations + 1)  # pymoo counts the
+                           if max_evaluations is None else MaximumFunctionCallTermination(max_evaluations))  # initial pop.
         super().__init__(termination=termination, **kwargs)
         self.engine = MOEEDEngine(self.config)
         self.state: EngineState | None = None
 
     def _setup(self, problem, **kwargs):
-        from pymoo.termination.max_eval import MaximumFunctionCallTermination
-
         from mechatron.problems.base import CoDesignProblem
 
         # a termination given to minimize() sets the horizon the phase switch is taken from
+        options = {k: v for k, v in self.config.__dict__.items() if k not in ("max_generations", "max_evaluations")}
         if isinstance(self.termination, MaximumGenerationTermination):
             generations = max(1, int(self.termination.n_max_gen) - 1)
-            if generations != self.config.max_generations:
-                self.config = replace(self.config, max_generations=generations)
-        elif isinstance(self.termination, MaximumFunctionCallTermination):
-            options = {k: v for k, v in self.config.__dict__.items() if k not in ("max_generations", "max_evaluations")}
-            self.config = MOEEDConfig.for_budget(int(self.termination.n_max_evals), **options)
+            if generations != self.config.max_generations or self.config.max_evaluations is not None:
+                self.config = MOEEDConfig(**options, max_generations=generations)
+        elif isinstance(self.termination, MaximumFunctionCallTermination) and np.isfinite(self.termination.n_max_evals):
+            budget = self.termination.n_max_evals
+            budget = int(budget) if float(budget).is_integer() else budget  # for_budget refuses a fraction
+            try:
+                self.config = MOEEDConfig.for_budget(budget, **options)
+            except ValueError as error:
+                raise ValueError(f"termination ('n_eval', {budget!r}) cannot be planned: {error}") from None
         self.engine = MOEEDEngine(self.config)
 
         if isinstance(problem, CoDesignProblem):
@@ -463,7 +542,9 @@ class MOEED(Algorithm):
 class MODE(MOEED):
     """The MODE baseline (seed 000 experiment 5): MOEED without exhaustive exploitation (``eef = 1``)."""
 
-    def __init__(self, pop_size=100, max_generations=9600, **kwargs):
+    default_max_generations = 9600
+
+    def __init__(self, pop_size=100, **kwargs):
         if "eef" in kwargs:
             raise TypeError("MODE has no eef option (it is MOEED with eef = 1)")
-        super().__init__(pop_size=pop_size, max_generations=max_generations, eef=1.0, **kwargs)
+        super().__init__(pop_size=pop_size, eef=1.0, **kwargs)

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field as dataclass_field
 
 import numpy as np
 
+from mechatron.algorithms.pymoo_peers import PEER_OPTIONS, PEER_PICKLE_GLOBALS, PEERS, build_peer, check_applies
 from mechatron.statedata import NUMPY_PICKLE_GLOBALS, DataError, array_field, field, restricted_loads
 
 PYMOO_ALGORITHMS = {
@@ -26,6 +27,7 @@ PYMOO_ALGORITHMS = {
     "spea2": ("pymoo.algorithms.moo.spea2", "SPEA2"),
     "smsemoa": ("pymoo.algorithms.moo.sms", "SMSEMOA"),
     "agemoea": ("pymoo.algorithms.moo.age", "AGEMOEA"),
+    **PEERS,  # ctaea, nsga3, moead: reference directions from n_obj and pop_size (mechatron.algorithms.pymoo_peers)
 }
 """Names accepted by :class:`PymooConfig` -> (module, class) in pymoo."""
 
@@ -35,6 +37,7 @@ PYMOO_ALGORITHM_OPTIONS = {
     "spea2": ("pop_size", "n_offsprings"),
     "smsemoa": ("pop_size", "n_offsprings"),
     "agemoea": ("pop_size", "n_offsprings"),
+    **PEER_OPTIONS,
 }
 """The constructor options a run may set (numbers and strings: they go to ``run.json``)."""
 
@@ -71,10 +74,12 @@ class PymooConfig:
                              f"got {self.evaluations}")
         self.build()  # pymoo checks the values (e.g. GDE3's variant)
 
-    def build(self):
-        """A fresh pymoo algorithm (not set up)."""
+    def build(self, n_obj: int = 2):
+        """A fresh pymoo algorithm (not set up); ``n_obj`` sets a peer's reference directions."""
         cls = pymoo_class(self.name)
         try:
+            if self.name in PEERS:
+                return build_peer(cls, self.name, self.options, n_obj)
             return cls(**self.options)
         except (TypeError, ValueError) as error:
             raise ValueError(f"algorithm_options: {self.name} refuses {self.options}: {error}") from None
@@ -113,10 +118,11 @@ PYMOO_PICKLE_GLOBALS = frozenset({
     "pymoo.util.nds.non_dominated_sorting.NonDominatedSorting", "pymoo.util.sliding_window.SlidingWindow",
     "numpy.sum",
     "mechatron.algorithms.pymoo_engine._pymoo_global",
-})
+}) | PEER_PICKLE_GLOBALS
 """Every class and function a pickled, set-up pymoo algorithm of :data:`PYMOO_ALGORITHMS` refers to
-(pymoo 0.6.2; its problem detached), found by recording them over runs of all five on ZDT1, ZDT3 and
-``serial-parallel-3dof`` (``tests/test_checkpoint_data.py`` checks it still covers them). With
+(pymoo 0.6.2; its problem detached), found by recording them over runs of the first five on ZDT1, ZDT3 and
+``serial-parallel-3dof`` and of the peers (:data:`~mechatron.algorithms.pymoo_peers.PEER_PICKLE_GLOBALS`) on
+ZDT1 and DTLZ2 (``tests/test_checkpoint_data.py`` and ``tests/test_compare.py`` check it still covers them). With
 :data:`mechatron.statedata.NUMPY_PICKLE_GLOBALS`, the only globals :func:`load_algorithm` resolves."""
 
 
@@ -246,7 +252,9 @@ class PymooEngine:
 
         from mechatron.problems.base import CoDesignProblem
 
-        algorithm = self.config.build()
+        if self.config.name in PEERS:
+            check_applies(self.config.name, problem, self.config.options)
+        algorithm = self.config.build(int(problem.n_obj))
         keys = ["F", "G", "H"]
         if isinstance(problem, CoDesignProblem):
             keys = ["F", "G", "tier"]
