@@ -28,6 +28,7 @@ import json
 import math
 import os
 import re
+import stat
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -45,6 +46,8 @@ __all__ = [
     "example_design_path",
     "reference_design",
     "load_design",
+    "read_json_file",
+    "read_limited",
     "replicate_design",
     "resolve_design_path",
     "result_summary",
@@ -60,6 +63,12 @@ PHYSICAL_FIELDS = {"mass": 5, "com_distance": 5, "com_angle": 5, "inertia": 5, "
 """Fields of ``parameters`` in the physical form and their lengths (one value per link)."""
 
 N_GAINS = 9
+
+MAX_DESIGN_BYTES = 1 << 20
+"""Largest design file read (bytes): a design is about 2 kB; anything far larger is not one."""
+
+MAX_JSON_DEPTH = 32
+"""Deepest nesting of arrays and objects accepted in a JSON file read here (run.json needs 5)."""
 """Length of ``gains`` in the physical form (``kp1, ki1, kd1, ..., kd3``)."""
 
 EXAMPLE_DESIGNS = {
@@ -106,6 +115,12 @@ def resolve_design_path(spec: str | os.PathLike) -> Path:
 
 
 # -- validation -------------------------------------------------------------------------
+def _short(value: Any, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters (an error message quotes untrusted input)."""
+    text = repr(value) if not isinstance(value, int) or abs(value) < 10 ** 30 else f"an integer of {len(str(value))} digits"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def _numbers(where: str, field: str, value: Any, length: int) -> list[float]:
     """``value`` as a list of ``length`` finite floats, or a ValueError naming ``field``."""
     if isinstance(value, np.ndarray):
@@ -117,10 +132,14 @@ def _numbers(where: str, field: str, value: Any, length: int) -> list[float]:
     out = []
     for k, v in enumerate(value):
         if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-            raise ValueError(f"{where}: {field}[{k}] must be a number, got {v!r}")
-        if not math.isfinite(float(v)):
-            raise ValueError(f"{where}: {field}[{k}] must be finite, got {v!r}")
-        out.append(float(v))
+            raise ValueError(f"{where}: {field}[{k}] must be a number, got {_short(v)}")
+        try:
+            value = float(v)
+        except OverflowError:  # an integer beyond the float range, e.g. 10**400
+            value = math.inf
+        if not math.isfinite(value):
+            raise ValueError(f"{where}: {field}[{k}] must be finite, got {_short(v)}")
+        out.append(value)
     return out
 
 
@@ -142,16 +161,16 @@ def validate_design(design: Any, where: str = "design", problem: CoDesignProblem
         raise ValueError(f"{where}: a design must be a JSON object, got {type(design).__name__}")
     unknown = [k for k in design if k not in DESIGN_KEYS]
     if unknown:
-        raise ValueError(f"{where}: unknown key(s) {', '.join(map(repr, unknown))}; "
+        raise ValueError(f"{where}: unknown key(s) {', '.join(_short(k) for k in unknown[:5])}; "
                          f"valid keys: {', '.join(DESIGN_KEYS)}")
     out: dict[str, Any] = {}
     for key in ("problem", "variant", "note"):
         if key in design:
             if not isinstance(design[key], str):
-                raise ValueError(f"{where}: '{key}' must be a string, got {design[key]!r}")
+                raise ValueError(f"{where}: '{key}' must be a string, got {_short(design[key])}")
             out[key] = design[key]
     if "problem" in out and out["problem"] not in problem_names():
-        raise ValueError(f"{where}: 'problem': unknown problem {out['problem']!r}; "
+        raise ValueError(f"{where}: 'problem': unknown problem {_short(out['problem'])}; "
                          f"valid names: {', '.join(problem_names())}")
     has_x = "x" in design
     has_physical = "parameters" in design or "gains" in design
@@ -187,21 +206,88 @@ def load_design(path: str | os.PathLike, problem: CoDesignProblem | None = None)
     """Read and validate a design file; returns the normalised design (see the module docstring).
 
     Raises ValueError naming the file and the offending field (e.g.
-    ``"design.json: 'x' must have 64 values, got 63"``); FileNotFoundError if absent.
+    ``"design.json: 'x' must have 64 values, got 63"``), or what is wrong with the file itself
+    (not a regular file, over :data:`MAX_DESIGN_BYTES`, not UTF-8, not JSON, nested deeper than
+    :data:`MAX_JSON_DEPTH`); FileNotFoundError if absent.
     """
-    where = os.fspath(path)
     if Path(path).is_dir():
-        raise ValueError(f"{where} is a directory, not a design file; give a JSON design file "
+        raise ValueError(f"{os.fspath(path)} is a directory, not a design file; give a JSON design file "
                          f"(or a bundled example: {', '.join(EXAMPLE_DESIGNS)})")
+    design = read_json_file(path, "a design file", MAX_DESIGN_BYTES)
+    return validate_design(design, os.fspath(path), problem)
+
+
+# -- reading untrusted files ---------------------------------------------------------------
+def read_limited(path: str | os.PathLike, what: str, max_bytes: int) -> bytes:
+    """The bytes of the regular file ``path``, refusing (ValueError naming ``path`` and ``what`` it
+    should be) a directory, a device or pipe, or more than ``max_bytes`` bytes (only that much is
+    read). FileNotFoundError if absent; other OS errors become ValueError naming the file."""
+    where = os.fspath(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        raise
+    except OSError as error:
+        raise ValueError(f"cannot read {where}: {error.strerror or error}") from None
+    if stat.S_ISDIR(mode):
+        raise ValueError(f"{where} is a directory, not {what}")
+    if not stat.S_ISREG(mode):
+        raise ValueError(f"{where} is not a regular file (a device or a pipe?), not {what}")
+    try:
+        with open(path, "rb") as handle:
+            data = handle.read(max_bytes + 1)
+    except OSError as error:
+        raise ValueError(f"cannot read {where}: {error.strerror or error}") from None
+    if len(data) > max_bytes:
+        raise ValueError(f"{where} is larger than {max_bytes:,} bytes: too large for {what}")
+    return data
+
+
+def _unique_keys(pairs: list) -> dict:
+    """``json`` object hook refusing a key given twice (which value counts would be a guess)."""
+    out = {}
+    for key, value in pairs:
+        if key in out:
+            raise ValueError(f"the key {key[:40]!r} appears twice in one object")
+        out[key] = value
+    return out
+
+
+def _depth(obj: Any) -> int:
+    """Nesting depth of lists and dicts in ``obj`` (a scalar: 0), without recursion."""
+    deepest, stack = 0, [(obj, 1)]
+    while stack:
+        value, depth = stack.pop()
+        if isinstance(value, (list, dict)):
+            deepest = max(deepest, depth)
+            stack.extend((v, depth + 1) for v in (value.values() if isinstance(value, dict) else value))
+    return deepest
+
+
+def read_json_file(path: str | os.PathLike, what: str, max_bytes: int, max_depth: int = MAX_JSON_DEPTH) -> Any:
+    """The JSON value in ``path`` (an untrusted file), read with bounds: at most ``max_bytes`` bytes
+    (:func:`read_limited`), UTF-8, valid JSON, no key twice in an object, lists and objects nested at
+    most ``max_depth`` deep. Any failure is one ValueError naming the file (``what`` says what it
+    should have been, e.g. ``"a design file"``); FileNotFoundError if absent. Numbers are Python's
+    (``NaN``, ``1e400`` -> inf, big integers): the caller checks their types and ranges."""
+    where = os.fspath(path)
+    data = read_limited(path, what, max_bytes)
+    try:
+        text = data.decode("utf-8")
     except UnicodeDecodeError as error:
-        raise ValueError(f"{where}: not a UTF-8 text file ({error})") from None
+        raise ValueError(f"{where}: not a UTF-8 text file (byte {error.start}: {error.reason}), not {what}") from None
     try:
-        design = json.loads(text)
+        value = json.loads(text, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as error:
         raise ValueError(f"{where}: invalid JSON at line {error.lineno}, column {error.colno}: {error.msg}") from None
-    return validate_design(design, where, problem)
+    except RecursionError:
+        raise ValueError(f"{where}: nested deeper than {max_depth} levels, not {what}") from None
+    except ValueError as error:  # a repeated key, an integer of more than 4300 digits
+        why = "an integer of more than 4,300 digits" if "integer string conversion" in str(error) else str(error)
+        raise ValueError(f"{where}: invalid JSON: {why[:200]}") from None
+    if _depth(value) > max_depth:
+        raise ValueError(f"{where}: nested deeper than {max_depth} levels, not {what}")
+    return value
 
 
 def save_design(path: str | os.PathLike, *, problem: str = "serial-parallel-3dof", x=None,
