@@ -204,11 +204,27 @@ def _failure_advice(summary: dict, problem, integrator: str) -> str:
     return text
 
 
-def _refuse_missing_folders(*targets: Optional[Path]) -> None:
-    """Usage error (exit 2) for an output file whose folder does not exist (None: no output)."""
+def _check_outputs(*targets: Optional[Path], force: bool = False) -> None:
+    """Usage error (exit 2), before any work, for user-named output files (None: no output) that may not
+    be written: a missing folder, a directory, a run's own file (never), an existing file without
+    ``--force`` (:func:`mechatron.experiments.check_output_file`), or two outputs naming one file."""
+    from mechatron.experiments import RunError, check_output_file
+
+    seen = {}
     for target in targets:
-        if target is not None and not target.parent.is_dir():
-            raise _fail(f"cannot write {target}: no directory {target.parent}")
+        if target is None:
+            continue
+        try:
+            check_output_file(target, force=force)
+        except RunError as error:
+            raise _fail(str(error)) from None
+        resolved = target.resolve()
+        if resolved in seen:
+            raise _fail(f"{seen[resolved]} and {target} name the same file; give two file names")
+        seen[resolved] = target
+
+
+_FORCE_HELP = "Overwrite output files that exist (a run's own files are never overwritten)."
 
 
 _ROBUST_HELP = ("Judge over scenarios, e.g. initial-state:20:0.1 (20 starts within 10 %), parameters:4:0.1 "
@@ -270,12 +286,13 @@ def evaluate(
     robust_statistic: str = typer.Option("mean", "--statistic",
                                          help="With --robust: mean, worst or cvar:ALPHA."),
     robust_seed: int = typer.Option(0, "--seed", help="With --robust: seed of the random scenarios."),
+    force: bool = typer.Option(False, "--force", help=_FORCE_HELP),
 ) -> None:
     """Simulate one design and report objectives, constraints and peak torques (with --robust: over scenarios)."""
     if robust_spec is None and (robust_statistic != "mean" or robust_seed != 0):
         raise _fail("--statistic and --seed apply with --robust SPEC")
     _check_plot(plot)  # before simulating, so a typo costs nothing
-    _refuse_missing_folders(plot, json_out)
+    _check_outputs(plot, json_out, force=force)
     path = resolve_design_path(design)
     named_design = None
     if not path.exists():  # a reference design of the problem, e.g. five-bar's "synergetic"
@@ -557,11 +574,14 @@ def _drive(action, total: int | None, description: str, out: Path, resume_hint: 
 
 
 def _write_front(out: Path, plot: Path) -> None:
-    from mechatron.experiments import load_front, read_run_info
+    from mechatron.experiments import RunError, load_front, read_run_info
     from mechatron.plotting import plot_front
 
-    F, names = load_front(out)
-    names = read_run_info(out).get("objective_labels") or names  # with meaning and units where known
+    try:
+        F, names = load_front(out)
+        names = read_run_info(out).get("objective_labels") or names  # with meaning and units where known
+    except RunError as error:
+        raise _fail(f"no front figure: {error}", code=1) from None
     if F.shape[1] != 2:
         err_console.print(f"[yellow]note:[/yellow] no front figure for {F.shape[1]} objectives")
         return
@@ -620,6 +640,7 @@ def optimize(
                                                  "(a constraint; default 0)."),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP),
     local_cluster: Optional[int] = typer.Option(None, "--local-cluster", metavar="N", help=_LOCAL_CLUSTER_HELP),
+    force: bool = typer.Option(False, "--force", help="Overwrite the --plot figure if it exists."),
 ) -> None:
     """Run MOEED, MODE, hybrid or DE in a resumable run directory.
 
@@ -673,6 +694,7 @@ def optimize(
     except ValueError as error:
         raise _fail(str(error)) from None
     _check_plot(plot)
+    _check_outputs(plot, force=force)
     _check_new_run(out)
     total = config.evaluations
     budget = f"{evaluations:,} evaluations"
@@ -702,18 +724,21 @@ def optimize(
 def resume(
     out: Path = typer.Argument(..., metavar="RUN_DIR", help="Run directory written by optimize or demo."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="Also write the front figure (PNG, PDF, SVG)."),
+    force: bool = typer.Option(False, "--force", help="Overwrite the --plot figure if it exists."),
 ) -> None:
     """Continue an interrupted run from its last checkpoint (a completed run is left as it is)."""
-    from mechatron.experiments import RunConfig, RunError, read_run_info, resume_run
+    from mechatron.experiments import CheckpointError, RunConfig, RunError, read_run_info, resume_run
 
     _check_plot(plot)
-    _refuse_missing_folders(plot)  # before resuming, so a typo costs nothing
+    _check_outputs(plot, force=force)  # before resuming, so a typo costs nothing
     total = None
     try:
         info = read_run_info(out)
         total = RunConfig.from_dict(info["config"]).evaluations
-    except (RunError, ValueError):
-        pass  # resume_run reports what is wrong (or resumes from the checkpoint alone)
+    except CheckpointError as error:  # a damaged run.json: say so before touching anything
+        raise _fail(str(error)) from None
+    except RunError:
+        pass  # no run.json: resume_run reports what is wrong (or resumes from the checkpoint alone)
     summary = _drive(lambda update: resume_run(out, progress=update), total, "resume", out)
     if summary.already_complete:
         console.print(escape(summary.message))
@@ -726,12 +751,14 @@ def resume(
 def export(
     out: Path = typer.Argument(..., metavar="RUN_DIR", help="A completed run directory."),
     row: int = typer.Option(..., "--row", "-k", help="Row of pareto.csv (0 = the first archive member)."),
-    design_file: Path = typer.Option(..., "--out", "-o", help="Design file to write (JSON)."),
+    design_file: Path = typer.Option(..., "--out", "-o", help="Design file to write (JSON); never a run's own file."),
+    force: bool = typer.Option(False, "--force", help="Overwrite the design file if it exists."),
 ) -> None:
     """Write one pareto.csv row of a run as a design file, for `mechatron evaluate --design`."""
     from mechatron.experiments import RunError, design_from_pareto
     from mechatron.io import save_design
 
+    _check_outputs(design_file, force=force)
     try:
         design = design_from_pareto(out, row)
         save_design(design_file, **design)

@@ -224,15 +224,17 @@ def read_limited(path: str | os.PathLike, what: str, max_bytes: int) -> bytes:
     read). FileNotFoundError if absent; other OS errors become ValueError naming the file."""
     where = os.fspath(path)
     try:
-        mode = os.stat(path).st_mode
+        info = os.stat(path)
     except FileNotFoundError:
         raise
     except OSError as error:
         raise ValueError(f"cannot read {where}: {error.strerror or error}") from None
-    if stat.S_ISDIR(mode):
+    if stat.S_ISDIR(info.st_mode):
         raise ValueError(f"{where} is a directory, not {what}")
-    if not stat.S_ISREG(mode):
+    if not stat.S_ISREG(info.st_mode):
         raise ValueError(f"{where} is not a regular file (a device or a pipe?), not {what}")
+    if info.st_size > max_bytes:
+        raise ValueError(f"{where} is larger than {max_bytes:,} bytes ({info.st_size:,}): too large for {what}")
     try:
         with open(path, "rb") as handle:
             data = handle.read(max_bytes + 1)

@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from mechatron.experiments.paper1 import run_one
-from mechatron.experiments.runner import FRONTS, HISTORY, RunConfig, load_front, read_run_info
+from mechatron.experiments.runner import RunConfig, RunFileError, load_front, read_fronts, read_history, read_run_info
 from mechatron.io import write_bytes_atomic, write_json_atomic
 from mechatron.metrics import filtered_front, hypervolume, igd
 
@@ -132,17 +132,19 @@ def reference_front(config: RunConfig) -> np.ndarray | None:
 
 
 def _first_feasible(out: Path) -> int | None:
-    with open(out / HISTORY, newline="", encoding="utf-8") as handle:
-        for row in csv.DictReader(handle):
-            if int(float(row["archive_size"] or 0)) > 0:
-                return int(float(row["evaluations"]))
+    """Evaluations of the first generation of ``out``'s history with a non-empty front, or None."""
+    for row in read_history(out):
+        if (row.get("archive_size") or 0) > 0:
+            return int(row["evaluations"])
     return None
 
 
-def _snapshots(out: Path) -> tuple[np.ndarray, list[np.ndarray]]:
-    with np.load(out / FRONTS) as data:
-        evaluations = data["evaluations"]
-        return evaluations, [data[f"F_{k}"] for k in range(len(evaluations))]
+def _recorded(out: Path, info: dict, group: str, key: str):
+    """``info[group][key]`` of ``out``'s run.json (checked by :func:`read_run_info`), or RunFileError if absent."""
+    value = (info.get(group) or {}).get(key)
+    if value is None:
+        raise RunFileError(f"{out / 'run.json'}: '{group}.{key}' is missing; it was left untouched")
+    return value
 
 
 def indicators(fronts: dict, reference: np.ndarray | None) -> dict:
@@ -228,13 +230,13 @@ def tabulate(out: Path, configs: dict, dirs: list[Path], plots: bool = True) -> 
         label, seed = key
         info = read_run_info(d)
         F = finals[key]
-        evals, snaps = _snapshots(d)
+        evals, snaps = read_fronts(d, len(names))
         curves.setdefault(label, []).append((evals, np.array([ind["hv"](S) for S in snaps])))
         rows.append({"algorithm": label, "seed": seed, "hypervolume": ind["hv"](F),
                      "igd": ind["igd"](F) if ind["igd"] else None,
                      "first_feasible_evaluations": _first_feasible(d), "front_size": len(F),
-                     "evaluations": int(info["summary"]["evaluations"]),
-                     "wall_seconds": float(info["timings"]["elapsed_seconds"]),
+                     "evaluations": _recorded(d, info, "summary", "evaluations"),
+                     "wall_seconds": float(_recorded(d, info, "timings", "elapsed_seconds")),
                      "run_dir": os.path.relpath(d, out)})
     summary = []
     for label in dict.fromkeys(k[0] for k in keys):

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,7 +29,8 @@ import numpy as np
 from mechatron import metrics
 from mechatron.algorithms import MOEEDConfig
 from mechatron.experiments.claims import Verdict, all_of, compare, missing, ordered, verdict
-from mechatron.experiments.runner import RunConfig, read_run_info, resume_run, start_run
+from mechatron.experiments.runner import (RunConfig, RunFileError, read_history, read_pareto, read_run_info,
+                                         resume_run, start_run)
 from mechatron.io import example_design_path, load_design, physical_arguments, write_bytes_atomic, write_json_atomic
 from mechatron.problems import get_problem
 from mechatron.problems.serial_parallel_3dof import INITIAL_STATE, VARIABLE_NAMES
@@ -120,11 +120,6 @@ def run_experiments(out: Path, scale: float = 1.0, runs: int = 5, progress=None,
 # -- reading run directories -----------------------------------------------------------------
 
 
-def _read_csv(path: Path) -> list[dict]:
-    with open(path, newline="") as handle:
-        return list(csv.DictReader(handle))
-
-
 @dataclass
 class RunData:
     """What the analysis needs of one run directory."""
@@ -137,13 +132,24 @@ class RunData:
 
 
 def load_run(run_dir: Path) -> RunData:
-    rows = _read_csv(run_dir / "pareto.csv")
-    X = np.array([[float(r[name]) for name in VARIABLE_NAMES] for r in rows]).reshape(-1, 64)
-    F = np.array([[float(r["J1"]), float(r["J2"])] for r in rows]).reshape(-1, 2)
-    history = _read_csv(run_dir / "history.csv")
-    sizes = {int(h["generation"]): int(h["archive_size"]) for h in history}
-    info = json.loads((run_dir / "run.json").read_text())
-    seconds = float(info.get("timings", {}).get("elapsed_seconds", np.nan))
+    """A complete run's archive, archive sizes and times, from its checked files (RunError for an
+    unfinished run, RunFileError naming a damaged file: :func:`~mechatron.experiments.read_pareto`)."""
+    info = read_run_info(run_dir)
+    header, values = read_pareto(run_dir, info)
+    missing = [n for n in (*VARIABLE_NAMES, "J1", "J2") if n not in header]
+    if missing:
+        raise RunFileError(f"{Path(run_dir) / 'pareto.csv'} lacks the column(s) {', '.join(missing[:5])} of a "
+                           f"serial-parallel-3dof run; it was left untouched")
+    X = values[:, [header.index(name) for name in VARIABLE_NAMES]].reshape(-1, 64)
+    F = values[:, [header.index("J1"), header.index("J2")]].reshape(-1, 2)
+    history = read_history(run_dir)
+    sizes = {}
+    for line, h in enumerate(history, start=2):
+        if not (isinstance(h.get("archive_size"), int) and not isinstance(h["archive_size"], bool)):
+            raise RunFileError(f"{Path(run_dir) / 'history.csv'}: line {line}, column 'archive_size' must be an "
+                               f"integer; it was left untouched")
+        sizes[h["generation"]] = h["archive_size"]
+    seconds = float((info.get("timings") or {}).get("elapsed_seconds", np.nan))
     return RunData(X, F, sizes, seconds, int(history[-1]["evaluations"]) if history else 0)
 
 

@@ -38,7 +38,6 @@ infeasible by constraint distance, then failed (a penalty ladder).
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 
@@ -47,7 +46,7 @@ import numpy as np
 from mechatron.experiments.claims import CONFIRMED, NOT_CONFIRMED, Verdict, compare
 from mechatron.experiments.claims import verdict as claim_verdict
 from mechatron.experiments.paper1 import run_one
-from mechatron.experiments.runner import RunConfig, read_run_info
+from mechatron.experiments.runner import RunConfig, RunFileError, read_best, read_history, read_run_info
 from mechatron.io import write_bytes_atomic, write_json_atomic
 from mechatron.problems import get_problem
 
@@ -305,6 +304,36 @@ def _simulated_J(value):
     return value if value is not None and abs(value) <= CLIP else None
 
 
+_HYBRID_INTS = ("generation", "FE", "FNE", "unsimulated", "FE_generation", "FNE_generation", "unsimulated_generation")
+_HYBRID_NUMBERS = ("elapsed_seconds", "mean_violations", "feasible_fraction", "best_J")
+
+
+def _hybrid_history(run_dir: Path) -> list[dict]:
+    """``history.csv`` of a hybrid or DE run (:func:`read_history`), the columns read here checked by type."""
+    rows = read_history(run_dir)
+    for line, row in enumerate(rows, start=2):
+        checks = [(k, _is_count(row.get(k)), "an integer >= 0") for k in _HYBRID_INTS]
+        checks += [(k, _is_real(row.get(k)), "a number") for k in _HYBRID_NUMBERS]
+        checks += [("mean_J", row.get("mean_J") is None or _is_real(row["mean_J"]), "a number or empty"),
+                   ("best_feasible", isinstance(row.get("best_feasible"), bool), "True or False"),
+                   ("phase", row.get("phase") in ("de", "sqp"), "de or sqp")]
+        if row.get("phase") == "sqp":
+            checks += [("sqp_iterations", _is_count(row.get("sqp_iterations")), "an integer >= 0")]
+        for key, ok, want in checks:
+            if not ok:
+                raise RunFileError(f"{run_dir / 'history.csv'}: line {line}, column {key!r} must be {want}, got "
+                                   f"{str(row.get(key))[:40]!r}; it was left untouched")
+    return rows
+
+
+def _is_count(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+def _is_real(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def read_hybrid_run(run_dir: Path) -> dict:
     """One finished hybrid or DE run: the DE phase's counts and times, its best at ``G_max``, the
     SQP's outcome (hybrid) and the final best; ``history`` holds the per-generation rows."""
@@ -312,36 +341,42 @@ def read_hybrid_run(run_dir: Path) -> dict:
     info = read_run_info(run_dir)
     if info.get("status") != "complete":
         raise ValueError(f"{run_dir} is not complete (status {info.get('status')!r}); rerun the command to finish it")
-    best = json.loads((run_dir / "best.json").read_text())
-    with open(run_dir / "history.csv", newline="") as handle:
-        history = list(csv.DictReader(handle))
+    best = read_best(run_dir)
+    history = _hybrid_history(run_dir)
     de_rows = [r for r in history if r["phase"] == "de"]
     sqp_rows = [r for r in history if r["phase"] == "sqp"]
+    summary = info.get("summary") or {}
+    damage = ("history.csv has no DE rows" if not de_rows else "best.json has an empty F" if not best["F"]
+              else None if {"evaluations", "elapsed_seconds"} <= set(summary)
+              else "run.json lacks summary.evaluations or summary.elapsed_seconds")
+    if damage is not None:
+        raise RunFileError(f"{run_dir} is damaged: {damage}; it was left untouched")
+    config = RunConfig.from_dict(info["config"])
     last = de_rows[-1]
-    feasible_from = next((int(r["generation"]) for r in de_rows if float(r["feasible_fraction"]) == 1.0), None)
+    feasible_from = next((r["generation"] for r in de_rows if r["feasible_fraction"] == 1.0), None)
     record = dict(
-        dir=run_dir.name, seed=int(info["config"]["seed"]), algorithm=info["config"]["algorithm"],
-        budget=int(info["config"]["evaluations"]), generations=int(last["generation"]),
-        pop_size=int(info["engine_config"]["pop_size"]),
-        de_seconds=float(last["elapsed_seconds"]), FE=int(last["FE"]) - int(last["unsimulated"]),
-        FNE=int(last["FNE"]), NS=int(last["unsimulated"]),
-        J_gmax=_simulated_J(last["best_J"]), feasible_gmax=last["best_feasible"] == "True",
+        dir=run_dir.name, seed=config.seed, algorithm=config.algorithm,
+        budget=config.evaluations, generations=last["generation"],
+        pop_size=int(config.engine_config().pop_size),
+        de_seconds=float(last["elapsed_seconds"]), FE=last["FE"] - last["unsimulated"],
+        FNE=last["FNE"], NS=last["unsimulated"],
+        J_gmax=_simulated_J(last["best_J"]), feasible_gmax=last["best_feasible"] is True,
         all_feasible_generation=feasible_from,
-        evaluations=int(info["summary"]["evaluations"]), seconds=float(info["summary"]["elapsed_seconds"]),
+        evaluations=int(summary["evaluations"]), seconds=float(summary["elapsed_seconds"]),
         J=_simulated_J(best["F"][0]), status=best["status"], found_by=best["found_by"], sqp=None,
         history=dict(generation=[int(r["generation"]) for r in de_rows],
                      mean_J=[_number(r["mean_J"]) for r in de_rows],
                      best_J=[_simulated_J(r["best_J"]) for r in de_rows],
                      mean_violations=[float(r["mean_violations"]) for r in de_rows],
-                     FE_generation=[int(r["FE_generation"]) - int(r["unsimulated_generation"]) for r in de_rows],
-                     NS_generation=[int(r["unsimulated_generation"]) for r in de_rows],
-                     FNE_generation=[int(r["FNE_generation"]) for r in de_rows]))
+                     FE_generation=[r["FE_generation"] - r["unsimulated_generation"] for r in de_rows],
+                     NS_generation=[r["unsimulated_generation"] for r in de_rows],
+                     FNE_generation=[r["FNE_generation"] for r in de_rows]))
     if sqp_rows:
         s = sqp_rows[-1]
         record["sqp"] = dict(seconds=float(s["elapsed_seconds"]) - record["de_seconds"],
-                             iterations=int(s["sqp_iterations"]),
-                             FE=int(s["FE_generation"]) - int(s["unsimulated_generation"]),
-                             FNE=int(s["FNE_generation"]), NS=int(s["unsimulated_generation"]), message=s["sqp_message"],
+                             iterations=s["sqp_iterations"],
+                             FE=s["FE_generation"] - s["unsimulated_generation"],
+                             FNE=s["FNE_generation"], NS=s["unsimulated_generation"], message=s.get("sqp_message") or "",
                              start_feasible=record["feasible_gmax"], diverged=best["status"] != "feasible")
     return record
 
