@@ -47,7 +47,7 @@ from mechatron.experiments.claims import CONFIRMED, NOT_CONFIRMED, Verdict, comp
 from mechatron.experiments.claims import verdict as claim_verdict
 from mechatron.experiments.paper1 import run_one
 from mechatron.experiments.runner import RunConfig, RunFileError, read_best, read_history, read_run_info
-from mechatron.io import write_bytes_atomic, write_json_atomic
+from mechatron.io import read_json_file, write_bytes_atomic, write_json_atomic
 from mechatron.problems import get_problem
 
 PAPER_TABLE4 = {  # m (kg), lc (m), I (1e-4 kg m^2) of links 1-4
@@ -162,7 +162,10 @@ def run_sequential(out: Path, scale: float, runs: int) -> dict:
     for seed in range(1, runs + 1):
         path = folder / f"seed{seed}.json"
         if path.exists():
-            stored = json.loads(path.read_text())
+            stored = read_json_file(path, "a sequential design of mechatron reproduce paper2", 1 << 20)
+            if not isinstance(stored, dict) or not isinstance(stored.get("stage2_tracking"), (int, float)):
+                raise ValueError(f"{path} is not a sequential design record (no 'stage2_tracking'); delete it to "
+                                 f"compute it again")
             if stored.get("scale") != scale:
                 raise ValueError(f"{path} holds a sequential design at scale {stored.get('scale')}, not {scale}; "
                                  "use another --out")

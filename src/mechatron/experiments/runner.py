@@ -53,6 +53,14 @@ Files in the run directory:
 - ``.lock``: ``fcntl.flock``-ed while a process runs in the directory (it holds that process's
   id). It stays in a finished run, unlocked and harmless: only a held lock means "in use".
 
+Reading a run directory: its files are untrusted input (a run travels). :func:`read_run_info`,
+:func:`read_pareto` (and :func:`load_front`, :func:`design_from_pareto`), :func:`read_history`,
+:func:`read_best` and :func:`read_fronts` check sizes, encodings, nesting, types and ranges, and
+that the files agree with ``run.json`` (e.g. ``pareto.csv`` has ``summary.archive_size`` rows);
+a failure is a :class:`RunFileError` naming the file and the field or line, and nothing is
+changed. :func:`check_output_file` says whether a command may write a user-named file (never a
+run's own file; an existing one only when forced).
+
 Determinism: every random draw comes from the generator in the engine state, seeded by
 ``seed``; checkpoints are taken only between generations and change nothing, so timing
 never affects results. A run killed at any moment (SIGKILL included) and resumed ends
