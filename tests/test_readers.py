@@ -251,6 +251,17 @@ def test_evaluate_outputs_follow_the_same_rule(sp_run, tmp_path, option, name):
     _one_line_error(same, "name the same file")
 
 
+def test_optimize_plot_refuses_an_existing_figure_before_the_run(tmp_path):
+    (tmp_path / "front.png").write_bytes(b"old")
+    args = ["optimize", "--problem", "pymoo:zdt1", "--evaluations", "600", "--seed", "1", "--out",
+            str(tmp_path / "run"), "--pop-size", "10", "--second-pop-size", "20", "--plot", str(tmp_path / "front.png")]
+    _one_line_error(runner.invoke(app, args), "front.png exists; give --force")
+    assert not (tmp_path / "run").exists() and (tmp_path / "front.png").read_bytes() == b"old"
+    forced = runner.invoke(app, args + ["--force"])
+    assert forced.exit_code == 0, forced.output
+    assert (tmp_path / "front.png").read_bytes()[:4] == b"\x89PNG"
+
+
 # -- resume, plots and compare on real (short) runs --------------------------------------------------
 @pytest.fixture(scope="module")
 def zdt_runs(tmp_path_factory):

@@ -52,6 +52,7 @@ __all__ = [
     "resolve_design_path",
     "result_summary",
     "save_design",
+    "short_repr",
     "validate_design",
     "write_json_atomic",
 ]
@@ -115,9 +116,12 @@ def resolve_design_path(spec: str | os.PathLike) -> Path:
 
 
 # -- validation -------------------------------------------------------------------------
-def _short(value: Any, limit: int = 60) -> str:
-    """``repr(value)`` cut to ``limit`` characters (an error message quotes untrusted input)."""
-    text = repr(value) if not isinstance(value, int) or abs(value) < 10 ** 30 else f"an integer of {len(str(value))} digits"
+def short_repr(value: Any, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters (an error message quoting untrusted input); a huge
+    integer is described by its number of digits."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10 ** 30:
+        return f"an integer of {len(str(abs(value)))} digits"
+    text = repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
@@ -132,13 +136,13 @@ def _numbers(where: str, field: str, value: Any, length: int) -> list[float]:
     out = []
     for k, v in enumerate(value):
         if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-            raise ValueError(f"{where}: {field}[{k}] must be a number, got {_short(v)}")
+            raise ValueError(f"{where}: {field}[{k}] must be a number, got {short_repr(v)}")
         try:
             value = float(v)
         except OverflowError:  # an integer beyond the float range, e.g. 10**400
             value = math.inf
         if not math.isfinite(value):
-            raise ValueError(f"{where}: {field}[{k}] must be finite, got {_short(v)}")
+            raise ValueError(f"{where}: {field}[{k}] must be finite, got {short_repr(v)}")
         out.append(value)
     return out
 
@@ -161,16 +165,16 @@ def validate_design(design: Any, where: str = "design", problem: CoDesignProblem
         raise ValueError(f"{where}: a design must be a JSON object, got {type(design).__name__}")
     unknown = [k for k in design if k not in DESIGN_KEYS]
     if unknown:
-        raise ValueError(f"{where}: unknown key(s) {', '.join(_short(k) for k in unknown[:5])}; "
+        raise ValueError(f"{where}: unknown key(s) {', '.join(short_repr(k) for k in unknown[:5])}; "
                          f"valid keys: {', '.join(DESIGN_KEYS)}")
     out: dict[str, Any] = {}
     for key in ("problem", "variant", "note"):
         if key in design:
             if not isinstance(design[key], str):
-                raise ValueError(f"{where}: '{key}' must be a string, got {_short(design[key])}")
+                raise ValueError(f"{where}: '{key}' must be a string, got {short_repr(design[key])}")
             out[key] = design[key]
     if "problem" in out and out["problem"] not in problem_names():
-        raise ValueError(f"{where}: 'problem': unknown problem {_short(out['problem'])}; "
+        raise ValueError(f"{where}: 'problem': unknown problem {short_repr(out['problem'])}; "
                          f"valid names: {', '.join(problem_names())}")
     has_x = "x" in design
     has_physical = "parameters" in design or "gains" in design

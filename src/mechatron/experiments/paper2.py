@@ -47,7 +47,7 @@ from mechatron.experiments.claims import CONFIRMED, NOT_CONFIRMED, Verdict, comp
 from mechatron.experiments.claims import verdict as claim_verdict
 from mechatron.experiments.paper1 import run_one
 from mechatron.experiments.runner import RunConfig, RunFileError, read_best, read_history, read_run_info
-from mechatron.io import read_json_file, write_bytes_atomic, write_json_atomic
+from mechatron.io import read_json_file, short_repr, write_bytes_atomic, write_json_atomic
 from mechatron.problems import get_problem
 
 PAPER_TABLE4 = {  # m (kg), lc (m), I (1e-4 kg m^2) of links 1-4
@@ -325,7 +325,7 @@ def _hybrid_history(run_dir: Path) -> list[dict]:
         for key, ok, want in checks:
             if not ok:
                 raise RunFileError(f"{run_dir / 'history.csv'}: line {line}, column {key!r} must be {want}, got "
-                                   f"{str(row.get(key))[:40]!r}; it was left untouched")
+                                   f"{short_repr(row.get(key))}; it was left untouched")
     return rows
 
 

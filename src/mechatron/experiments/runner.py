@@ -98,7 +98,7 @@ from mechatron.algorithms.hybrid import HybridConfig, HybridEngine, HybridState
 from mechatron.algorithms.moeed import EngineState, MOEEDConfig, MOEEDEngine, check_moeed_eef
 from mechatron.algorithms import ALGORITHMS as _ALGORITHM_CLASSES, SINGLE_OBJECTIVE
 from mechatron.algorithms.pymoo_engine import PYMOO_ALGORITHMS, PymooConfig, PymooEngine, PymooState
-from mechatron.io import read_json_file, read_limited, write_bytes_atomic, write_json_atomic
+from mechatron.io import read_json_file, read_limited, short_repr, write_bytes_atomic, write_json_atomic
 from mechatron.problems import get_problem, problem_names
 
 __all__ = [
@@ -682,12 +682,6 @@ RUN_STATUSES = ("running", "interrupted", "failed", "complete")
 _HISTORY_TEXT = ("phase", "sqp_message")  # the history columns that hold text (hybrid, de)
 
 
-def _short(value: Any, limit: int = 60) -> str:
-    """``repr(value)`` cut to ``limit`` characters: messages quote untrusted values."""
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
 def _is_number(value) -> bool:
     """An int or float (not a bool) within the float range."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -707,7 +701,7 @@ class _Fields:
         self.path, self.data, self.where = path, data, where
 
     def fail(self, key: str, want: str, value: Any = None, got: bool = True):
-        detail = f", got {_short(value)}" if got else ""
+        detail = f", got {short_repr(value)}" if got else ""
         raise RunFileError(f"{self.path}: '{self.where}{key}' must be {want}{detail}; it was left untouched")
 
     def get(self, key: str, kind: str, required: bool = False, **bounds) -> Any:
@@ -820,7 +814,7 @@ def _require_complete(out: Path, info: dict, needs: str) -> None:
         _refuse_if_locked(out)
     except RunInUseError as error:
         raise RunError(f"the run in {out} is unfinished: {error}; {needs} is written when it completes") from None
-    why = {"failed": f"it failed ({_short(info.get('error', 'no error recorded'), 200)})",
+    why = {"failed": f"it failed ({short_repr(info.get('error', 'no error recorded'), 200)})",
            "interrupted": "it was interrupted",
            "running": "run.json says running, but no process runs there (it was killed)"}[status]
     raise RunError(f"the run in {out} is unfinished: {why}; {needs} is written when it completes. "
@@ -856,7 +850,7 @@ def _csv_rows(path: Path, what: str) -> tuple[list[str], list[list[str]]]:
     header = rows[0]
     if len(set(header)) != len(header):
         repeated = next(name for name in header if header.count(name) > 1)
-        raise RunFileError(f"{path}: the column {_short(repeated)} appears twice in the header; it was left untouched")
+        raise RunFileError(f"{path}: the column {short_repr(repeated)} appears twice in the header; it was left untouched")
     for k, row in enumerate(rows[1:], start=2):
         if len(row) != len(header):
             raise RunFileError(f"{path}: line {k} has {len(row)} values, the header {len(header)} (a short or "
@@ -883,7 +877,7 @@ def read_pareto(out_dir: str | os.PathLike, info: dict | None = None) -> tuple[l
     for kind, listed in names.items():
         missing = [n for n in listed if n not in header]
         if missing:
-            raise RunFileError(f"{path} lacks the {kind} column(s) {', '.join(map(_short, missing[:5]))} that "
+            raise RunFileError(f"{path} lacks the {kind} column(s) {', '.join(map(short_repr, missing[:5]))} that "
                                f"{RUN_JSON} names; it was left untouched")
     values = np.empty((len(rows), len(header)), dtype=float)
     finite = {header.index(n) for n in names["variable"]}
@@ -897,7 +891,7 @@ def read_pareto(out_dir: str | os.PathLike, info: dict | None = None) -> tuple[l
             else:
                 ok = j not in finite or math.isfinite(values[i, j])
             if not ok:
-                raise RunFileError(f"{path}: line {i + 2}, column {_short(header[j])}: {_short(cell)} is not "
+                raise RunFileError(f"{path}: line {i + 2}, column {short_repr(header[j])}: {short_repr(cell)} is not "
                                    f"{'a finite number' if j in finite else 'a number'}; it was left untouched")
     recorded = (info.get("summary") or {}).get("archive_size")
     if recorded is not None and len(rows) != recorded:
@@ -925,7 +919,7 @@ def _history_cell(path: Path, line: int, column: str, cell: str):
     try:
         return int(cell) if cell.lstrip("-").isdigit() and len(cell) < 20 else float(cell)
     except ValueError:
-        raise RunFileError(f"{path}: line {line}, column {_short(column)}: {_short(cell)} is not a number; "
+        raise RunFileError(f"{path}: line {line}, column {short_repr(column)}: {short_repr(cell)} is not a number; "
                            f"it was left untouched") from None
 
 
@@ -945,7 +939,7 @@ def read_history(out_dir: str | os.PathLike) -> list[dict]:
         for name in last:
             value = record[name]
             if not _is_int(value) or value < last[name]:
-                raise RunFileError(f"{path}: line {line}, column {name!r}: {_short(value)} is not an integer >= "
+                raise RunFileError(f"{path}: line {line}, column {name!r}: {short_repr(value)} is not an integer >= "
                                    f"{last[name]} (the row before); it was left untouched")
             last[name] = value
         out.append(record)
@@ -1011,7 +1005,7 @@ def read_fronts(out_dir: str | os.PathLike, n_obj: int) -> tuple[np.ndarray, lis
                     raise ValueError(f"'F_{k}' must be an (n, {n_obj}) float array, got shape {F.shape} {F.dtype}")
                 fronts.append(F)
     except (OSError, ValueError, KeyError, EOFError, MemoryError, zipfile.BadZipFile) as error:
-        raise RunFileError(f"{path} is unreadable or corrupt ({_short(str(error), 200)}); it was left untouched") \
+        raise RunFileError(f"{path} is unreadable or corrupt ({short_repr(str(error), 200)}); it was left untouched") \
             from None
     return evaluations, fronts
 
