@@ -467,3 +467,18 @@ def test_read_best_checks_a_hybrid_runs_best_design(tmp_path):
         (tmp_path / "best.json").write_text(json.dumps({**good, **change}))
         with pytest.raises(RunFileError, match=fragment.replace("(", r"\(").replace("[", r"\[")):
             read_best(tmp_path)
+
+
+def test_a_real_hybrid_runs_files_pass_the_checks(tmp_path):
+    """best.json and history.csv as the runner writes them (DE, then SQP) read back through the checks."""
+    from mechatron.experiments import read_best, read_history
+    from mechatron.experiments.paper2 import _hybrid_history
+
+    config = RunConfig(problem="pymoo:sphere", algorithm="hybrid", evaluations=200, seed=1,
+                       algorithm_options={"pop_size": 10, "sqp_max_iter": 3})
+    start_run(config, tmp_path / "run")
+    best = read_best(tmp_path / "run")
+    assert best["sqp"]["gradients"] == "finite differences" and best["status"] == "feasible"
+    rows = _hybrid_history(tmp_path / "run")
+    assert rows == read_history(tmp_path / "run") and rows[-1]["phase"] == "sqp"
+    assert isinstance(rows[-1]["sqp_message"], str) and rows[0]["best_feasible"] in (True, False)

@@ -972,8 +972,10 @@ def read_best(out_dir: str | os.PathLike) -> dict:
         f.get(key, "names")
     sqp = f.sub("sqp", none=True)
     if sqp is not None:
-        for key in ("iterations", "evaluations", "gradients", "fd_evaluations"):
+        for key in ("iterations", "evaluations", "fd_evaluations"):
             sqp.get(key, "int", low=0)
+        for key in ("message", "gradients", "start_status"):
+            sqp.get(key, "str", none=True)
         sqp.get("start_J", "number", none=True)
     return best
 
