@@ -139,7 +139,7 @@ def test_evaluate_design_both_forms(problem, tm, moderate_design):
 
 
 def test_design_keys_documented():
-    assert DESIGN_KEYS == ("problem", "variant", "x", "parameters", "gains", "note")
+    assert DESIGN_KEYS == ("problem", "variant", "x", "parameters", "gains", "note", "robust")
 
 
 # -- the command line ---------------------------------------------------------------
@@ -332,3 +332,65 @@ def test_messages_keep_whole_lines_at_any_terminal_width(tmp_path):
     assert resumed.exit_code == 0, resumed.output
     line = next(line for line in resumed.output.splitlines() if "already complete" in line)
     assert str(out) in line, resumed.output
+
+
+# -- what a newcomer tripped over, second trial (issue 23) ---------------------------------------
+def test_evaluate_names_its_robust_options_as_optimize_does(tmp_path):
+    text = _flat(runner.invoke(app, ["evaluate", "--help"], terminal_width=200, env={"COLUMNS": "200"}).output)
+    assert "--robust-statistic" in text and "--robust-seed" in text
+    assert " --statistic " not in text and " --seed " not in text  # the earlier names are hidden aliases
+    alone = runner.invoke(app, ["evaluate", PROBLEM, "--design", "tm", "--robust-seed", "3"])
+    assert alone.exit_code == 2 and "--robust-statistic and --robust-seed apply with --robust SPEC" in _flat(alone.output)
+    both = runner.invoke(app, ["evaluate", PROBLEM, "--design", "tm", "--robust", "initial-state:2:0.1",
+                               "--robust-seed", "3", "--seed", "4"])
+    assert both.exit_code == 2 and "give --robust-seed only (--seed is its earlier name)" in _flat(both.output)
+
+
+def test_optimize_help_says_evaluations_is_required():
+    text = _flat(runner.invoke(app, ["optimize", "--help"], terminal_width=200, env={"COLUMNS": "200"}).output)
+    evaluations = text[text.index("--evaluations"):text.index("--seed")]
+    assert "required" in evaluations and "--switch-generation" in evaluations
+
+
+def test_progress_line_keeps_the_key_figure_at_80_columns():
+    import io
+
+    from rich.console import Console
+
+    from mechatron.cli import _run_progress
+
+    def rendered(total, row):
+        progress, update = _run_progress(total, "table2/G1600-run1")
+        update(row)
+        console = Console(width=80, file=io.StringIO())
+        console.print(progress.make_tasks_table(progress.tasks))
+        return console.file.getvalue()
+
+    hybrid = rendered(160_100, {"evaluations": 160_100, "generation": 1600, "phase": "de", "best_J": -0.8143541,
+                                "best_feasible": False, "feasible_fraction": 0.0})
+    assert "de J -0.814354 infeasible · gen 1,600" in hybrid and "ETA" in hybrid
+    moeed = rendered(960_000, {"evaluations": 960_000, "generation": 6575, "archive_size": 100,
+                               "feasible_fraction": 0.12})
+    assert moeed.startswith("archive 100 · gen 6,575 · 960,000/960,000") and "ETA" in moeed
+    assert all(len(line) <= 80 for line in hybrid.splitlines() + moeed.splitlines())
+
+
+def test_reproduce_lines_are_words_not_python_dicts():
+    from mechatron.cli import _best_text, _options_text
+
+    assert _best_text({"F": [1e300], "status": "failed", "found_by": "de"}) == "best J failed, found by de"
+    assert _best_text({"F": [-0.92831], "status": "feasible", "found_by": "sqp"}) == \
+        "best J -0.92831 (feasible, found by sqp)"
+    assert _options_text({"pop_size": 100, "sqp_max_iter": 0}) == "pop_size=100, sqp_max_iter=0"
+    assert _options_text({}) == "defaults"
+
+
+def test_run_json_and_help_do_not_point_into_our_records():
+    import re
+
+    from mechatron.problems import get_problem
+
+    problem = get_problem(PROBLEM)
+    text = json.dumps(problem.describe()) + json.dumps(get_problem("five-bar").describe())
+    text += runner.invoke(app, ["study", "--help"], terminal_width=200, env={"COLUMNS": "200"}).output
+    assert not re.search(r"SPEC \d|issue \d", text), re.findall(r".{40}(?:SPEC \d|issue \d).{10}", text)

@@ -705,3 +705,115 @@ def test_page_says_no_feasible_design_yet_in_a_browser(empty_run, tmp_path):
             browser.close()
     finally:
         server.shutdown()
+
+
+# -- what a newcomer tripped over, second trial (issue 23) ---------------------------------------
+def test_explore_demo_does_not_warn_about_its_own_new_run(tmp_path, monkeypatch):
+    """`explore --demo` starts the demo in a new directory: no warning that the directory is empty."""
+    import time
+
+    import dash
+
+    import mechatron.experiments as experiments
+
+    def slow_start(config, out, **kwargs):  # the real run writes run.json after building its problem
+        time.sleep(0.5)
+        info = json.loads((FIXTURE / "run.json").read_text())
+        info["status"], info["summary"] = "running", None
+        (Path(out) / "run.json").write_text(json.dumps(info))
+
+    monkeypatch.setattr(experiments, "start_run", slow_start)
+    monkeypatch.setattr(dash.Dash, "run", lambda self, **kwargs: None)  # start, do not serve
+    out = tmp_path / "demo"
+    result = CliRunner().invoke(cli_app, ["explore", "--demo", "--demo-out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "demo run started" in result.output
+    assert "warning" not in result.output and "is empty" not in result.output, result.output
+
+
+def test_picks_are_computed_in_the_plane_as_drawn(fixture_run):
+    """On log axes the knee and pseudo-weights picks are those of the log10 objectives normalised
+    (the linear ones differ on this front), and the page says how they are computed."""
+    from mechatron.explore.app import Explorer
+    from mechatron.explore.runs import PICKS_SPACE
+
+    explorer = Explorer([fixture_run])
+    F = explorer.runs[0].F
+
+    def marked(logs):
+        front, _ = explorer.front("J1", "J2", logs, None, {})
+        return {trace["meta"]["role"]: sorted(c[1] for c in trace["customdata"]) for trace in front["data"]
+                if trace["meta"]["role"] != "front"}
+
+    in_log, linear = mcdm_picks(np.log10(F)), mcdm_picks(F)
+    assert in_log["knee"] != linear["knee"] and in_log["pseudo-weights 0.5, 0.5"] != linear["pseudo-weights 0.5, 0.5"]
+    assert marked(["x", "y"]) == in_log
+    assert marked([]) == linear
+    assert mcdm_picks(F, log=(True, True)) == in_log and mcdm_picks(-F, log=(True, True)) == mcdm_picks(-F)
+    layout = create_app([fixture_run], warm=False).server.test_client().get("/_dash-layout").get_data(as_text=True)
+    assert PICKS_SPACE.split(":")[0] in json.loads(layout).__repr__()
+
+
+def test_page_says_why_a_plane_is_empty_or_a_run_is_missing(fixture_run, tmp_path):
+    """A filter with min > max, and a one-objective run beside a two-objective one, are said;
+    the axes carry the objectives' meaning and units; "1 design", not "1 designs"."""
+    from mechatron.explore.app import Explorer
+
+    single = tmp_path / "single"
+    single.mkdir()
+    info = json.loads((FIXTURE / "run.json").read_text())
+    header, rows = pareto_rows(fixture_run)
+    explorer = Explorer([fixture_run])
+    front, message = explorer.front("J1", "J2", ["x", "y"], None, {"J1": (0.03, 0.01)})
+    assert "filter J1: min 0.03 > max 0.01, so no design passes; swap them" in message
+    assert front["layout"]["xaxis"]["title"]["text"] == "J1, mean squared tracking error (m² + rad²)"
+    assert front["layout"]["yaxis"]["title"]["text"] == "J2, mean squared torque (N² m²)"
+    with open(single / "pareto.csv", "w", newline="") as handle:  # one design, one objective J
+        writer = csv.writer(handle)
+        writer.writerow(info["variable_names"] + ["J"])
+        writer.writerow([rows[0][n] for n in info["variable_names"]] + ["0.5"])
+    info["objective_names"], info["objective_labels"] = ["J"], ["J"]
+    info["summary"]["archive_size"] = 1
+    (single / "run.json").write_text(json.dumps(info))
+    both = Explorer([fixture_run, single])
+    _, message = both.front("J1", "J2", ["x", "y"], None, {})
+    assert "single is not drawn in this plane: it has no J1 or J2 (its objectives: J; choose x = front member)" \
+        in message
+    layout = create_app([single], warm=False).server.test_client().get("/_dash-layout").get_data(as_text=True)
+    assert "1 design from" in layout and "1 designs" not in layout
+
+
+def test_failed_robustness_cases_read_failed():
+    from mechatron.explore.app import _robust_layout
+
+    result = {"objective_names": ["J1", "J2"], "statuses": {"failed": 1, "feasible": 1}, "completed": 1,
+              "mean": [0.1, 0.2], "median": [0.1, 0.2], "std": None,
+              "cases": [{"factor": -0.1, "status": "failed", "objectives": [1e300, 1e300]},
+                        {"factor": 0.1, "status": "feasible", "objectives": [0.1, 0.2]}]}
+    text = json.dumps(_robust_layout(result).to_plotly_json(), default=lambda o: o.to_plotly_json())
+    assert "1e+300" not in text and text.count('"failed"') >= 3
+
+
+def test_a_background_explore_stops_on_sigint(tmp_path):
+    """`mechatron explore RUN &` (SIGINT ignored, as a shell does for background jobs) stops on kill -INT."""
+    import os
+    import signal
+    import time
+
+    port = _free_port()
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1] / "src")}
+    proc = subprocess.Popen([sys.executable, "-m", "mechatron.cli", "explore", str(FIXTURE), "--port", str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        line = ""
+        while "Ctrl-C stops" not in line:
+            line = proc.stdout.readline()
+            assert line or proc.poll() is None, "explore ended before serving"
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) is not None
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

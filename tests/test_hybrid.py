@@ -379,7 +379,8 @@ def test_cli_optimize_hybrid(tmp_path):
         bad = runner.invoke(app, args[:-1] + [str(tmp_path / "bad")] + extra)
         assert bad.exit_code == 2 and message in bad.output, bad.output
     for extra, message in ((["--algorithm", "de", "--switch-generation", "5"], "applies to --algorithm hybrid"),
-                           (["--algorithm", "hybrid", "--switch-generation", "-2"], "must be an integer >= 0"),
+                           (["--algorithm", "hybrid", "--switch-generation", "-2"], "must be an integer >= 1"),
+                           (["--algorithm", "hybrid", "--switch-generation", "0"], "must be an integer >= 1"),
                            (["--algorithm", "de"], "--evaluations is required")):
         bad = runner.invoke(app, ["optimize", "--problem", "pymoo:g1", "--seed", "1", "--out", str(tmp_path / "bad"),
                                   *extra])

@@ -363,3 +363,29 @@ def test_study_pipeline_at_a_tiny_budget(tmp_path, moderate_design):
     assert m["median_J1_ratio"] == pytest.approx(np.median(ratios)) if ratios else m["median_J1_ratio"] is None
     path = robust_study.write_summary(results, tmp_path, "test", {})
     assert "held-out" in path.read_text()
+
+
+def test_an_exported_robust_design_is_evaluated_over_its_scenarios(tmp_path, moderate_design):
+    """A robust run's design file (export, the explorer) records the scenarios, and `evaluate
+    --design` judges the design over them, saying so (issue 23)."""
+    from mechatron.experiments.runner import run_design
+
+    problem = get_problem("serial-parallel-3dof")
+    S = Scenarios.initial_state(problem, 2, 0.1, seed=3)
+    config = RunConfig(problem="serial-parallel-3dof", evaluations=300, seed=1,
+                       robust={"scenarios": S.to_dict(), "statistic": "worst"})
+    design = run_design({"config": config.to_dict()}, moderate_design, "row 0 of a robust run")
+    assert design["robust"]["statistic"] == "worst" and Scenarios.from_dict(design["robust"]["scenarios"]) == S
+    path, summary = tmp_path / "d.json", tmp_path / "s.json"
+    save_design(path, **design)
+    assert json.loads(path.read_text())["robust"] == design["robust"]
+    runner = CliRunner()
+    result = runner.invoke(app, ["evaluate", "serial-parallel-3dof", "--design", str(path), "--json", str(summary)])
+    assert result.exit_code == 0, result.output
+    assert "comes from a robust run: evaluated over its 2 scenarios" in " ".join(result.output.split())
+    assert len(json.loads(summary.read_text())["scenarios"]) == 2
+    nominal = runner.invoke(app, ["evaluate", "serial-parallel-3dof", "--design", str(path), "--robust", "nominal"])
+    assert nominal.exit_code == 0 and "not the 2 scenarios of the robust run" in " ".join(nominal.output.split())
+    path.write_text(json.dumps({**design, "robust": {"scenarios": {"format": "x"}}}))
+    bad = runner.invoke(app, ["evaluate", "serial-parallel-3dof", "--design", str(path)])
+    assert bad.exit_code == 2 and "'robust' robust: not a scenario set" in " ".join(bad.output.split()), bad.output

@@ -298,3 +298,29 @@ def test_kernel_loop_against_numpy_oracles(tm_design, integrator):
     J1 = np.sum((r - y)[:-1] ** 2) * settings.dt
     J2 = np.sum(u[:-1] ** 2) * settings.dt
     np.testing.assert_allclose(raw.costs[0], [J1, J2], rtol=1e-12)
+
+
+def test_numba_ir_warnings_of_our_kernel_compile_are_silenced(problem, tm_design, monkeypatch):
+    """The first call of a kernel (its compile) prints no NumbaIRAssumptionWarning; other
+    warnings, and the same warning outside our compile, still reach the user."""
+    import warnings
+
+    import mechatron.simulation as simulation
+    from numba.core.errors import NumbaIRAssumptionWarning
+
+    def compiling(*args):
+        warnings.warn(NumbaIRAssumptionWarning("variable 'x' is not in scope."))
+
+    def other(*args):
+        warnings.warn("something else", UserWarning)
+
+    thetas = _theta(tm_design)
+    monkeypatch.setattr(simulation, "_compiled_kernels", lambda loop: (compiling, compiling))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        simulation.simulate_batch(CLOSED_LOOP, thetas, problem.settings, record=True)
+    with pytest.warns(NumbaIRAssumptionWarning):
+        warnings.warn(NumbaIRAssumptionWarning("users' own code"))  # not filtered for good
+    monkeypatch.setattr(simulation, "_compiled_kernels", lambda loop: (other, other))
+    with pytest.warns(UserWarning, match="something else"):
+        simulation.simulate_batch(CLOSED_LOOP, thetas, problem.settings, record=True)

@@ -248,6 +248,13 @@ def _print_robust(problem, result) -> None:
     console.print(table)
 
 
+def _one_of(name: str, value, alias: str, alias_value):
+    """The value of option ``name`` or of its earlier name ``alias`` (usage error if both are given)."""
+    if value is not None and alias_value is not None:
+        raise _fail(f"give {name} only ({alias} is its earlier name)")
+    return value if value is not None else alias_value
+
+
 @app.command()
 def evaluate(
     problem_name: str = typer.Argument(..., metavar="PROBLEM", callback=_check_problem,
@@ -267,13 +274,21 @@ def evaluate(
     robust_spec: Optional[str] = typer.Option(None, "--robust", metavar="SPEC",
                                               help=_ROBUST_HELP + " Prints a table over the scenarios; --plot "
                                                                   "then writes a box plot of J over them."),
-    robust_statistic: str = typer.Option("mean", "--statistic",
-                                         help="With --robust: mean, worst or cvar:ALPHA."),
-    robust_seed: int = typer.Option(0, "--seed", help="With --robust: seed of the random scenarios."),
+    robust_statistic: Optional[str] = typer.Option(None, "--robust-statistic",
+                                                   help="With --robust: mean (default), worst or cvar:ALPHA over "
+                                                        "the scenarios."),
+    robust_seed: Optional[int] = typer.Option(None, "--robust-seed",
+                                              help="With --robust: seed of the random scenarios (default 0)."),
+    old_statistic: Optional[str] = typer.Option(None, "--statistic", hidden=True),  # earlier names, kept working
+    old_seed: Optional[int] = typer.Option(None, "--seed", hidden=True),
 ) -> None:
     """Simulate one design and report objectives, constraints and peak torques (with --robust: over scenarios)."""
-    if robust_spec is None and (robust_statistic != "mean" or robust_seed != 0):
-        raise _fail("--statistic and --seed apply with --robust SPEC")
+    robust_statistic = _one_of("--robust-statistic", robust_statistic, "--statistic", old_statistic)
+    robust_seed = _one_of("--robust-seed", robust_seed, "--seed", old_seed)
+    if robust_spec is None and (robust_statistic is not None or robust_seed is not None):
+        raise _fail("--robust-statistic and --robust-seed apply with --robust SPEC")
+    robust_statistic = "mean" if robust_statistic is None else robust_statistic
+    robust_seed = 0 if robust_seed is None else robust_seed
     _check_plot(plot)  # before simulating, so a typo costs nothing
     _refuse_missing_folders(plot, json_out)
     path = resolve_design_path(design)
@@ -302,9 +317,25 @@ def evaluate(
             design_dict = reference_design(problem, design)
         else:
             design_dict = load_design(path, problem=problem)  # recheck the widths against this problem
+        recorded = design_dict.get("robust")
         if robust_spec is not None:
+            if recorded is not None:
+                err_console.print(f"[yellow]note:[/yellow] over --robust {escape(robust_spec)}, not the "
+                                  f"{len(recorded.get('scenarios', {}).get('labels') or [])} scenarios of the robust "
+                                  "run the design file records")
             return _evaluate_robust(problem, design_dict, path, robust_spec, robust_statistic, robust_seed,
                                     plot, json_out)
+        if recorded is not None:
+            from mechatron.experiments.runner import robust_problem
+
+            try:
+                rp = robust_problem(problem, recorded)
+            except ValueError as error:
+                raise _fail(f"{path}: 'robust' {error}") from None
+            console.print(f"the design comes from a robust run: evaluated over its {rp.n_scenarios} scenarios, as "
+                          f"recorded in {escape(path.name)} (`--robust nominal` for the nominal closed loop alone)")
+            spec = (recorded.get("scenarios", {}).get("recipe") or {}).get("spec") or "the run's scenarios"
+            return _evaluate_robust(problem, design_dict, path, str(spec), "mean", 0, plot, json_out, rp=rp)
         result = evaluate_design(problem, design_dict, record=plot is not None or along_task)
     except ValueError as error:
         raise _fail(str(error)) from None
@@ -357,9 +388,10 @@ def evaluate(
         console.print(f"summary written to {escape(str(json_out))}")
 
 
-def _evaluate_robust(problem, design_dict, path, spec, statistic, seed, plot, json_out) -> None:
-    """``evaluate --robust``: the design over the scenarios, a table, a box plot of J, a JSON summary."""
-    rp = _robust_problem(problem, spec, statistic, seed, 0.0)
+def _evaluate_robust(problem, design_dict, path, spec, statistic, seed, plot, json_out, rp=None) -> None:
+    """``evaluate --robust``: the design over the scenarios, a table, a box plot of J, a JSON summary
+    (``rp``: the robust problem already built, e.g. from the design file's scenarios)."""
+    rp = _robust_problem(problem, spec, statistic, seed, 0.0) if rp is None else rp
     result = evaluate_design(rp, design_dict)
     console.print(f"[bold]{escape(str(problem.describe().get('problem', '')))}[/bold] · design "
                   f"{escape(str(path.name))} · robust {escape(spec)} · {problem.settings.integrator}")
@@ -444,36 +476,58 @@ kernel (2 min 36 s with ``kernel="v2"``, 4 min 3 s with ``kernel="v1"``, the sam
 
 
 def _run_progress(total: int | None, description: str):
-    """A rich progress bar over evaluations and the callback that drives it."""
+    """A rich progress bar over evaluations and the callback that drives it.
+
+    One text column, the key figure first (archive size, or the best J of a single-objective
+    run), then generation, evaluations, feasible share and ``description``: on a narrow console
+    rich cuts that column at its end, so the key figure stays whole (80 columns: the figure,
+    generation and evaluations)."""
     from rich.progress import TimeRemainingColumn
+    from rich.table import Column
 
     progress = Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(bar_width=16),
-        TextColumn("gen {task.fields[generation]}"),
-        TextColumn("{task.fields[evals]} evals"),
-        TextColumn("{task.fields[archive]}"),
-        TextColumn("feasible {task.fields[feasible]}"),
+        TextColumn("{task.fields[line]}", table_column=Column(ratio=1, no_wrap=True, overflow="ellipsis")),
+        BarColumn(bar_width=10),
         TextColumn("ETA"),
         TimeRemainingColumn(compact=True),
-        console=console,
+        console=console, expand=True,
     )
     of = f"/{total:,}" if total is not None else ""
-    task = progress.add_task(description, total=total, generation=0, archive="archive 0", feasible="—",
-                             evals=f"0{of}")
+
+    def line(key: str, generation: int, evaluations: int, feasible: str) -> str:
+        return f"[bold]{key}[/bold] · gen {generation:,} · {evaluations:,}{of} evals · feasible {feasible} · " \
+               f"{escape(description)}"
+
+    task = progress.add_task(description, total=total, line=line("archive 0", 0, 0, "—"))
 
     def update(row: dict) -> None:
         share = row.get("feasible_fraction")
         if "archive_size" in row:
-            archive = f"archive {row['archive_size']}"
+            key = f"archive {row['archive_size']}"
         else:  # single objective (hybrid, de): the best design
-            archive = f"{row.get('phase', '')} best J {row['best_J']:.6g}"
-            archive += "" if row["best_feasible"] else " (infeasible)"
-        progress.update(task, completed=row["evaluations"], generation=row["generation"],
-                        evals=f"{row['evaluations']:,}{of}", archive=archive,
-                        feasible="—" if share is None else f"{share:.0%}")
+            key = f"{row.get('phase') or ''} J {row['best_J']:.6g}".strip()
+            key += "" if row["best_feasible"] else " infeasible"
+        progress.update(task, completed=row["evaluations"],
+                        line=line(key, row["generation"], row["evaluations"], "—" if share is None else f"{share:.0%}"))
 
     return progress, update
+
+
+def _options_text(options: dict) -> str:
+    """Algorithm options as ``key=value`` words (``defaults`` if none), not a Python dict."""
+    return ", ".join(f"{k}={v}" for k, v in options.items()) or "defaults"
+
+
+def _best_text(best: dict | None) -> str:
+    """A single-objective run's best design in words: its J (``failed`` where it did not
+    complete), status and the phase that found it; ``no best design`` for None."""
+    if best is None:
+        return "no best design"
+    failed = best.get("status") == "failed"
+    value = "failed" if failed else ", ".join(_fmt(v) for v in best.get("F") or [])
+    text = f"best J {value}" + ("" if failed else f" ({best.get('status')}")
+    found = best.get("found_by")
+    return text + (f", found by {found}" if found else "") + ("" if failed else ")")
 
 
 def _print_summary(summary) -> None:
@@ -579,8 +633,8 @@ def optimize(
                                                                "gde3, spea2, smsemoa, agemoea, or for one "
                                                                "objective hybrid (DE then SQP) or de (DE alone)."),
     evaluations: Optional[int] = typer.Option(None, "--evaluations", "-n",
-                                              help="Evaluation budget (e.g. 960000); hybrid: of the DE phase "
-                                                   "(or give --switch-generation)."),
+                                              help="Evaluation budget, e.g. 960000 (required; hybrid: of the "
+                                                   "DE phase, or give --switch-generation instead)."),
     seed: int = typer.Option(..., "--seed", help="Random seed (non-negative integer)."),
     out: Path = typer.Option(..., "--out", "-o", help="Run directory (must not hold a run yet)."),
     eef: Optional[float] = typer.Option(None, "--eef", help="MOEED: share of generations before the exhaustive "
@@ -600,8 +654,8 @@ def optimize(
     integrator: Optional[Integrator] = typer.Option(None, "--integrator",
                                                     help="serial-parallel-3dof integrator (default euler)."),
     switch_generation: Optional[int] = typer.Option(None, "--switch-generation",
-                                                    help="hybrid: DE generations before the SQP (G_max; "
-                                                         "instead of --evaluations)."),
+                                                    help="hybrid: DE generations before the SQP (G_max, "
+                                                         ">= 1; instead of --evaluations)."),
     sqp_max_iter: Optional[int] = typer.Option(None, "--sqp-max-iter",
                                                help="hybrid: SQP iterations (default 50; 0 = DE alone)."),
     checkpoint_seconds: float = typer.Option(60.0, "--checkpoint-seconds", help="Checkpoint interval (s)."),
@@ -639,8 +693,9 @@ def optimize(
         if evaluations is not None:
             raise _fail("give --evaluations or --switch-generation, not both (the DE phase runs the fewest "
                         "generations reaching --evaluations)")
-        if switch_generation < 0:
-            raise _fail(f"--switch-generation must be an integer >= 0, got {switch_generation}")
+        if switch_generation < 1:
+            raise _fail(f"--switch-generation must be an integer >= 1 (DE generations before the SQP), "
+                        f"got {switch_generation}")
         size = pop_size if pop_size is not None else 100
         evaluations = size * (switch_generation + 1) if size > 0 else 1  # pop_size itself is checked below
     elif evaluations is None:
@@ -838,7 +893,7 @@ def _reproduce_paper1_runs(plan, scale: float, runs: int, out: Path) -> None:
 
     for k, (name, config, run_dir) in enumerate(plan, start=1):
         console.print(f"[bold]{name}[/bold] run {config.seed} ({k}/{len(plan)}) · {config.algorithm} "
-                      f"{config.algorithm_options} · {config.evaluations:,} evaluations")
+                      f"({_options_text(config.algorithm_options)}) · {config.evaluations:,} evaluations")
         summary = _drive(lambda update: paper1.run_one(config, run_dir, progress=update),
                          config.evaluations, f"{name}/run{config.seed}", run_dir,
                          resume_hint=f"mechatron reproduce paper1 --scale {scale} --runs {runs} --out {out}")
@@ -887,7 +942,7 @@ def _finish_paper1(out: Path, scale: float, runs: int) -> None:
 
 @app.command()
 def study(
-    name: str = typer.Argument(..., metavar="STUDY", help="Which study: robust (issue 9)."),
+    name: str = typer.Argument(..., metavar="STUDY", help="Which study: robust (nominal vs robust MOEED; docs/robust.md)."),
     out: Path = typer.Option(..., "--out", "-o", help="Output folder (runs, results.json, figures, summary.md)."),
     simulations: int = typer.Option(200_000, "--simulations", help="Closed-loop simulations per run."),
     train: int = typer.Option(10, "--train-scenarios", help="Training initial states of the robust run."),
@@ -951,7 +1006,7 @@ def study(
     for k in ("nominal", "robust"):
         h = held[k]
         console.print(f"  {k}: {h['designs']} designs, diverged {100 * (h['diverged_share'] or 0):.3g} % of "
-                      f"{h['pairs']} pairs, median J1 ratio {h['median_J1_ratio']}")
+                      f"{h['pairs']} pairs, median J1 ratio {_fmt(h['median_J1_ratio'])}")
     console.print(f"summary written to {escape(str(path))}")
 
 
@@ -972,7 +1027,7 @@ def _reproduce_paper2(out: Path, scale: float, runs: int, table2_scale: float | 
         gmax = paper2.parse_gmax(table2_gmax)
         plan = paper2.planned_table2(out, table2_scale, table2_runs, gmax, table2_pop_size)
         for label, config, run_dir in plan:  # a generator: DE budgets come from the runs before them
-            console.print(f"[bold]table2/{label}[/bold] · {config.algorithm} {config.algorithm_options} · "
+            console.print(f"[bold]table2/{label}[/bold] · {config.algorithm} ({_options_text(config.algorithm_options)}) · "
                           f"{config.evaluations:,} evaluations")
             if client is not None:  # one task at a time: the next budget depends on this run
                 summary = _drive(lambda update: client.submit(paper1.run_one, config, run_dir, pure=False).result(),
@@ -980,7 +1035,7 @@ def _reproduce_paper2(out: Path, scale: float, runs: int, table2_scale: float | 
             else:
                 summary = _drive(lambda update: paper1.run_one(config, run_dir, progress=update), config.evaluations,
                                  label, run_dir, resume_hint=hint)
-            console.print(f"  {summary.status}: best {summary.best}, {summary.elapsed_seconds:,.0f} s")
+            console.print(f"  {summary.status}: {_best_text(summary.best)}, {summary.elapsed_seconds:,.0f} s")
     except ValueError as error:
         raise _fail(str(error)) from None
     try:
@@ -1045,6 +1100,13 @@ def explore(
 
     Open the address it prints in a browser. A run still being written is followed live. Designs
     export as JSON files for `mechatron evaluate --design`; cards as PNG."""
+    import signal
+    import threading
+
+    # `mechatron explore ... &` starts with SIGINT ignored (the shell's rule for background jobs), and
+    # Dash, when imported, chains its own handler to that; restore Python's first, so kill -INT stops it
+    if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         from mechatron.explore import create_app
     except ImportError as error:
@@ -1054,10 +1116,12 @@ def explore(
         raise _fail(f"--port must be in 1..65535, got {port}")
     if not (refresh > 0):
         raise _fail(f"--refresh must be a positive number of seconds, got {refresh}")
+    started = None
     if demo_run:
         runs.insert(0, demo_out)
         if not (demo_out / "run.json").exists():
             _start_demo_in_background(demo_out)
+            started = demo_out
     if not runs:
         raise _fail("give at least one RUN_DIR (written by `mechatron optimize` or `mechatron demo`), or --demo")
     for run in runs:
@@ -1072,7 +1136,11 @@ def explore(
         raise _fail(str(error)) from None
     application = create_app(runs, refresh_ms=int(refresh * 1000), host=host, port=port,
                              allow_hosts=list(allow_host or []))
+    from mechatron.explore.runs import NO_FRONT_YET
+
     for view in application.explorer.runs:
+        if view.path == started and view.message.startswith(NO_FRONT_YET):
+            continue  # the demo run just started: the page follows it
         if view.message:
             err_console.print(f"[yellow]warning:[/yellow] {escape(view.label)}: {escape(view.message)}", soft_wrap=True)
     console.print(f"mechatron explore · {len(runs)} run(s) · http://{host}:{port}/  (Ctrl-C stops)")
@@ -1102,9 +1170,14 @@ def _start_demo_in_background(out: Path) -> None:
             err_console.print(f"[bold red]demo run stopped:[/bold red] {escape(str(error))}")
 
     out.mkdir(parents=True, exist_ok=True)
-    threading.Thread(target=work, daemon=True, name="mechatron-demo-run").start()
-    console.print(f"demo run started in {escape(str(out))} ({DEMO_EVALUATIONS:,} evaluations, about 3 min); "
-                  f"if stopped early, finish it with `mechatron resume {escape(str(out))}`")
+    thread = threading.Thread(target=work, daemon=True, name="mechatron-demo-run")
+    thread.start()
+    deadline = time.monotonic() + 60.0  # its run.json comes first (before any compiling): wait for it
+    while thread.is_alive() and not (out / "run.json").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    console.print(f"demo run started in {escape(str(out))} ({DEMO_EVALUATIONS:,} evaluations; how long: README, "
+                  f"\"How long things take\"); if stopped early, finish it with "
+                  f"`mechatron resume {escape(str(out))}`")
 
 
 @app.command()

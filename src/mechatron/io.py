@@ -9,7 +9,9 @@ A design file holds one design in one of two forms:
   ``problem.simulate_physical`` (bypasses the geometry, the box and the static constraints).
 
 ``problem`` and ``variant`` are optional (the caller then chooses), and so is ``note``
-(free text, e.g. where the values come from). Any other top-level key is an error.
+(free text, e.g. where the values come from) and ``robust`` (the scenarios, statistic and
+failure allowance of the robust run a design comes from: ``mechatron evaluate`` judges the
+design over them). Any other top-level key is an error.
 
 >>> from mechatron.io import example_design_path, load_design, evaluate_design
 >>> from mechatron.problems import get_problem
@@ -53,7 +55,7 @@ __all__ = [
     "write_json_atomic",
 ]
 
-DESIGN_KEYS = ("problem", "variant", "x", "parameters", "gains", "note")
+DESIGN_KEYS = ("problem", "variant", "x", "parameters", "gains", "note", "robust")
 """Top-level keys accepted in a design file."""
 
 PHYSICAL_FIELDS = {"mass": 5, "com_distance": 5, "com_angle": 5, "inertia": 5, "length": 5}
@@ -150,6 +152,11 @@ def validate_design(design: Any, where: str = "design", problem: CoDesignProblem
             if not isinstance(design[key], str):
                 raise ValueError(f"{where}: '{key}' must be a string, got {design[key]!r}")
             out[key] = design[key]
+    if "robust" in design:  # the scenarios of a robust run (checked where they are used)
+        if not isinstance(design["robust"], dict):
+            raise ValueError(f"{where}: 'robust' must be an object (a robust run's scenarios, statistic and "
+                             f"max_failure_share), got {type(design['robust']).__name__}")
+        out["robust"] = design["robust"]
     if "problem" in out and out["problem"] not in problem_names():
         raise ValueError(f"{where}: 'problem': unknown problem {out['problem']!r}; "
                          f"valid names: {', '.join(problem_names())}")
@@ -206,17 +213,20 @@ def load_design(path: str | os.PathLike, problem: CoDesignProblem | None = None)
 
 def save_design(path: str | os.PathLike, *, problem: str = "serial-parallel-3dof", x=None,
                 variant: str | None = None, parameters: dict | None = None, gains=None,
-                note: str | None = None) -> dict:
+                note: str | None = None, robust: dict | None = None) -> dict:
     """Validate and write a design file atomically; returns the design written.
 
     Give ``x`` (design vector form, with an optional ``variant``) or ``parameters`` and
-    ``gains`` (physical form). Arrays are accepted.
+    ``gains`` (physical form). Arrays are accepted. ``robust``: the scenarios of the robust
+    run the design comes from (``RunConfig.robust``), which ``mechatron evaluate`` uses.
     """
     design: dict[str, Any] = {"problem": problem}
     if variant is not None:
         design["variant"] = variant
     if note is not None:
         design["note"] = note
+    if robust is not None:
+        design["robust"] = robust
     if x is not None:
         design["x"] = np.asarray(x, dtype=float).tolist()
     if parameters is not None:

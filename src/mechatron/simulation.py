@@ -831,6 +831,26 @@ def _check_thetas(thetas, settings: SimulationSettings, loop: ClosedLoop, initia
     return thetas, x0, u_max
 
 
+_CALLED: set = set()  # (kernel id, argument types) already compiled in this process
+
+
+def _call_kernel(kernel, thetas, *args) -> None:
+    """``kernel(thetas, *args)``; its first call per dtype compiles it (or loads it from the disk
+    cache), and numba's ``NumbaIRAssumptionWarning`` about our generated code is silenced there,
+    only around that compile (users' own numba code keeps its warnings)."""
+    key = (id(kernel),) + tuple((a.dtype.str, a.ndim, a.flags.c_contiguous) if isinstance(a, np.ndarray)
+                                else type(a) for a in (thetas,) + args)
+    if key in _CALLED:
+        kernel(thetas, *args)
+        return
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=numba.core.errors.NumbaIRAssumptionWarning)
+        kernel(thetas, *args)
+    _CALLED.add(key)
+
+
 def simulate_batch(loop: ClosedLoop, thetas, settings: SimulationSettings, record: bool = False,
                    initial_states=None) -> RawSimulation:
     """Simulate every design of ``thetas`` (N, n_theta) with the compiled kernel.
@@ -863,7 +883,7 @@ def simulate_batch(loop: ClosedLoop, thetas, settings: SimulationSettings, recor
     if loop.lanes and not record and dtype == float and n > 0:
         # the lane kernel first; rows it hands off go on in the one-design kernel from where they left
         x0 = np.array(np.broadcast_to(x0, (n, loop.n_states)))  # a copy: handed-off states are written here
-        lane_kernel(thetas, x0, *args, float(loop.lane_limit), out.costs, out.status, out.peak_input,
+        _call_kernel(lane_kernel, thetas, x0, *args, float(loop.lane_limit), out.costs, out.status, out.peak_input,
                     out.input_excess, out.samples, out.peak_value, numba.get_num_threads())
         rows = np.flatnonzero(out.status == _HANDED_OFF)
         start = out.samples[rows].copy()
@@ -872,12 +892,12 @@ def simulate_batch(loop: ClosedLoop, thetas, settings: SimulationSettings, recor
         part = RawSimulation(status=out.status[rows], costs=out.costs[rows], peak_input=out.peak_input[rows],
                              input_excess=out.input_excess[rows], samples=out.samples[rows],
                              peak_value=out.peak_value[rows])
-        kernel(thetas[rows], x0[rows], *args, False, part.costs, part.status, part.peak_input, part.input_excess,
+        _call_kernel(kernel, thetas[rows], x0[rows], *args, False, part.costs, part.status, part.peak_input, part.input_excess,
                part.samples, part.peak_value, out.output, out.reference, out.input, out.state, start)
         for name in ("status", "costs", "peak_input", "input_excess", "samples", "peak_value"):
             getattr(out, name)[rows] = getattr(part, name)
         return _without_records(out, record)
-    kernel(thetas, x0, *args, record, out.costs, out.status, out.peak_input,
+    _call_kernel(kernel, thetas, x0, *args, record, out.costs, out.status, out.peak_input,
            out.input_excess, out.samples, out.peak_value, out.output, out.reference, out.input, out.state, start)
     return _without_records(out, record)
 

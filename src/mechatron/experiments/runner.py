@@ -190,6 +190,20 @@ def _check_robust(value, problem: str) -> dict:
     return value
 
 
+def robust_problem(problem, value: dict):
+    """``problem`` over the scenarios of ``value`` (a ``RunConfig.robust`` dict, e.g. a design
+    file's ``robust``: checked first); ValueError prefixed ``robust:`` for bad input."""
+    from mechatron.robust import Scenarios, robust
+
+    value = _check_robust(value, "")
+    statistic = value["statistic"]
+    try:
+        return robust(problem, Scenarios.from_dict(value["scenarios"]),
+                      tuple(statistic) if isinstance(statistic, list) else statistic, value["max_failure_share"])
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"robust: {error}") from None
+
+
 @dataclass(frozen=True, kw_only=True)
 class RunConfig:
     """Everything that determines a run's results (plus when to checkpoint).
@@ -338,15 +352,7 @@ class RunConfig:
         built, or ``algorithm`` if a single-objective algorithm meets several objectives."""
         problem = self._build_problem()
         if self.robust is not None:
-            from mechatron.robust import Scenarios, robust
-
-            statistic = self.robust["statistic"]
-            try:
-                problem = robust(problem, Scenarios.from_dict(self.robust["scenarios"]),
-                                 tuple(statistic) if isinstance(statistic, list) else statistic,
-                                 self.robust["max_failure_share"])
-            except (TypeError, ValueError) as error:
-                raise ValueError(f"robust: {error}") from None
+            problem = robust_problem(problem, self.robust)
         if self.algorithm in SINGLE_OBJECTIVE and int(problem.n_obj) != 1:
             raise ValueError(f"algorithm: {self.algorithm} is single-objective (n_obj == 1), but {self.problem} "
                              f"has {problem.n_obj} objectives; use moeed or mode, or a single-objective form")
@@ -662,13 +668,15 @@ def design_from_pareto(out_dir: str | os.PathLike, row: int) -> dict:
 def run_design(info: dict, x, note: str) -> dict:
     """Design vector ``x`` (n_var,) of the run described by ``info`` (its ``run.json``) as a design
     dict for :func:`mechatron.io.save_design`: ``problem``, ``variant`` (where the run set one),
-    ``x`` and ``note``. RunError for a run on a pymoo test problem."""
+    ``x``, ``note`` and ``robust`` (a robust run's scenarios). RunError for a run on a pymoo test problem."""
     config = RunConfig.from_dict(info["config"])
     if config.problem.startswith(PYMOO_PREFIX):
         raise RunError(f"this is a run on {config.problem}; design files are for {', '.join(problem_names())}")
     design = {"problem": config.problem, "x": [float(v) for v in x], "note": note}
     if "variant" in config.problem_options:
         design["variant"] = config.problem_options["variant"]
+    if config.robust is not None:  # `mechatron evaluate --design` judges it over the same scenarios
+        design["robust"] = config.robust
     return design
 
 

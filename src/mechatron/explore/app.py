@@ -30,7 +30,7 @@ from mechatron.explore import figures
 from mechatron.explore.cards import design_card, robustness, warm_up
 from mechatron.explore.guard import (MAX_BODY_BYTES, MAX_TEXT, BadCallback, StaleCard, allowed_hosts,
                                      check_callback_body, host_allowed)
-from mechatron.explore.runs import SERVED_FILES, RunView, mcdm_picks, parse_weights
+from mechatron.explore.runs import PICKS_SPACE, SERVED_FILES, RunView, mcdm_picks, parse_weights
 from mechatron.io import validate_design
 
 REFRESH_MS = 2000
@@ -49,6 +49,11 @@ def _fmt(value) -> str:
     if isinstance(value, float):
         return f"{value:.6g}" if math.isfinite(value) else str(value)
     return str(value)
+
+
+def _count(n: int, noun: str) -> str:
+    """``"1 design"``, ``"2 designs"``."""
+    return f"{n:,} {noun}" + ("" if n == 1 else "s")
 
 
 def _table(columns, rows, **kwargs) -> html.Table:
@@ -95,6 +100,20 @@ class Explorer:
         cached per run state."""
         message, picks = "", {}
         key_filters = tuple(sorted((n, lo, hi) for n, (lo, hi) in filters.items()))
+        logs = logs or []
+        log_x, log_y, note = figures.log_axes(self.runs, xname, yname, "x" in logs, "y" in logs, filters)
+        notes = [note] if note else []
+        for name, (lo, hi) in filters.items():
+            if lo is not None and hi is not None and lo > hi:
+                notes.append(f"filter {name}: min {lo:g} > max {hi:g}, so no design passes; swap them")
+        for run in self.runs:
+            shown = [n for n in (xname, yname) if n != figures.MEMBER and n]
+            lacking = [n for n in shown if n not in run.objective_names]
+            if len(run.F) and lacking:
+                notes.append(f"{run.label} is not drawn in this plane: it has no {' or '.join(lacking)} (its "
+                             f"objectives: {', '.join(run.objective_names)}"
+                             + ("; choose x = front member" if len(run.objective_names) == 1 else "") + ")")
+        note = "; ".join(notes)
         for r, run in enumerate(self.runs):
             if not len(run.F):
                 continue
@@ -102,16 +121,15 @@ class Explorer:
                 w = parse_weights(weights, run.F.shape[1])
             except ValueError as error:
                 message, w = str(error), None
-            key = (r, run.version, key_filters, None if w is None else tuple(w))
+            log = tuple((n == xname and log_x) or (n == yname and log_y) for n in run.objective_names)
+            key = (r, run.version, key_filters, None if w is None else tuple(w), log)
             if key not in self._picks:
                 keep = np.flatnonzero(figures.visible(run.F, run.objective_names, filters))
                 self._picks[key] = {label: [int(keep[m]) for m in members]
-                                    for label, members in mcdm_picks(run.F[keep], w).items()}
+                                    for label, members in mcdm_picks(run.F[keep], w, log).items()}
                 if len(self._picks) > 256:
                     self._picks.pop(next(iter(self._picks)))
             picks[r] = self._picks[key]
-        logs = logs or []
-        log_x, log_y, note = figures.log_axes(self.runs, xname, yname, "x" in logs, "y" in logs, filters)
         message = "; ".join(m for m in (message, note) if m)
         return figures.front_figure(self.runs, xname, yname, log_x, log_y, filters, picks), message
 
@@ -212,7 +230,7 @@ def _run_status(explorer: Explorer) -> list:
                  html.B(run.label), f" · {run.status}"]
         if run.info is not None:
             c = run.info["config"]
-            parts.append(f" · {c.get('algorithm')} on {c.get('problem')} · {len(run.F)} designs"
+            parts.append(f" · {c.get('algorithm')} on {c.get('problem')} · {_count(len(run.F), 'design')}"
                          + (f" from {run.source}" if run.source else ""))
             parts += [html.A(name, href=f"/files/{r}/{name}", style={"marginLeft": "8px"})
                       for name in ("pareto.csv", "history.csv", "run.json") if (run.path / name).exists()]
@@ -282,7 +300,8 @@ def _robust_layout(result: dict) -> html.Div:
     counts = ", ".join(f"{n} {s}" for s, n in sorted(result["statuses"].items()))
     stats = [[stat] + ([_fmt(v) for v in result[stat]] if result[stat] is not None else ["n/a"] * len(names))
              for stat in ("mean", "median", "std")]
-    cases = [[f"{c['factor']:+.1f}", c["status"], *c["objectives"]] for c in result["cases"]]
+    cases = [[f"{c['factor']:+.1f}", c["status"], *(["failed"] * len(names) if c["status"] == "failed"
+                                                      else c["objectives"])] for c in result["cases"]]
     return html.Div([
         html.Div(f"20 initial states x(0)(1 ± 0.1k), k = 1..10: {counts}; statistics over the "
                  f"{result['completed']} completed", style={"fontSize": "12px"}),
@@ -388,6 +407,7 @@ def create_app(run_dirs, *, refresh_ms: int = REFRESH_MS, warm: bool = True, hos
                 html.Div(_filters(explorer), style=_STYLE_ROW, id="filters"),
             ], style={**_STYLE_ROW, "alignItems": "center", "margin": "6px 0"}),
             html.Div(message, id="control-message", style={"color": "#b00"}),
+            html.Div(PICKS_SPACE, id="picks-space", style={"fontSize": "12px", "color": "#555"}),
             html.Div([
                 html.Div(dcc.Graph(id="front", figure=front,
                                    config={"displaylogo": False}), style={"flex": "3 1 560px"}),

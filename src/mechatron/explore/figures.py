@@ -44,6 +44,16 @@ def log_axes(runs, xname: str, yname: str, log_x: bool, log_y: bool, filters: di
     return out[0], out[1], "; ".join(notes)
 
 
+def axis_label(runs, name: str) -> str:
+    """The axis title of objective ``name``: the first run's label with meaning and units
+    (``run.json``'s ``objective_labels``), else the name."""
+    for run in runs:
+        label = getattr(run, "objective_labels", {}).get(name)
+        if label:
+            return label
+    return name
+
+
 def front_figure(runs, xname: str, yname: str, log_x: bool, log_y: bool, filters: dict, picks: dict) -> dict:
     """The fronts of ``runs`` (RunView list) in the plane (xname, yname), one colour per run
     (a plain plotly dict).
@@ -85,8 +95,9 @@ def front_figure(runs, xname: str, yname: str, log_x: bool, log_y: bool, filters
     layout = {"margin": {"l": 60, "r": 10, "t": 30, "b": 50}, "clickmode": "event", "hovermode": "closest",
               "legend": {"orientation": "h", "y": -0.18}, "uirevision": "front", "height": 480,
               "title": {"text": "feasible non-dominated designs (click a point for its card)", "font": {"size": 13}},
-              "xaxis": {"title": {"text": xname}, "type": "log" if log_x and xname != MEMBER else "linear"},
-              "yaxis": {"title": {"text": yname}, "type": "log" if log_y else "linear"}}
+              "xaxis": {"title": {"text": axis_label(runs, xname)}, "type": "log" if log_x and xname != MEMBER
+                        else "linear"},
+              "yaxis": {"title": {"text": axis_label(runs, yname)}, "type": "log" if log_y else "linear"}}
     if not any(trace["meta"]["role"] == "front" for trace in data):
         layout["annotations"] = [{"text": "no feasible design yet" if not any(len(run.F) for run in runs)
                                   else "no design inside the filters", "xref": "paper", "yref": "paper",

@@ -100,7 +100,8 @@ class RunView:
     ----------
     path : the run directory; label : its name for legends
     info : ``run.json`` (dict) or None; status : ``"running"``, ``"complete"``, ... or ``"unreadable"``
-    objective_names, variable_names : from ``run.json``
+    objective_names, variable_names : from ``run.json``; objective_labels : {name: label with
+        meaning and units} where ``run.json`` gives one
     X : (n, n_var) front designs; F : (n, n_obj) their objectives; rows : (n,) their row in the
         source; source : where the front comes from (``"pareto.csv"``, ``"checkpoint (generation g)"``)
     history : dict column -> (n_generations,) floats from ``history.csv`` (text columns NaN)
@@ -117,6 +118,7 @@ class RunView:
         self.info: dict | None = None
         self.status = "unreadable"
         self.objective_names: list[str] = []
+        self.objective_labels: dict[str, str] = {}
         self.variable_names: list[str] = []
         self.X = np.zeros((0, 0))
         self.F = np.zeros((0, 0))
@@ -187,6 +189,9 @@ class RunView:
         self.info = info
         self.status = str(info.get("status", "unknown"))
         self.objective_names = [str(n) for n in info.get("objective_names") or []]
+        labels = info.get("objective_labels")
+        self.objective_labels = {n: str(label) for n, label in zip(self.objective_names, labels)
+                                 if isinstance(label, str)} if isinstance(labels, list) else {}
         self.variable_names = [str(n) for n in info.get("variable_names") or []]
         summary = info.get("summary")
         size = summary.get("archive_size") if isinstance(summary, dict) else None
@@ -315,12 +320,18 @@ class RunView:
         return self.X[k].copy(), self.F[k].copy(), int(self.rows[k])
 
 
-def mcdm_picks(F: np.ndarray, weights=None) -> dict[str, list[int]]:
+PICKS_SPACE = ("picks (knee ◇, pseudo-weights ☆) are computed in the plane as drawn: each objective "
+               "normalised to [0, 1] over the designs shown, after log10 where its axis is logarithmic")
+"""What the page says of how :func:`mcdm_picks` is computed."""
+
+
+def mcdm_picks(F: np.ndarray, weights=None, log=None) -> dict[str, list[int]]:
     """Decision-making picks among the front ``F`` (n, m), by pymoo's ``mcdm`` modules on the
-    objectives normalised to [0, 1] over the front: ``"knee"`` (``HighTradeoffPoints``: the
-    high trade-off points, none for fronts too small to tell) and ``"pseudo-weights w"``
-    (``PseudoWeights(w)``: the design whose pseudo-weights are nearest ``weights``, (m,),
-    default equal). Returns {label: [member indices]}."""
+    objectives normalised to [0, 1] over the front (after log10 of objective j where ``log[j]``,
+    (m,) bools, is true and its values are all positive: the space a log axis shows):
+    ``"knee"`` (``HighTradeoffPoints``: the high trade-off points, none for fronts too small to
+    tell) and ``"pseudo-weights w"`` (``PseudoWeights(w)``: the design whose pseudo-weights are
+    nearest ``weights``, (m,), default equal). Returns {label: [member indices]}."""
     import warnings
 
     from pymoo.mcdm.high_tradeoff import HighTradeoffPoints
@@ -330,6 +341,11 @@ def mcdm_picks(F: np.ndarray, weights=None) -> dict[str, list[int]]:
     n, m = F.shape if F.ndim == 2 else (0, 0)
     if n == 0 or m < 2:
         return {}
+    if log is not None:
+        F = F.copy()
+        for j, on in enumerate(log):
+            if on and np.all(F[:, j] > 0):
+                F[:, j] = np.log10(F[:, j])
     span = F.max(axis=0) - F.min(axis=0)
     N = (F - F.min(axis=0)) / np.where(span > 0, span, 1.0)
     weights = np.full(m, 1.0 / m) if weights is None else np.asarray(weights, dtype=float)

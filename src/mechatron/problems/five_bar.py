@@ -58,7 +58,7 @@ GRASHOF_NAMES = ["a5 + a1 + a2 - a3 - a4 <= 0", "a1 + a2 - a3 <= 0", "a1 + a2 - 
 CORRECTIONS = [
     *[(f"a{l} lower", 0.35, 0.035,
        "with every a >= 0.35 the Grashof conditions (a1 + a2 < a3 <= a5 <= 0.5) cannot hold, and the "
-       "published optimum has a1 = 0.1361 (SPEC 5)") for l in range(1, 6)],
+       "published optimum has a1 = 0.1361 (Table 3)") for l in range(1, 6)],
 ]
 GAIN_BOUNDS = (0.0, 200.0, 0.0, 200.0, 0.0, 5.0)  # kp lo, hi, ki lo, hi, kd lo, hi (not printed; SPEC 5)
 

@@ -67,7 +67,7 @@ def _printed_bounds() -> tuple[np.ndarray, np.ndarray]:
 CORRECTIONS = [
     *[(f"a{l} lower", 0.35, 0.035,
        "with every a >= 0.35 the arm cannot start on the reference (x(0) >= 0.63 m against 0.418 m), "
-       "yet the reported J1 ~ 5e-8 needs such a start (SPEC 4 (i))") for l in range(1, 6)],
+       "yet the paper's J1 ~ 5e-8 (section 4) needs a start on the reference") for l in range(1, 6)],
     ("kd1 upper", 50.0, 250.0, "Table 6 reports kd1 = 165.46 (TM) and 248.00 (SM)"),
     ("kp2 upper", 10000.0, 15000.0, "Table 6 reports kp2 = 14996.48 (TM)"),
     ("kd2 upper", 50.0, 150.0, "Table 6 reports kd2 = 108.39 (TM) and 50.68 (SM)"),
