@@ -264,7 +264,8 @@ def test_evaluate_says_why_sm_fails_and_what_to_try():
     assert "try --integrator rk4" in out
     rk4 = runner.invoke(app, ["evaluate", PROBLEM, "--design", "sm", "--integrator", "rk4"])
     assert "feasible" in rk4.output and "failed:" not in rk4.output
-    assert "sm needs --integrator rk4" in _flat(runner.invoke(app, ["evaluate", "--help"]).output)
+    wide = runner.invoke(app, ["evaluate", "--help"], terminal_width=200, env={"COLUMNS": "200"})  # one line per option
+    assert "sm needs --integrator rk4" in _flat(wide.output)
 
 
 def test_evaluate_clear_messages_before_any_work(tmp_path):

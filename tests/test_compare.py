@@ -139,3 +139,41 @@ def test_compare_help_is_not_cut():
     result = CliRunner().invoke(app, ["compare", "--help"], terminal_width=80, env={"COLUMNS": "80"})
     assert result.exit_code == 0 and "…" not in result.output
     assert "--local-cluster" in result.output and "--scheduler" in result.output
+
+
+# -- figures a newcomer could not read (issue 23) ------------------------------------------------
+@pytest.mark.parametrize("span", [(0.012, 0.016), (0.012, 0.09), (1e-8, 1e-2)])
+def test_log_tick_labels_of_fronts_do_not_run_together(span):
+    from mechatron.plotting import plot_fronts
+
+    F = np.column_stack([np.geomspace(*span, 12), np.geomspace(0.9, 0.03, 12)])
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    fig = plot_fronts({"moeed": F})
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    for axis in (fig.axes[0].xaxis, fig.axes[0].yaxis):
+        boxes = [t.get_window_extent(renderer) for t in axis.get_ticklabels(which="both")
+                 if t.get_visible() and t.get_text()]
+        assert len(boxes) >= 2, span  # the axis is still labelled
+        boxes.sort(key=lambda b: (b.x0, b.y0))
+        assert not any(a.overlaps(b) for k, a in enumerate(boxes) for b in boxes[k + 1:]), span
+
+
+def test_a_zero_hypervolume_says_why():
+    from mechatron.experiments.compare import hypervolume_notes
+    from mechatron.plotting import plot_indicator
+
+    rows = [{"algorithm": "moeed", "hypervolume": 0.4, "front_size": 9},
+            {"algorithm": "nsga2", "hypervolume": 0.0, "front_size": 12},
+            {"algorithm": "nsga2", "hypervolume": 0.0, "front_size": 3},
+            {"algorithm": "gde3", "hypervolume": 0.0, "front_size": 0}]
+    notes = hypervolume_notes(rows)
+    assert notes == {"nsga2": "hypervolume 0: its 15 feasible designs lie outside the common box",
+                     "gde3": "hypervolume 0: no feasible design"}
+    curve = [(np.array([0, 100]), np.array([0.0, 0.0]))]
+    fig = plot_indicator({"nsga2": curve, "gde3": curve}, notes=notes)
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert legend == ["nsga2 (1 seeds; hypervolume 0: its 15 feasible designs lie outside the common box)",
+                      "gde3 (1 seeds; hypervolume 0: no feasible design)"]

@@ -249,6 +249,23 @@ def plot_link_shapes(shapes: Sequence[LinkShape], path=None, i: int = 0, labels:
     return fig
 
 
+def _tidy_log_axis(axis) -> None:
+    """Tick labels of a log ``axis`` that never run together: decade labels where the view spans
+    two decades or more; below that plain numbers at 1, 2, 5 x 10^k (e.g. 0.02, 0.05, 0.1), or,
+    where fewer than two of those fall inside (a view within a decade), at most five evenly
+    spaced ones; minor ticks unlabelled."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullFormatter
+
+    low, high = sorted(axis.get_view_interval())
+    axis.set_minor_formatter(NullFormatter())
+    if not (low > 0 and np.log10(high / low) < 2):
+        return
+    decades = np.arange(np.floor(np.log10(low)), np.ceil(np.log10(high)) + 1)
+    ticks = [m * 10.0 ** d for d in decades for m in (1, 2, 5) if low <= m * 10.0 ** d <= high]
+    axis.set_major_locator(FixedLocator(ticks) if len(ticks) >= 2 else MaxNLocator(nbins=4, steps=[1, 2, 2.5, 5, 10]))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.3g}"))
+
+
 def plot_front(F, path=None, labels: Sequence[str] = ("J1", "J2"), title: str | None = None, log: bool = True,
                marker_size: float = 14.0) -> Figure:
     """Scatter of a two-objective front ``F`` (n, 2), seed 000 Fig. 3 style (see :func:`plot_fronts`)."""
@@ -310,6 +327,9 @@ def plot_fronts(fronts: dict, path=None, labels: Sequence[str] = ("J1", "J2"), t
     if use_log:
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.autoscale_view()
+        _tidy_log_axis(ax.xaxis)
+        _tidy_log_axis(ax.yaxis)
     ax.set_xlabel(labels[0])
     ax.set_ylabel(labels[1])
     ax.grid(True, which="both", alpha=0.25, lw=0.5)
@@ -425,10 +445,12 @@ def plot_shares(shares: dict, path=None, ylabel: str = "share", title: str | Non
     return fig
 
 
-def plot_indicator(curves: dict, path=None, ylabel: str = "hypervolume", title: str | None = None) -> Figure:
+def plot_indicator(curves: dict, path=None, ylabel: str = "hypervolume", title: str | None = None,
+                   notes: dict | None = None) -> Figure:
     """An indicator against evaluations: ``{label: [(evaluations (K,), values (K,)), ...]}`` (one
     pair per seed). Each seed is a thin line, the mean over seeds (on the first seed's
     evaluations, each seed's value being its latest snapshot at or before) a thick one.
+    ``notes`` ``{label: text}`` go into the legend (e.g. why a hypervolume is 0).
     Returns the figure; writes it to ``path`` if given."""
     fig = Figure(figsize=(6.0, 4.0))
     ax = fig.add_subplot(1, 1, 1)
@@ -439,7 +461,9 @@ def plot_indicator(curves: dict, path=None, ylabel: str = "hypervolume", title: 
         grid = np.asarray(runs[0][0], dtype=float)
         at = [np.asarray(v, dtype=float)[np.clip(np.searchsorted(e, grid, side="right") - 1, 0, len(e) - 1)]
               for e, v in runs]
-        ax.plot(grid, np.mean(at, axis=0), color=colour, lw=1.8, label=f"{label} ({len(runs)} seeds)")
+        note = (notes or {}).get(label)
+        ax.plot(grid, np.mean(at, axis=0), color=colour, lw=1.8,
+                label=f"{label} ({len(runs)} seeds" + (f"; {note}" if note else "") + ")")
     ax.set_xlabel("evaluations")
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)

@@ -268,8 +268,24 @@ def tabulate(out: Path, configs: dict, dirs: list[Path], plots: bool = True) -> 
                         title=f"{first.problem}: each algorithm's front over its seeds")
         paths["hypervolume"] = out / "hypervolume.png"
         plot_indicator(curves, path=paths["hypervolume"], ylabel="normalised hypervolume",
-                       title=f"{first.problem}: hypervolume against evaluations (mean over seeds)")
+                       title=f"{first.problem}: hypervolume against evaluations (mean over seeds)",
+                       notes=hypervolume_notes(rows))
     return Comparison(rows, summary, setup, paths)
+
+
+def hypervolume_notes(rows: list[dict]) -> dict[str, str]:
+    """{algorithm: why its hypervolume is 0} for the algorithms whose every run scores 0:
+    no feasible design, or feasible designs all outside the common box (dominated by none of
+    its reference point)."""
+    notes = {}
+    for label in dict.fromkeys(r["algorithm"] for r in rows):
+        mine = [r for r in rows if r["algorithm"] == label]
+        if any(r["hypervolume"] > 0 for r in mine):
+            continue
+        feasible = sum(r["front_size"] for r in mine)
+        notes[label] = (f"hypervolume 0: its {feasible} feasible designs lie outside the common box" if feasible
+                        else "hypervolume 0: no feasible design")
+    return notes
 
 
 def _cell(value) -> str:
