@@ -817,3 +817,62 @@ def test_a_background_explore_stops_on_sigint(tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def _card_views():
+    t = np.linspace(0.0, 10.0, 201)
+    small = 0.05 * np.sin(t)  # torques far below their 10 N m limits
+
+    def lines(title, xlabel, ylabel, hlines=()):
+        return {"kind": "lines", "title": title, "xlabel": xlabel, "ylabel": ylabel, "equal": False,
+                "hlines": list(hlines), "series": [{"name": "a", "x": t.tolist(), "y": small.tolist(),
+                                                    "dash": False, "fill": False}]}
+
+    return [lines("path against the reference", "X (m)", "Z (m)"), lines("phi (rad) over time", "time (s)", "phi"),
+            lines("inputs against their limits", "time (s)", "input (N m)",
+                  [{"y": 10.0, "name": "+10 limit"}, {"y": -10.0, "name": "-10 limit"}]),
+            lines("link outlines", "x in the link frame (m)", "links (m)")]
+
+
+def test_card_torques_are_scaled_to_the_data_and_the_limits_said():
+    fig = figures.card_figure(_card_views(), "a card")
+    low, high = fig["layout"]["yaxis3"]["range"]
+    assert -0.06 < low < -0.05 and 0.05 < high < 0.06  # not the +-10 N m limits
+    titles = [a["text"] for a in fig["layout"]["annotations"]]
+    assert "inputs against their limits · dotted: +10 limit, -10 limit (all beyond the axis)" in titles
+    assert "range" not in fig["layout"]["yaxis"]  # views without limits keep plotly's autorange
+
+
+@pytest.mark.slow
+def test_card_axis_titles_do_not_overlap_panel_titles(tmp_path):
+    """In a real browser, no x-axis title of the card's upper row overlaps a panel title of the row below,
+    drawn as "Download card PNG" draws a card as wide as the page: 1000 px wide, its height scaled
+    by the same factor (720 px of a 1480 px wide card: 486 px)."""
+    from playwright.sync_api import sync_playwright
+
+    import plotly
+
+    script = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
+    fig = figures.card_figure(_card_views(), "a card")
+    fig["layout"]["height"] = round(fig["layout"]["height"] * 1000 / 1480)
+    page_file = tmp_path / "card.html"
+    page_file.write_text(f"<html><body><div id='card' style='width:1000px'></div><script>{script.read_text()}"
+                         f"</script><script>Plotly.newPlot('card', {json.dumps(fig['data'])}, "
+                         f"{json.dumps(fig['layout'])});</script></body></html>")
+    with sync_playwright() as p:
+        browser = _launch(p)
+        page = browser.new_page(viewport={"width": 1100, "height": 1000})
+        page.goto(page_file.as_uri())
+        page.wait_for_selector("#card .main-svg")
+        boxes = page.evaluate("""() => {
+            const box = el => { const r = el.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; };
+            return {x: Array.from(document.querySelectorAll('#card .g-xtitle, #card [class^="g-x"][class$="title"]'))
+                              .map(box).filter(b => b[2] > b[0]),
+                    panels: Array.from(document.querySelectorAll('#card .annotation')).map(box)}; }""")
+        browser.close()
+    assert len(boxes["x"]) == 4 and len(boxes["panels"]) == 4, boxes
+
+    def overlap(a, b):
+        return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+    assert not any(overlap(a, b) for a in boxes["x"] for b in boxes["panels"]), boxes

@@ -158,24 +158,45 @@ def _grid(n: int, cols: int, gap_x: float = 0.14, gap_y: float = 0.1) -> list[tu
     return out
 
 
+CARD_GAP_Y = 0.22
+"""Vertical gap between the card's panel rows, as a share of the plot height."""
+
+
 def card_figure(views: list[dict], title: str) -> dict | None:
-    """One figure (a plain plotly dict: fast to build) with a panel per ``"lines"`` view (None if none)."""
+    """One figure (a plain plotly dict: fast to build) with a panel per ``"lines"`` view (None if none).
+
+    A view with ``hlines`` (limits) is scaled to its data, not to the limits: small torques stay
+    readable, and the panel title names the dotted limit lines and says when they fall beyond the axis."""
     lines = [v for v in views if v.get("kind") == "lines"]
     if not lines:
         return None
     cols = 2 if len(lines) > 1 else 1
     rows = (len(lines) + cols - 1) // cols
     data, shapes, annotations = [], [], []
-    layout = {"title": {"text": title, "font": {"size": 12}}, "height": 330 * rows + 60, "showlegend": False,
+    layout = {"title": {"text": title, "font": {"size": 12}}, "height": 360 * rows + 60, "showlegend": False,
               "margin": {"l": 55, "r": 10, "t": 70, "b": 40}, "hovermode": "closest"}
-    for n, ((xd, yd), view) in enumerate(zip(_grid(len(lines), cols, gap_y=0.12 if rows > 1 else 0.1), lines)):
+    # rows apart by an x-axis title and a panel title (about 75 px of the 360 each row has)
+    for n, ((xd, yd), view) in enumerate(zip(_grid(len(lines), cols, gap_y=CARD_GAP_Y if rows > 1 else 0.1), lines)):
         axis = "" if n == 0 else str(n + 1)
         xa, ya = f"x{axis}", f"y{axis}"
         layout[f"xaxis{axis}"] = {"domain": xd, "anchor": ya, "title": {"text": view["xlabel"]}}
         layout[f"yaxis{axis}"] = {"domain": yd, "anchor": xa, "title": {"text": view["ylabel"]}}
         if view.get("equal"):
             layout[f"yaxis{axis}"].update(scaleanchor=xa, scaleratio=1)
-        annotations.append({"text": view["title"], "x": sum(xd) / 2, "y": yd[1], "xref": "paper", "yref": "paper",
+        panel_title = view["title"]
+        if view.get("hlines"):  # scaled to the data, the limits drawn where they fall inside
+            ys = np.concatenate([np.asarray(series["y"], dtype=float).ravel() for series in view["series"]] or
+                                [np.zeros(0)])
+            ys = ys[np.isfinite(ys)]
+            if ys.size:
+                low, high = float(ys.min()), float(ys.max())
+                pad = 0.08 * (high - low) or 0.08 * max(abs(high), 1e-12)
+                layout[f"yaxis{axis}"]["range"] = [low - pad, high + pad]
+                outside = [h for h in view["hlines"] if not low - pad <= h["y"] <= high + pad]
+                panel_title += " · dotted: " + ", ".join(h["name"] for h in view["hlines"])
+                if outside:
+                    panel_title += f" ({'all' if len(outside) == len(view['hlines']) else 'some'} beyond the axis)"
+        annotations.append({"text": panel_title, "x": sum(xd) / 2, "y": yd[1], "xref": "paper", "yref": "paper",
                             "xanchor": "center", "yanchor": "bottom", "showarrow": False, "font": {"size": 11}})
         view_has_fill = any(item["fill"] for item in view["series"])
         for k, series in enumerate(view["series"]):
