@@ -728,6 +728,7 @@ def test_explore_demo_does_not_warn_about_its_own_new_run(tmp_path, monkeypatch)
     result = CliRunner().invoke(cli_app, ["explore", "--demo", "--demo-out", str(out)])
     assert result.exit_code == 0, result.output
     assert "demo run started" in result.output
+    assert 'how long: README, "How long things take"' in result.output  # one place for time estimates
     assert "warning" not in result.output and "is empty" not in result.output, result.output
 
 

@@ -471,8 +471,7 @@ def bench(
 
 # -- optimisation runs (mechatron.experiments) -------------------------------------------
 DEMO_EVALUATIONS = 960_000
-"""Default budget of ``mechatron demo``: measured 1 min 12 s wall time on a 2-core machine with the v3
-kernel (2 min 36 s with ``kernel="v2"``, 4 min 3 s with ``kernel="v1"``, the same host, one after the other)."""
+"""Default budget of ``mechatron demo`` (its wall time: README, "How long things take")."""
 
 
 def _run_progress(total: int | None, description: str):
@@ -803,9 +802,10 @@ def demo(
 ) -> None:
     """A few-minute MOEED run on serial-parallel-3dof, writing the run files and front.png.
 
-    MOEED with eef 0.54, seed 1, BP 100, BP2 200. The default budget (960,000 evaluations, 6,575 generations) took 1 min 12 s
-    wall time on a 2-core machine (v3 kernel, compiled kernels cached). An --out that already holds a run is an error (nothing is touched): choose another
-    --out, or finish an interrupted demo with `mechatron resume DIR --plot DIR/front.png`."""
+    MOEED with eef 0.54, seed 1, BP 100, BP2 200; the default budget is 960,000 evaluations (6,575 generations).
+    How long it takes, and the first use's compile: README, "How long things take". An --out that already holds
+    a run is an error (nothing is touched): choose another --out, or finish an interrupted demo with
+    `mechatron resume DIR --plot DIR/front.png`."""
     from mechatron.experiments import RunConfig, start_run
 
     try:
