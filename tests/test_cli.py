@@ -395,3 +395,16 @@ def test_run_json_and_help_do_not_point_into_our_records():
     text = json.dumps(problem.describe()) + json.dumps(get_problem("five-bar").describe())
     text += runner.invoke(app, ["study", "--help"], terminal_width=200, env={"COLUMNS": "200"}).output
     assert not re.search(r"SPEC \d|issue \d", text), re.findall(r".{40}(?:SPEC \d|issue \d).{10}", text)
+
+
+def test_run_summary_of_a_failed_best_design_says_failed(capsys):
+    from types import SimpleNamespace
+
+    from mechatron.cli import _print_summary
+
+    summary = SimpleNamespace(out_dir="runs/x", status="complete", generations=2, evaluations=200, budget=200,
+                              best={"F": [1e300], "status": "failed", "found_by": "de"}, archive_size=0,
+                              elapsed_seconds=1.0, paths={}, warnings=[])
+    _print_summary(summary)
+    out = capsys.readouterr().out
+    assert "— (failed)" in out and "1e+300" not in out

@@ -540,7 +540,8 @@ def _print_summary(summary) -> None:
         spent += f" (budget {summary.budget:,})"
     table.add_row("evaluations", spent)
     if summary.best is not None:  # hybrid, de
-        table.add_row("best J", ", ".join(_fmt(v) for v in summary.best["F"]))
+        table.add_row("best J", "— (failed)" if summary.best["status"] == "failed"
+                      else ", ".join(_fmt(v) for v in summary.best["F"]))
         table.add_row("best status", f"{summary.best['status']} (found by {summary.best['found_by']})")
         if summary.best.get("sqp_iterations") is not None:
             table.add_row("SQP iterations", str(summary.best["sqp_iterations"]))
