@@ -115,7 +115,11 @@ def test_v2_equals_v1_and_the_clear_loop(problem, thetas, integrator):
 
 def test_kernel_option():
     assert get_problem("five-bar").describe()["kernel"] == "v2"
-    assert get_problem("five-bar", kernel="v1").closed_loop is CLOSED_LOOP_V1
+    assert get_problem("five-bar", kernel="v1", index_samples="n").closed_loop is CLOSED_LOOP_V1
+    assert get_problem("five-bar", index_samples="n").closed_loop is CLOSED_LOOP_V2
+    # the default sums Fig. 4's n + 1 samples: the same loop with the last sample's cost added
+    paper = get_problem("five-bar", kernel="v1").closed_loop
+    assert paper.final_sample_cost and paper == dataclasses.replace(CLOSED_LOOP_V1, final_sample_cost=True)
     with pytest.raises(ValueError, match="kernel must be one of"):
         get_problem("five-bar", kernel="v3")
     assert not {"nnan", "ninf", "reassoc"} & CLOSED_LOOP_V2.fastmath

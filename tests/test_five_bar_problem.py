@@ -74,22 +74,58 @@ def test_published_synergetic_design(recorded, problem, designs):
     assert r.indices["J3"][1] < r.indices["J3"][0]
 
 
-def test_indices_recomputed_from_the_recorded_motion(recorded, problem, designs):
+def _recomputed_indices(problem, designs, r, i, samples):
     """J1, J2 from the recorded errors and J3 from a finite-difference Jacobian of the forward
-    kinematics (left Riemann sums, as the simulator integrates)."""
-    r, dt, tf = recorded, problem.settings.dt, problem.settings.final_time
-    e = r.reference[0, :-1] - r.path[0, :-1]
-    assert r.indices["J1"][0] == pytest.approx(np.sum(e[:, 0] ** 2) * dt, rel=1e-12)
-    assert r.indices["J2"][0] == pytest.approx(np.sum(e[:, 1] ** 2) * dt, rel=1e-12)
-    params = _params(problem, designs["synergetic"])
+    kinematics, each a sum over the first ``samples`` recorded samples times dt."""
+    dt, tf = problem.settings.dt, problem.settings.final_time
+    e = r.reference[i, :samples] - r.path[i, :samples]
+    params = _params(problem, designs[("synergetic", "sequential")[i]])
     h = 1e-6
     total = 0.0
-    for q in r.state[0, :-1, :2]:
+    for q in r.state[i, :samples, :2]:
         J = np.column_stack([(plant.forward_kinematics(params, q + h * d) - plant.forward_kinematics(params, q - h * d))
                              / (2 * h) for d in np.eye(2)])
         A = np.linalg.inv(J) @ np.linalg.inv(J).T
         total += np.sqrt(np.linalg.det(A)) / np.trace(A) * dt
-    assert r.indices["J3"][0] == pytest.approx(-2 / tf * total, rel=1e-7)
+    return np.sum(e[:, 0] ** 2) * dt, np.sum(e[:, 1] ** 2) * dt, -2 / tf * total
+
+
+@pytest.fixture(scope="module")
+def recorded_n(designs):
+    """The published designs on ``index_samples="n"`` (the left Riemann sum, the earlier default)."""
+    problem = get_problem("five-bar", index_samples="n")
+    return problem, problem.simulate(np.stack([designs["synergetic"], designs["sequential"]]), record=True)
+
+
+def test_indices_recomputed_from_the_recorded_motion(recorded, recorded_n, problem, designs):
+    """Default ("paper", Fig. 4's "For k = 0 to n"): the sums take all n + 1 samples t_0 .. t_n;
+    ``index_samples="n"``: the n samples t_0 .. t_{n-1}."""
+    for r, samples in ((recorded, 1001), (recorded_n[1], 1000)):
+        J1, J2, J3 = _recomputed_indices(problem, designs, r, 0, samples)
+        assert r.indices["J1"][0] == pytest.approx(J1, rel=1e-12)
+        assert r.indices["J2"][0] == pytest.approx(J2, rel=1e-12)
+        assert r.indices["J3"][0] == pytest.approx(J3, rel=1e-7)
+
+
+def test_index_samples_follow_fig4s_loop(recorded, recorded_n, problem, designs):
+    """Issue 21: with the n + 1 samples of Fig. 4's loop the synergetic J3 is Table 5's -0.929283
+    to 2e-5 (the left sum of n samples is 1e-3 short); the two readings move the robot identically
+    and differ by exactly the last sample's integrand times dt."""
+    old_problem, old = recorded_n
+    assert problem.index_samples == "paper" and problem.describe()["index_samples"] == "paper"
+    assert old_problem.describe()["index_samples"] == "n"
+    assert abs(recorded.indices["J3"][0] - (-0.929283)) < 2e-5
+    assert abs(old.indices["J3"][0] - (-0.929283)) > 9e-4
+    np.testing.assert_array_equal(recorded.state, old.state)
+    np.testing.assert_array_equal(recorded.max_abs_torque, old.max_abs_torque)
+    np.testing.assert_array_equal(recorded.status, old.status)
+    dt, tf = problem.settings.dt, problem.settings.final_time
+    for i, name in enumerate(("synergetic", "sequential")):
+        last = problem.task_kinematics(designs[name], recorded.path[i])["manipulability"][-1]
+        assert recorded.indices["J3"][i] - old.indices["J3"][i] == pytest.approx(-2 / tf * last * dt, rel=1e-9)
+        e = recorded.reference[i, -1] - recorded.path[i, -1]
+        for k, key in enumerate(("J1", "J2")):
+            assert recorded.indices[key][i] - old.indices[key][i] == pytest.approx(e[k] ** 2 * dt, rel=1e-6)
 
 
 def test_reference_is_the_inverse_kinematics_of_the_circle(recorded, problem, designs):
@@ -115,6 +151,7 @@ def test_kernel_matches_the_plain_python_simulator(problem, designs):
     r = problem.simulate_theta(theta[None])
     assert ref["samples"] == r.samples[0] == 1001
     np.testing.assert_allclose(r.indices["J1"][0], ref["costs"][0], rtol=1e-12)
+    np.testing.assert_allclose(r.indices["J3"][0], -2 / problem.settings.final_time * ref["costs"][2], rtol=1e-12)
     np.testing.assert_allclose(r.max_abs_torque[0], ref["peak_input"], rtol=1e-12)
 
 
@@ -212,7 +249,8 @@ def test_dead_zone_and_forms(problem, designs):
 
 @pytest.mark.parametrize("option, value", [("form", "pareto"), ("path", "square"), ("dead_zone", "yes"),
                                            ("ik_mode", (1, 0)), ("assembly", 2), ("weights", (1, 1)),
-                                           ("radius", -0.1), ("variant", "printed")])
+                                           ("radius", -0.1), ("variant", "printed"), ("index_samples", "n+1"),
+                                           ("index_samples", ["n"]), ("kernel", ["v1"])])
 def test_bad_options_name_the_field(option, value):
     with pytest.raises(ValueError, match=option):
         get_problem("five-bar", **{option: value})

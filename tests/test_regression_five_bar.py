@@ -38,3 +38,43 @@ def test_five_bar_v1_bit_identical(tmp_path):
             np.testing.assert_allclose(new[key][finished], old[key][finished], rtol=1e-12, atol=0, err_msg=key)
         else:
             assert old[key].tobytes() == new[key].tobytes(), key
+
+
+def _fixture_designs(p, rng):
+    """The fixture's designs, drawn as ``make_five_bar_regression.py`` draws them."""
+    ref = p.reference_designs()
+    X = [rng.uniform(p.xl, p.xu, (16, p.n_var))]
+    for name in ("synergetic", "sequential"):
+        batch = np.repeat(ref[name][None], 8, axis=0)
+        batch[:, 45:51] *= rng.uniform(0.95, 1.05, (8, 6))
+        X.append(batch)
+    wild = ref["synergetic"].copy()
+    wild[47] = 5.5
+    return np.concatenate(X + [wild[None]])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+def test_five_bar_paper_samples_against_the_fixture(integrator):
+    """``index_samples="paper"`` (Fig. 4's n + 1 samples) on the fixture's designs: the same motion,
+    statuses, peaks and violations as the fixture (the left sum, v1); each index larger by exactly
+    its integrand at the last sample t_n times dt."""
+    from mechatron.problems import get_problem
+
+    old = np.load(DATA / "five_bar_regression.npz")
+    p = get_problem("five-bar", integrator=integrator, final_time=0.5, kernel="v1", index_samples="paper")
+    X = _fixture_designs(p, np.random.default_rng(2026))
+    r = p.simulate(X, record=True)
+    assert list(r.status) == list(old[f"{integrator}_status"]) and list(r.failure) == list(old[f"{integrator}_failure"])
+    np.testing.assert_array_equal(r.samples, old[f"{integrator}_samples"])
+    np.testing.assert_array_equal(r.violation_count, old[f"{integrator}_violation_count"])
+    finished = old[f"{integrator}_failure"] == ""
+    np.testing.assert_allclose(r.max_abs_torque[finished], old[f"{integrator}_max_abs_torque"][finished], rtol=1e-12)
+    dt, tf = p.settings.dt, p.settings.final_time
+    for n in np.flatnonzero(finished):
+        e = r.reference[n, -1] - r.path[n, -1]
+        m = p.task_kinematics(X[n], r.path[n, -1:])["manipulability"][0]
+        last = {"J1": e[0] ** 2 * dt, "J2": e[1] ** 2 * dt, "J3": -2 / tf * m * dt}
+        for key, term in last.items():
+            gap = r.indices[key][n] - old[f"{integrator}_{key}"][n]
+            assert gap == pytest.approx(term, rel=1e-6, abs=1e-12 * abs(old[f"{integrator}_{key}"][n])), (n, key)

@@ -10,6 +10,7 @@ import fcntl
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -654,3 +655,54 @@ def test_a_run_recorded_on_the_v2_kernel_resumes_on_v2(tmp_path, monkeypatch):
     assert (old / "pareto.csv").read_bytes() == (tmp_path / "v2" / "pareto.csv").read_bytes()
     assert load_checkpoint(old / "checkpoint.pkl")["state"].evaluation.F.tobytes() == \
         load_checkpoint(tmp_path / "v2" / "checkpoint.pkl")["state"].evaluation.F.tobytes()
+
+
+@pytest.mark.slow
+def test_a_five_bar_run_recorded_before_index_samples_resumes_on_n(tmp_path, monkeypatch):
+    """A five-bar run whose run.json predates ``index_samples`` summed the left Riemann sum; resumed,
+    it continues on ``index_samples="n"`` (the problem it is evaluated on says so) and ends exactly as
+    an uninterrupted "n" run; a run recorded with the option resumes on the recorded value; a recorded
+    value out of range is refused, naming run.json, and nothing is changed."""
+    from mechatron.experiments.runner import RUN_JSON, _problem_as_recorded
+    from mechatron.io import write_json_atomic
+    from mechatron.problems.five_bar import FiveBar
+
+    options = {"final_time": 0.1}
+    config = RunConfig(problem="five-bar", algorithm="de", problem_options=options, evaluations=100, seed=3,
+                       algorithm_options={"pop_size": 10})
+
+    def final(run):
+        best = json.loads((run / "best.json").read_text())
+        return best["x"], best["F"], _history_without_time(run / "history.csv")
+
+    start_run(replace(config, problem_options={**options, "index_samples": "n"}), tmp_path / "n")
+    old = tmp_path / "old"
+    monkeypatch.setattr(FiveBar.__init__, "__kwdefaults__",
+                        {**FiveBar.__init__.__kwdefaults__, "index_samples": "n"})  # the code before the option
+    with pytest.raises(_Stop):
+        start_run(config, old, progress=_stop_after(4))
+    monkeypatch.undo()
+    info = read_run_info(old)
+    assert info["problem"]["index_samples"] == "n"
+    assert _problem_as_recorded(config, info).index_samples == "n"  # recorded with the option: as recorded
+    del info["problem"]["index_samples"]  # as written before the option existed
+    write_json_atomic(old / RUN_JSON, info)
+    assert _problem_as_recorded(config, info).index_samples == "n"
+    assert _problem_as_recorded(config, {"problem": {**info["problem"], "index_samples": "paper"}}).index_samples \
+        == "paper" == config.build_problem().index_samples
+    bad = tmp_path / "bad"
+    shutil.copytree(old, bad)
+    write_json_atomic(bad / RUN_JSON, {**info, "problem": {**info["problem"], "index_samples": "n+1"}})
+    before = _snapshot(bad)
+    with pytest.raises(CheckpointError, match=r"run\.json.*index_samples must be one of"):
+        resume_run(bad)
+    assert _snapshot(bad) == before
+    built = []
+    original = FiveBar.__init__
+    monkeypatch.setattr(FiveBar, "__init__", lambda self, *a, **k: (original(self, *a, **k),
+                                                                     built.append(self.index_samples))[0])
+    resume_run(old)
+    monkeypatch.undo()
+    assert built and built[-1] == "n"
+    assert final(old) == final(tmp_path / "n")
+    assert "index_samples" not in read_run_info(old)["problem"]

@@ -201,6 +201,26 @@ def test_settings_validation():
                        SimulationSettings(initial_state=(0,) * 8, input_limit=(1,) * 3))
 
 
+def test_final_sample_cost(problem, tm_design):
+    """``final_sample_cost`` adds the running cost at t_n (n + 1 samples, a loop "for k = 0 to n")
+    and changes nothing else; the lane kernel does not take it (a clear error, nothing built)."""
+    with pytest.raises(ValueError, match="final_sample_cost needs lanes=0"):
+        dataclasses.replace(CLOSED_LOOP, final_sample_cost=True)
+    with pytest.raises(ValueError, match="final_sample_cost must be True or False"):
+        dataclasses.replace(CLEAR_LOOP, final_sample_cost=1)
+    settings = dataclasses.replace(problem.settings, final_time=0.05)
+    theta = _theta(tm_design)[0]
+    left = simulate_reference(CLEAR_LOOP, theta, settings)
+    closed = simulate_reference(dataclasses.replace(CLEAR_LOOP, final_sample_cost=True), theta, settings)
+    assert left["status"] == closed["status"] == COMPLETED and left["samples"] == closed["samples"] == 11
+    for key in ("state", "input", "peak_input", "input_excess"):
+        np.testing.assert_array_equal(closed[key], left[key])
+    e, u = closed["reference"][-1] - closed["output"][-1], closed["input"][-1]
+    last = np.array([np.sum(e ** 2), np.sum(u ** 2)]) * settings.dt
+    np.testing.assert_allclose(closed["costs"] - left["costs"], last, rtol=1e-9)
+    assert np.all(last > 0)
+
+
 def test_theta_width_is_checked():
     settings = SimulationSettings(initial_state=(0,) * 9, input_limit=(1,) * 3)
     with pytest.raises(ValueError, match=r"theta must have shape \(N, 44\)"):

@@ -30,7 +30,9 @@ state is ``x = [q, dq, int e]`` (n_joints, n_joints, n_outputs). At each of the
 ``n_steps + 1`` samples ``t_i = i dt`` the simulator evaluates the loop, checks the
 input limits ``|u_j(t_i)| <= u_max_j``, and (for ``i < n_steps``) adds
 ``cost(t_i) dt`` to the cost integrals (left Riemann sum, as the explicit Euler scheme
-implies) before stepping with explicit Euler or classical RK4. A state component that
+implies) before stepping with explicit Euler or classical RK4; a loop declaring
+``final_sample_cost`` adds ``cost(t_n) dt`` too (``n + 1`` samples, a loop "for k = 0 to n"
+such as seed 001's Fig. 4). A state component that
 is non-finite or reaches ``divergence_limit`` (seed 000's ``Tol_Max = 1e100``) is a
 failure too.
 
@@ -129,6 +131,9 @@ class ClosedLoop:
     parts. Recording and complex-step runs always take the one-design kernel. The lane parts must
     compute what their scalar twins compute: replacing a part of a loop with lanes means replacing
     its lane twin too (or ``lanes=0``).
+    ``final_sample_cost``: add the running cost at the last sample ``t_n`` too (the cost integrals
+    then sum ``n + 1`` samples, ``t_0 .. t_n``; default False: ``n`` samples, ``t_0 .. t_{n-1}``,
+    the left Riemann sum). One-design kernel only (``lanes`` must be 0).
     """
 
     reference: Callable
@@ -148,6 +153,7 @@ class ClosedLoop:
     lanes: int = 0
     lane_parts: LaneParts | None = None
     lane_limit: float = np.inf
+    final_sample_cost: bool = False
 
     def __post_init__(self) -> None:
         allowed = {"contract", "arcp", "nsz", "afn"}
@@ -167,6 +173,10 @@ class ClosedLoop:
                              "and a prepare part")
         if not self.lane_limit > 0:
             raise ValueError(f"lane_limit must be > 0, got {self.lane_limit!r}")
+        if not isinstance(self.final_sample_cost, bool):
+            raise ValueError(f"final_sample_cost must be True or False, got {self.final_sample_cost!r}")
+        if self.final_sample_cost and self.lanes:
+            raise ValueError("final_sample_cost needs lanes=0 (the lane kernel sums the left Riemann sum only)")
 
     @property
     def work_size(self) -> int:
@@ -289,7 +299,8 @@ def _compiled_kernels(loop: ClosedLoop):
     """``(kernel, lane_kernel)`` of ``loop``, compiled (see :func:`compile_closed_loop`)."""
     key = (loop.reference, loop.output, loop.control, loop.dynamics, loop.running_cost,
            loop.n_joints, loop.n_outputs, loop.n_inputs, loop.n_costs,
-           loop.reference_is_time_only, loop.prepare, loop.work_size, loop.fastmath, loop.lanes, loop.lane_parts)
+           loop.reference_is_time_only, loop.prepare, loop.work_size, loop.fastmath, loop.lanes, loop.lane_parts,
+           loop.final_sample_cost)
     if key in _KERNELS:
         return _KERNELS[key]
     reference, output, control = loop.reference, loop.output, loop.control
@@ -302,6 +313,7 @@ def _compiled_kernels(loop: ClosedLoop):
          L_STAGE_CODE, L_STAGE_LEFT, L_ROW, L_STEP, L_CODE, L_ROWS) = lane_layout(loop)
     time_only, nw = bool(loop.reference_is_time_only), loop.work_size
     fastmath = set(loop.fastmath) or False
+    final_cost = bool(loop.final_sample_cost)
     nq, ny, nu, nc = loop.n_joints, loop.n_outputs, loop.n_inputs, loop.n_costs
     nx = 2 * nq + ny
     cached = _disk_cached_kernel(loop)  # the same source, compiled from a module numba caches on disk
@@ -432,14 +444,14 @@ def _compiled_kernels(loop: ClosedLoop):
                     for k in range(nx):
                         rec_x[n, i, k] = x[k]
                 done = i + 1
-                if i == n_steps:
+                if i == n_steps and not final_cost:
                     break
                 running_cost(work, t, q, dq, e, u, cost)  # q, dq still hold x (stage 1 at t_i)
                 for c in range(nc):
                     costs[n, c] += cost[c] * dt
                     if not np.isfinite(costs[n, c]):
                         code = DIVERGED
-                if code != COMPLETED:
+                if code != COMPLETED or i == n_steps:
                     break
                 if use_rk4:
                     # classical RK4: k1 = dx (already evaluated at t_i)
@@ -775,7 +787,8 @@ def _kernel_module_source(loop: ClosedLoop) -> tuple[str, str] | None:
                f"at = LaneLayout{tuple(lane_layout(loop)[0])}",
                "(L_XX, L_KS, L_DX, L_U0, L_ACC, L_PEAK, L_PEAK_U, L_EXCESS, L_REF_OK, L_TIME, L_FIRST_CODE, L_HANDED, "
                f"L_STAGE_CODE, L_STAGE_LEFT, L_ROW, L_STEP, L_CODE, L_ROWS) = {lane_layout(loop)[1]}",
-               f"fastmath = {sorted(loop.fastmath) or False}".replace("[", "{").replace("]", "}"), "", ""]
+               f"fastmath = {sorted(loop.fastmath) or False}".replace("[", "{").replace("]", "}"),
+               f"final_cost = {bool(loop.final_sample_cost)}", "", ""]
     source = "\n".join(header) + body
     digest = hashlib.sha256()
     for path in [os.path.abspath(__file__)] + _source_files(list(parts.values())):
@@ -942,13 +955,15 @@ def simulate_reference(loop: ClosedLoop, theta, settings: SimulationSettings, in
         for name, value in (("output", y), ("reference", r), ("input", u), ("state", x.copy())):
             result[name].append(value)
         result["samples"] = i + 1
-        if i == n_steps:
+        if i == n_steps and not loop.final_sample_cost:
             break
         cost = np.zeros(loop.n_costs)
         loop.running_cost(work, t, x[:nq], x[nq : 2 * nq], e, u, cost)
         result["costs"] = result["costs"] + cost * dt
         if not np.all(np.isfinite(result["costs"])):
             result["status"] = DIVERGED
+            break
+        if i == n_steps:
             break
         if settings.integrator == "euler":
             x = x + dt * dx

@@ -1,11 +1,13 @@
 """Generate the 5R regression fixture (written on the code before the v2 kernel; uses kernel="v1" where
-the problem offers the choice): 16 random box designs, the two Table 3 designs with 8 gain-jittered copies
+the problem offers the choice, and index_samples="n"): 16 random box designs, the two Table 3 designs with 8 gain-jittered copies
 each, one diverging copy (kd1 = 5.5), Euler and RK4, 0.5 s."""
 import inspect, sys
 import numpy as np
 from mechatron.problems import get_problem
 from mechatron.problems.five_bar import FiveBar
 opts = {"kernel": "v1"} if "kernel" in inspect.signature(FiveBar).parameters else {}
+if "index_samples" in inspect.signature(FiveBar).parameters:
+    opts["index_samples"] = "n"  # the left Riemann sum the fixture was written with
 out = {}
 for integ in ("euler", "rk4"):
     p = get_problem("five-bar", integrator=integ, final_time=0.5, **opts)

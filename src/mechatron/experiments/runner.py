@@ -978,18 +978,34 @@ def _completed_summary(out: Path, info: dict) -> RunSummary | None:
                       budget=(info.get("config") or {}).get("evaluations"), best=summary.get("best"))
 
 
-def _problem_as_recorded(config: RunConfig, info: dict | None):
-    """The problem a resumed run continues on: the one its ``run.json`` describes, on the kernel it
-    ran (bit for bit). A run recorded before its problem had a ``kernel`` option ran the earlier
-    loop, so it resumes on ``kernel="v1"``, unless its options name a kernel."""
+RECORDED_BEFORE = {"kernel": "v1", "index_samples": "n"}
+"""Problem options added after runs were recorded, each with the setting a run recorded before it
+ran on (its ``run.json`` describes the problem without that key)."""
+
+
+def _problem_as_recorded(config: RunConfig, info: dict | None, out: Path | None = None):
+    """The problem a resumed run continues on: the one its ``run.json`` describes, on the settings it
+    ran (bit for bit). For each option of :data:`RECORDED_BEFORE` the problem has (as an attribute)
+    and the run's options do not name: the recorded value, or, for a run recorded before the option
+    existed, the old setting (``kernel="v1"``, ``index_samples="n"``)."""
     problem = config.build_problem()
     recorded = (info or {}).get("problem")
-    if getattr(problem, "kernel", None) is None or "kernel" in config.problem_options \
-            or not isinstance(recorded, dict) or not recorded:
+    if not isinstance(recorded, dict) or not recorded:
         return problem
-    kernel = recorded.get("kernel", "v1")
-    if kernel != problem.kernel:
-        problem = replace(config, problem_options={**config.problem_options, "kernel": kernel}).build_problem()
+    changed = {}
+    for option, before in RECORDED_BEFORE.items():
+        if getattr(problem, option, None) is None or option in config.problem_options:
+            continue
+        value = recorded.get(option, before)
+        if value != getattr(problem, option):
+            changed[option] = value
+    if changed:
+        try:
+            problem = replace(config, problem_options={**config.problem_options, **changed}).build_problem()
+        except ValueError as error:
+            where = out / RUN_JSON if out is not None else RUN_JSON
+            raise CheckpointError(f"{where}: the recorded problem cannot be rebuilt with {changed}: {error}; "
+                                  "nothing was changed") from None
     return problem
 
 
@@ -1035,7 +1051,7 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
             fronts = []
         else:
             raise RunError(f"{out} holds no {RUN_JSON} or {CHECKPOINT} to resume from")
-        problem = _with_executor(_problem_as_recorded(config, info), executor)
+        problem = _with_executor(_problem_as_recorded(config, info, out), executor)
         engine_cfg = config.engine_config()
         fresh = _initial_info(config, engine_cfg, problem)
         if info is None:

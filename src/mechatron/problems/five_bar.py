@@ -7,7 +7,10 @@ from the point (0.25, 0.30), the SPEC reconstruction), tracked in joint space th
 inverse kinematics; RK4, 5 ms, 5 s; ``x(0) = [1.7453, 0, 0, 0, 0, 0]``.
 
 Indices: ``J1 = int e1^2 dt``, ``J2 = int e2^2 dt`` (rad^2 s, eq. 15) and
-``J3 = -(2 / tf) int sqrt(det A) / tr A dt`` (eq. 16, in [-1, 0]). Two forms:
+``J3 = -(2 / tf) int sqrt(det A) / tr A dt`` (eq. 16, in [-1, 0]), each integral a sum of
+``integrand(t_k) dt``: ``index_samples="paper"`` (default) over ``k = 0 .. n`` (``n = tf / dt``,
+``n + 1`` samples: Fig. 4's evaluation loop "For k = 0 to n"), ``index_samples="n"`` over
+``k = 0 .. n - 1`` (the left Riemann sum; the setting of runs recorded before the option). Two forms:
 
 - ``form="weighted-sum"`` (default, the paper): one objective ``J = w1 J1 + w2 J2 + w3 J3``
   (unit weights, Table 5);
@@ -116,6 +119,23 @@ DEFAULT_KERNEL = "v2"
 CLOSED_LOOP = KERNELS[DEFAULT_KERNEL]
 """The default loop (see ``docs/five-bar.md`` for the measured v1/v2 speeds)."""
 
+INDEX_SAMPLES = {"paper": True, "n": False}
+"""``index_samples`` -> whether the index integrals take the last sample ``t_n`` too
+(:attr:`mechatron.simulation.ClosedLoop.final_sample_cost`): ``"paper"`` sums ``n + 1`` samples
+(Fig. 4's "For k = 0 to n"), ``"n"`` the ``n`` samples of the left Riemann sum."""
+DEFAULT_INDEX_SAMPLES = "paper"
+
+
+def closed_loop(kernel: str = DEFAULT_KERNEL, index_samples: str = DEFAULT_INDEX_SAMPLES) -> ClosedLoop:
+    """The loop of ``kernel`` ("v1", "v2") whose index integrals sum the samples ``index_samples``
+    names ("paper": ``t_0 .. t_n``; "n": ``t_0 .. t_{n-1}``, exactly :data:`KERNELS`' loops)."""
+    if not isinstance(kernel, str) or kernel not in KERNELS:
+        raise ValueError(f"kernel must be one of {tuple(KERNELS)}, got {kernel!r}")
+    if not isinstance(index_samples, str) or index_samples not in INDEX_SAMPLES:
+        raise ValueError(f"index_samples must be one of {tuple(INDEX_SAMPLES)}, got {index_samples!r}")
+    loop = KERNELS[kernel]
+    return dataclasses.replace(loop, final_sample_cost=True) if INDEX_SAMPLES[index_samples] else loop
+
 
 @dataclass
 class FiveBarResult(SimulationResult):
@@ -140,6 +160,8 @@ class FiveBar(CoDesignProblem):
     dead_zone_parameters : (b_r, b_l, m_r, m_l), default (0.01, 0.01, 0.4, 0.4)
     initial_state : (6,); torque_limit : N m; density : kg/m^3; executor : None or a Dask client
     kernel : "v2" (default, the fast loop) or "v1" (the earlier loop, bit for bit: earlier results)
+    index_samples : "paper" (default: the index integrals sum t_0 .. t_n, Fig. 4's loop) or "n"
+        (t_0 .. t_{n-1}, the left Riemann sum: the results of runs recorded before this option)
     """
 
     failure_names = {**FAILURE_NAMES, DYNAMICS_FAILED: "singular-or-unassembled"}
@@ -150,11 +172,11 @@ class FiveBar(CoDesignProblem):
                  ik_mode=(1, -1), assembly: int = 1, singularity_tolerance: float = plant.SINGULARITY_TOLERANCE,
                  dead_zone: str = "none", dead_zone_parameters=(0.01, 0.01, 0.4, 0.4),
                  initial_state=INITIAL_STATE, torque_limit: float = TORQUE_LIMIT,
-                 density: float = ALUMINIUM_DENSITY, executor=None, kernel: str = DEFAULT_KERNEL):
+                 density: float = ALUMINIUM_DENSITY, executor=None, kernel: str = DEFAULT_KERNEL,
+                 index_samples: str = DEFAULT_INDEX_SAMPLES):
         xl, xu = bounds(variant)
-        if kernel not in KERNELS:
-            raise ValueError(f"kernel must be one of {tuple(KERNELS)}, got {kernel!r}")
-        self.kernel = kernel
+        loop = closed_loop(kernel, index_samples)
+        self.kernel, self.index_samples = kernel, index_samples
         if form not in FORMS:
             raise ValueError(f"form must be one of {FORMS}, got {form!r}")
         if path not in plant.PATHS:
@@ -195,7 +217,7 @@ class FiveBar(CoDesignProblem):
         objective_names = ["J"] if form == "weighted-sum" else ["J1+J2", "J3"]
         super().__init__(
             xl=xl, xu=xu, variable_names=VARIABLE_NAMES, objective_names=objective_names,
-            static_constraint_names=names, static_constraint_scale=scale, closed_loop=KERNELS[kernel],
+            static_constraint_names=names, static_constraint_scale=scale, closed_loop=loop,
             settings=SimulationSettings(initial_state=tuple(initial_state), input_limit=(torque_limit,) * 2,
                                         dt=dt, final_time=final_time, integrator=integrator),
             executor=executor,
@@ -258,7 +280,8 @@ class FiveBar(CoDesignProblem):
         return np.stack([J["J1"] + J["J2"], J["J3"]], axis=1)
 
     def indices_from_costs(self, costs) -> dict[str, np.ndarray]:
-        """``J1, J2`` (rad^2 s) and ``J3`` (in [-1, 0]) from the cost integrals (N, 3)."""
+        """``J1, J2`` (rad^2 s) and ``J3`` (in [-1, 0]) from the cost integrals (N, 3) (sums over the
+        samples ``index_samples`` names, times dt; J3 normalised by ``2 / tf`` either way, eq. 16)."""
         return {"J1": costs[:, 0], "J2": costs[:, 1], "J3": -2.0 / self.settings.final_time * costs[:, 2]}
 
     # -- evaluation ---------------------------------------------------------------------
@@ -441,6 +464,22 @@ class FiveBar(CoDesignProblem):
                    **{"max_path_error_after_0.5s": peak(error[np.asarray(result.time) > 0.5])})
         return out
 
+    def initial_torque(self, X) -> np.ndarray:
+        """The PID's torques at t = 0 (N, 2) N m of designs ``X`` (N, 51) (before any dead zone): ``kp e(0) + kd de(0)``
+        (``int e = 0`` then), with ``e(0) = r(0) - q(0)`` and ``de(0) = dr(0) - dq(0)`` from this
+        problem's reference and ``initial_state``; NaN where the path's first point is out of reach.
+        For the published designs this is the peak torque (``docs/five-bar.md``)."""
+        X = self.check_designs(X)
+        thetas = self.design_map(X)
+        x0 = np.asarray(self.settings.initial_state, dtype=float)
+        out = np.full((len(X), 2), np.nan)
+        r, dr = np.empty(2), np.empty(2)
+        for n, theta in enumerate(thetas):
+            if self.closed_loop.reference(theta, 0.0, r, dr):
+                gains = X[n, 45:51]
+                out[n] = gains[[0, 3]] * (r - x0[0:2]) + gains[[2, 5]] * (dr - x0[2:4])
+        return out
+
     # -- reference designs and description --------------------------------------------------
     def reference_designs(self) -> dict[str, np.ndarray]:
         """Table 3's synergetic and sequential designs as 51-vectors (Table 1 minima where it
@@ -465,7 +504,7 @@ class FiveBar(CoDesignProblem):
         """Variant, form, task, actuator, settings and corrections, for result files."""
         s = self.settings
         return {"problem": "five-bar", "variant": self.variant, "form": self.form, "weights": self.weights.tolist(),
-                "kernel": self.kernel, "integrator": s.integrator, "dt": s.dt, "final_time": s.final_time,
+                "kernel": self.kernel, "index_samples": self.index_samples, "integrator": s.integrator, "dt": s.dt, "final_time": s.final_time,
                 "initial_state": list(s.initial_state), "torque_limit": s.input_limit[0], "density": self.density,
                 **self.options, "gain_bounds": list(GAIN_BOUNDS),
                 "corrections": [] if self.variant == "as-printed" else
