@@ -61,3 +61,18 @@ def test_ordered_and_all_of():
     assert all_of([verdict(True), verdict(None, "x"), verdict(False)]).status == NOT_CONFIRMED
     assert all_of([verdict(True), verdict(None, "x"), verdict(None, "x")]).reason == "x"
     assert all_of([verdict(True), verdict(True)]).status == CONFIRMED
+
+
+def test_not_reproducible_from_the_printed_data():
+    """Issue 21: a published number no reading of the printed data reaches is neither confirmed,
+    nor refuted, nor waiting for more runs: its own verdict, with the evidence."""
+    from mechatron.experiments.claims import NOT_REPRODUCIBLE, not_reproducible
+
+    v = not_reproducible("the floor is 0.00098")
+    assert v.status == NOT_REPRODUCIBLE == "not reproducible from the printed data" and v.supported is None
+    assert v.markdown() == "**not reproducible from the printed data** (the floor is 0.00098)"
+    with pytest.raises(ValueError, match="needs a reason"):
+        not_reproducible("")
+    assert all_of([verdict(True), v]).status == NOT_REPRODUCIBLE
+    assert all_of([verdict(None, "one seed"), v]).status == NOT_REPRODUCIBLE
+    assert all_of([verdict(False), v]).status == NOT_CONFIRMED

@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -34,7 +35,7 @@ def test_reproduce_paper2_tiny(tmp_path):
         assert (out / name).stat().st_size > 0, name
     results = json.loads((out / "results.json").read_text())
     syn = results["designs"]["synergetic"]
-    assert syn["status"] == "feasible" and abs(syn["along_task"]["J3"] + 0.929283) < 2e-3
+    assert syn["status"] == "feasible" and abs(syn["along_task"]["J3"] + 0.929283) < 2e-5  # Fig. 4's n + 1 samples
     # Table 4 comes out of our link geometry within the printed digits (+-1 in the last one)
     for ours, paper in zip(syn["inertial"]["mass"], paper2.PAPER_TABLE4["synergetic"]["mass"]):
         assert ours == pytest.approx(paper, abs=2e-4)
@@ -43,8 +44,13 @@ def test_reproduce_paper2_tiny(tmp_path):
     assert dz["compensated"]["max_error"] == pytest.approx(dz["none"]["max_error"], rel=1e-9)
     assert dz["uncompensated"]["max_error"] > 2 * dz["compensated"]["max_error"]
     verdicts = {claim: verdict for claim, verdict, _ in paper2.claims(results)}
-    assert all(v in ("confirmed", "**not confirmed**") or v.startswith("*inconclusive* (") for v in verdicts.values())
-    assert len(verdicts) >= 12
+    assert all(v in ("confirmed", "**not confirmed**") or v.startswith(("*inconclusive* (",
+                                                                        "**not reproducible from the printed data** ("))
+               for v in verdicts.values())
+    assert len(verdicts) >= 13
+    if results["designs"]["sequential (ours)"]["status"] != "feasible":  # a tiny scale decides nothing from it
+        assert all(v.startswith("*inconclusive*") for c, v in verdicts.items() if c.startswith("Section 4, our"))
+    assert "**not reproducible from the printed data**" in summary and "feasible within the printed digits" in summary
     assert (out / "fig6_de_phase.png").stat().st_size > 0 and "## Table 2" in summary
     table2 = (out / "table2.csv").read_text().splitlines()
     assert table2[0].startswith("G_paper,G,seed") and len(table2) == 1 + 2 * 2
@@ -157,3 +163,94 @@ def test_table2_runs_on_disk(tmp_path):
     stamp = (out / "table2" / "de_time_3_seed1" / "run.json").read_text()
     paper2.run_table2(out, scale, 2, gmax, pop_size=8)
     assert (out / "table2" / "de_time_3_seed1" / "run.json").read_text() == stamp
+
+
+# -- issue 21: Table 5's J1 + J2, print precision, tiny-scale verdicts -----------------------------
+@pytest.fixture(scope="module")
+def evidence():
+    return paper2.tracking_evidence()
+
+
+@pytest.fixture(scope="module")
+def precision():
+    return paper2.print_precision()
+
+
+@pytest.mark.slow
+def test_table5_tracking_evidence(evidence):
+    """The peak torque is the t = 0 torque kp e(0) + kd dr(0); as the links' masses and inertias go to
+    zero J1 + J2 falls towards sum e0^2 kd / (2 kp) (0.00098 synergetic, 0.001165 sequential), where
+    the paper's sequential 0.00121 sits; the ratio sequential / synergetic is 1.24 ours, 1.043 printed."""
+    from mechatron.experiments.claims import NOT_REPRODUCIBLE
+
+    for name in ("synergetic", "sequential"):
+        e = evidence[name]
+        np.testing.assert_allclose(np.abs(e["t0_torque"]), e["peak"], rtol=1e-12)
+        light = [e["light"][s] for s in sorted(e["light"], reverse=True)]  # scales 1, 0.1, 0.01
+        assert light[0] == pytest.approx(e["tracking"], rel=1e-12)
+        assert light[0] > light[1] > light[2] > e["floor"] and light[2] < 1.02 * e["floor"]
+    assert evidence["synergetic"]["floor"] == pytest.approx(0.00098, abs=1e-6)
+    assert evidence["sequential"]["floor"] == pytest.approx(0.001165, abs=1e-6)
+    assert 1.0 < evidence["sequential"]["paper_over_floor"] < 1 + paper2.FLOOR_MARGIN
+    assert evidence["ratio"]["ours"] == pytest.approx(1.242, abs=2e-3)
+    assert evidence["ratio"]["paper"] == pytest.approx(1.043, abs=1e-3)
+    v = paper2.tracking_verdict(evidence["synergetic"]["tracking"], evidence)
+    assert v.status == NOT_REPRODUCIBLE and "0.000980" in v.reason and "1.043 in the paper" in v.reason
+    assert paper2.tracking_verdict(0.00117, evidence).status == "confirmed"
+    far = {**evidence, "sequential": {**evidence["sequential"], "paper_over_floor": 1.5}}
+    assert paper2.tracking_verdict(0.00203, far).status == "not confirmed"  # no floor argument: a plain miss
+
+
+@pytest.mark.slow
+def test_published_designs_feasible_within_their_printed_digits(precision):
+    """Issue 21, point 3: the sequential design's 5.001 N m is within what Table 3's 4 decimals allow
+    (a first-order bound on u(0), checked by simulating the worst corner)."""
+    seq, syn = precision["sequential"], precision["synergetic"]
+    assert seq["peak"][0] > 5.0 and seq["within"] and syn["within"]
+    for p in (seq, syn):
+        np.testing.assert_allclose(np.abs(p["u0"]), p["peak"], rtol=1e-12)  # the peak is the t = 0 torque
+        assert all(0.01 < b < 0.02 for b in p["bound"])
+        # first order: the worst corner lands on |u(0)| + bound
+        np.testing.assert_allclose(p["corner_peak"], np.abs(p["u0"]) + np.array(p["bound"]), rtol=2e-4)
+    assert seq["bound"][0] == pytest.approx(0.0153, abs=1e-4)
+
+
+def _synthetic_results(evidence, precision, ours_status="infeasible", ours_J3=-0.91):
+    """Just what :func:`paper2.claims` reads: the published designs' facts as measured here."""
+    task = lambda J3, J12: dict(J3=J3, **{"J1+J2": J12}, q3_range=[-2.58, -0.92], q4_range=[0.77, 2.49])
+    design = lambda status, J3, J12, peaks: dict(status=status, along_task=task(J3, J12), peaks=peaks,
+                                                 modulus_deviation=0.0004, modulus_at_3s=0.1003)
+    syn = evidence["synergetic"]
+    d = {"synergetic": design("feasible", -0.929289, syn["tracking"], syn["peak"]),
+         "sequential": design("infeasible", -0.929392, evidence["sequential"]["tracking"],
+                              evidence["sequential"]["peak"]),
+         "sequential (ours)": design(ours_status, ours_J3, 0.0026, [5.1, 4.9])}
+    d["synergetic"]["J3_other_samples"] = -0.928312
+    err = dict(max_error=5e-4, max_error_x=5e-4, max_error_y=4e-4)
+    return {"scale": 0.01, "designs": d, "index_samples": "paper", "tracking_evidence": evidence,
+            "print_precision": precision, "dead_zone": {"none": err, "compensated": err,
+                                                        "uncompensated": {**err, "max_error": 2e-3}},
+            "lemniscate": dict(status="infeasible", max_error=1e-3, peaks=[26.8, 15.9],
+                               along_task=task(-0.9, 0.01)), "table2": None}
+
+
+@pytest.mark.slow
+def test_claims_of_issue_21(evidence, precision):
+    """J3 to 2e-5 on Fig. 4's loop; Table 5's J1 + J2 not reproducible from the printed data (with
+    the reason); the sequential design feasible within its printed digits; the q3/q4 claim says its
+    ranges are Fig. 14's; at a tiny scale an infeasible sequential design of ours decides nothing."""
+    rows = {claim: (v, numbers) for claim, v, numbers in paper2.claims(_synthetic_results(evidence, precision))}
+    pick = lambda start: next(value for claim, value in rows.items() if claim.startswith(start))
+    assert pick("Table 5: the synergetic design gives J3 = -0.929283")[0] == "confirmed"
+    assert "-0.928312" in pick("Table 5: the synergetic design gives J3 = -0.929283")[1]
+    tracking = pick("Table 5: J1 + J2 = 0.001160")[0]
+    assert tracking.startswith("**not reproducible from the printed data** (the peak torques are the t = 0 torques")
+    assert pick("Tables 3, 5: the published sequential design keeps |u| <= 5 N m")[0] == "confirmed"
+    assert "Fig. 14" in next(claim for claim in rows if claim.startswith("Section 5: -2.62 <= q3"))
+    for claim in ("Section 4, our sequential design: better manipulability",
+                  "Section 4, our sequential design: tracking worse"):
+        assert pick(claim)[0] == "*inconclusive* (our sequential design is not feasible)", claim
+    feasible = dict(paper2.claims(_synthetic_results(evidence, precision, "feasible"))[i][:2]
+                    for i in range(len(rows)))
+    assert feasible["Section 4, our sequential design: better manipulability than the synergetic design"] == \
+        "**not confirmed**"  # a feasible design of ours with the worse J3 does decide it

@@ -1,9 +1,12 @@
-"""Verdicts for claim tables: confirmed, not confirmed, or inconclusive (and why).
+"""Verdicts for claim tables: confirmed, not confirmed, inconclusive (and why), or not
+reproducible from the printed data (and why).
 
 A claim is *confirmed* or *not confirmed* only when the data can carry it. It is
 *inconclusive*, with the reason, when a value is missing or not finite (an empty front
 has no D, no spacing), when a count compared is zero on both sides, or when a
-difference is within the run-to-run spread (an exact tie with a single run)::
+difference is within the run-to-run spread (an exact tie with a single run). A published
+number that no reading of the paper's printed data can reach is *not reproducible from the
+printed data*, with the evidence as the reason (:func:`not_reproducible`)::
 
     >>> from mechatron.experiments.claims import compare, ordered, verdict
     >>> compare([0.30, 0.31], [0.50, 0.52], "<", names=("MOEED D", "MODE D")).status
@@ -14,6 +17,8 @@ difference is within the run-to-run spread (an exact tie with a single run)::
     'exp1 is not finite (nan)'
     >>> verdict(None, "no marked design").markdown()
     '*inconclusive* (no marked design)'
+    >>> not_reproducible("below the floor").markdown()
+    '**not reproducible from the printed data** (below the floor)'
 
 ``a`` and ``b`` are per-run samples (1-D, one value per run) or single numbers. The
 spread of a comparison is the larger of the two samples' standard deviations over runs
@@ -31,40 +36,46 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
-__all__ = ["CONFIRMED", "NOT_CONFIRMED", "INCONCLUSIVE", "Verdict", "verdict", "missing", "compare", "ordered",
-           "all_of"]
+__all__ = ["CONFIRMED", "NOT_CONFIRMED", "INCONCLUSIVE", "NOT_REPRODUCIBLE", "Verdict", "verdict",
+           "not_reproducible", "missing", "compare", "ordered", "all_of"]
 
 CONFIRMED, NOT_CONFIRMED, INCONCLUSIVE = "confirmed", "not confirmed", "inconclusive"
+NOT_REPRODUCIBLE = "not reproducible from the printed data"
+STATUSES = (CONFIRMED, NOT_CONFIRMED, INCONCLUSIVE, NOT_REPRODUCIBLE)
 _RELATIONS = {"<": operator.lt, "<=": operator.le, ">": operator.gt, ">=": operator.ge}
 _RELATIVE_TIE = 1e-12  # differences this small relative to the values compared are ties
 
 
 @dataclass(frozen=True)
 class Verdict:
-    """``status`` (:data:`CONFIRMED`, :data:`NOT_CONFIRMED` or :data:`INCONCLUSIVE`) and ``reason``
-    (why inconclusive; may be empty otherwise)."""
+    """``status`` (:data:`CONFIRMED`, :data:`NOT_CONFIRMED`, :data:`INCONCLUSIVE` or
+    :data:`NOT_REPRODUCIBLE`) and ``reason`` (why inconclusive or not reproducible; may be empty
+    otherwise)."""
 
     status: str
     reason: str = ""
 
     def __post_init__(self) -> None:
-        if self.status not in (CONFIRMED, NOT_CONFIRMED, INCONCLUSIVE):
-            raise ValueError(f"status must be one of {CONFIRMED!r}, {NOT_CONFIRMED!r}, {INCONCLUSIVE!r}, "
-                             f"got {self.status!r}")
-        if self.status == INCONCLUSIVE and not self.reason:
-            raise ValueError("an inconclusive verdict needs a reason")
+        if self.status not in STATUSES:
+            raise ValueError(f"status must be one of {', '.join(map(repr, STATUSES))}, got {self.status!r}")
+        if self.status in (INCONCLUSIVE, NOT_REPRODUCIBLE) and not self.reason:
+            raise ValueError("an inconclusive verdict needs a reason" if self.status == INCONCLUSIVE
+                             else f"a {NOT_REPRODUCIBLE!r} verdict needs a reason (the evidence)")
 
     @property
     def supported(self) -> bool | None:
-        """True (confirmed), False (not confirmed) or None (inconclusive)."""
-        return None if self.status == INCONCLUSIVE else self.status == CONFIRMED
+        """True (confirmed), False (not confirmed) or None (inconclusive, not reproducible)."""
+        return None if self.status in (INCONCLUSIVE, NOT_REPRODUCIBLE) else self.status == CONFIRMED
 
     def markdown(self) -> str:
-        """The table cell: ``confirmed``, ``**not confirmed**`` or ``*inconclusive* (reason)``."""
+        """The table cell: ``confirmed``, ``**not confirmed**``, ``*inconclusive* (reason)`` or
+        ``**not reproducible from the printed data** (reason)``."""
         if self.status == CONFIRMED:
             return CONFIRMED
         if self.status == NOT_CONFIRMED:
             return f"**{NOT_CONFIRMED}**"
+        if self.status == NOT_REPRODUCIBLE:
+            return f"**{NOT_REPRODUCIBLE}** ({self.reason})"
         return f"*{INCONCLUSIVE}* ({self.reason})"
 
 
@@ -73,6 +84,11 @@ def verdict(supported: bool | None, reason: str = "") -> Verdict:
     if supported is None:
         return Verdict(INCONCLUSIVE, reason)
     return Verdict(CONFIRMED if supported else NOT_CONFIRMED, reason)
+
+
+def not_reproducible(reason: str) -> Verdict:
+    """A published number no reading of the printed data reaches; ``reason``: the evidence."""
+    return Verdict(NOT_REPRODUCIBLE, reason)
 
 
 def _samples(value) -> np.ndarray:
@@ -124,14 +140,15 @@ def compare(a, b, relation: str, factor: float = 1.0, names: tuple[str, str] = (
 
 
 def all_of(verdicts: Iterable[Verdict]) -> Verdict:
-    """Every part holds: not confirmed if one part is not, else inconclusive if one part is
-    (reasons joined), else confirmed."""
+    """Every part holds: not confirmed if one part is not, else not reproducible if one part is,
+    else inconclusive if one part is (reasons joined), else confirmed."""
     verdicts = list(verdicts)
     if any(v.status == NOT_CONFIRMED for v in verdicts):
         return verdict(False)
-    reasons = [v.reason for v in verdicts if v.status == INCONCLUSIVE]
-    if reasons:
-        return verdict(None, "; ".join(dict.fromkeys(reasons)))
+    for status in (NOT_REPRODUCIBLE, INCONCLUSIVE):
+        reasons = [v.reason for v in verdicts if v.status == status]
+        if reasons:
+            return Verdict(status, "; ".join(dict.fromkeys(reasons)))
     return verdict(True)
 
 

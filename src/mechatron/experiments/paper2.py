@@ -44,7 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mechatron.experiments.claims import CONFIRMED, NOT_CONFIRMED, Verdict, compare
+from mechatron.experiments.claims import CONFIRMED, NOT_CONFIRMED, Verdict, compare, not_reproducible
 from mechatron.experiments.claims import verdict as claim_verdict
 from mechatron.experiments.paper1 import run_one
 from mechatron.experiments.runner import RunConfig, read_run_info
@@ -100,6 +100,123 @@ def _after(time, values):
     values = np.asarray(values)[np.asarray(time) > SETTLE]
     values = values[np.isfinite(values)]
     return float(np.abs(values).max()) if values.size else None
+
+
+# -- Table 5's J1 + J2 against what the printed data allow (issue 21) --------------------------
+LIGHT_LINK_SCALES = (1.0, 0.1, 0.01)  # multipliers of every link's mass and inertia
+FLOOR_MARGIN = 0.05  # a published J1 + J2 within 5 % of its light-link floor asks for massless links
+
+
+def tracking_evidence(problem=None, designs=None, scales=LIGHT_LINK_SCALES) -> dict:
+    """What bounds Table 5's ``J1 + J2`` in our model, per published design (issue 21, point 2).
+
+    Returns per design: ``t0_torque`` (2,) N m, ``kp e(0) + kd dr(0)`` (the PID at t = 0, where
+    ``int e = 0`` and ``dq = 0``), ``peak`` (2,) the simulated peak torques, ``floor`` rad^2 s,
+    ``sum_j e_j(0)^2 kd_j / (2 kp_j)`` (the limit of ``J1 + J2`` as the links' masses and inertias
+    go to zero: then ``u = 0``, so ``kd e' + kp e + ki int e = 0`` and ``int_0^inf e^2 dt =
+    e(0)^2 kd / (2 kp)`` whatever ``ki`` and the reference), ``light`` {scale: J1 + J2} with every
+    mass and inertia multiplied by ``scale`` (dt shrunk with it, ``5 ms x scale``, for the stiffer
+    loop), ``paper`` (Table 5) and ``paper_over_floor``; and ``ratio`` sequential / synergetic of
+    ours, the floors and the paper's.
+    """
+    problem = problem or get_problem("five-bar")
+    designs = designs or problem.reference_designs()
+    from mechatron.plants import five_bar as plant
+
+    out: dict = {}
+    for name in ("synergetic", "sequential"):
+        x = np.asarray(designs[name], dtype=float)
+        theta = problem.design_map(x[None])[0]
+        r, dr = np.empty(2), np.empty(2)
+        if not plant.reference_kernel(theta, 0.0, r, dr):
+            raise ValueError(f"{name}: the reference's first point is out of reach")
+        e0 = r - np.asarray(problem.settings.initial_state[:2])
+        kp, kd = x[45:51][[0, 3]], x[45:51][[2, 5]]
+        phys = problem.physical_parameters(x[None])
+        light = {}
+        for scale in scales:
+            dt = problem.settings.dt * min(1.0, scale)
+            scaled = get_problem("five-bar", dt=dt, index_samples=problem.index_samples)
+            res = scaled.simulate_physical(**{**phys, "mass": phys["mass"] * scale, "inertia": phys["inertia"] * scale})
+            light[scale] = float(res.indices["J1"][0] + res.indices["J2"][0])
+        result = problem.simulate(x[None])
+        floor = float(np.sum(e0 ** 2 * kd / (2 * kp)))
+        out[name] = dict(e0=e0.tolist(), t0_torque=(kp * e0 + kd * dr).tolist(),
+                         peak=result.max_abs_torque[0].tolist(),
+                         tracking=float(result.indices["J1"][0] + result.indices["J2"][0]), floor=floor, light=light,
+                         paper=PAPER_TABLE5[name]["tracking"], paper_over_floor=PAPER_TABLE5[name]["tracking"] / floor)
+    syn, seq = out["synergetic"], out["sequential"]
+    out["ratio"] = dict(ours=seq["tracking"] / syn["tracking"], floor=seq["floor"] / syn["floor"],
+                        paper=seq["paper"] / syn["paper"])
+    return out
+
+
+def tracking_verdict(ours: float, evidence: dict) -> Verdict:
+    """Table 5's synergetic ``J1 + J2 = 0.001160``: confirmed within 1e-4; else *not reproducible
+    from the printed data* where the evidence shows it (the peak torques are the t = 0 torques and the
+    paper's sequential value sits within :data:`FLOOR_MARGIN` of its light-link floor), else not
+    confirmed."""
+    if abs(ours - PAPER_TABLE5["synergetic"]["tracking"]) < 1e-4:
+        return claim_verdict(True)
+    syn, seq, ratio = evidence["synergetic"], evidence["sequential"], evidence["ratio"]
+    at_t0 = all(np.allclose(np.abs(e["t0_torque"]), e["peak"], rtol=1e-9) for e in (syn, seq))
+    if not (at_t0 and seq["paper_over_floor"] < 1 + FLOOR_MARGIN):
+        return claim_verdict(False)
+    return not_reproducible(
+        f"the peak torques are the t = 0 torques kp e(0) + kd dr(0) (synergetic {syn['peak'][0]:.4f}, "
+        f"{syn['peak'][1]:.4f} N m), fixed by the printed gains, x(0) and the path's start; as the links' masses and inertias go "
+        f"to zero J1 + J2 falls to sum e0^2 kd / (2 kp) = {syn['floor']:.6f} (synergetic), {seq['floor']:.6f} "
+        f"(sequential) (ours at 1/100 of the inertias: {syn['light'][min(syn['light'])]:.6f}, "
+        f"{seq['light'][min(seq['light'])]:.6f}), and the paper's sequential {seq['paper']:.6f} is "
+        f"{seq['paper_over_floor']:.3f} x its floor: massless links; sequential / synergetic is "
+        f"{ratio['ours']:.3f} ours, {ratio['floor']:.3f} at the floors, {ratio['paper']:.3f} in the paper")
+
+
+# -- feasibility within the printed digits (issue 21, point 3) ---------------------------------
+TABLE3_PRINTED = {"synergetic": (0, 1, 2, 3, 4, 5, 6, 45, 46, 47, 48, 49, 50),
+                  "sequential": (0, 1, 2, 3, 4, 5, 45, 46, 47, 48, 49, 50)}
+"""Design-vector indices Table 3 prints a number for (a1..a5, b1, b2 where not a minimum, the gains);
+every one with 4 decimals."""
+TABLE3_DECIMALS = 4
+
+
+def print_precision(problem=None, designs=None) -> dict:
+    """How far the printed digits of Table 3 let a published design's t = 0 torques move.
+
+    Each printed number stands for any value within half a unit of its last digit (``h = 5e-5``
+    for Table 3's 4 decimals). The peak torque of a published design is its t = 0 torque
+    ``u(0) = kp e(0) + kd dr(0)`` (:meth:`FiveBar.initial_torque`), smooth in the lengths and
+    gains, so the first-order bound is ``sum_i |du_j(0)/dx_i| h`` over the printed ``x_i``
+    (central differences, step ``1e-4 h``). Checked by simulating the worst corner per motor
+    (each printed ``x_i`` moved by ``h`` along the sign of its derivative, then rounded back to
+    the box): ``corner_peak``. Returns per design ``u0`` (2,), ``bound`` (2,), ``corner_peak``
+    (2,), ``peak`` (2,) and ``within`` (True where ``|u_j(0)| - bound_j <= limit`` for both motors:
+    feasible within the printed precision).
+    """
+    problem = problem or get_problem("five-bar")
+    designs = designs or problem.reference_designs()
+    h = 0.5 * 10.0 ** -TABLE3_DECIMALS
+    limit = float(problem.settings.input_limit[0])
+    out = {}
+    for name, printed in TABLE3_PRINTED.items():
+        x = np.asarray(designs[name], dtype=float)
+        step = 1e-4 * h
+        plus = np.repeat(x[None], len(printed), axis=0)
+        minus = plus.copy()
+        plus[np.arange(len(printed)), printed] += step
+        minus[np.arange(len(printed)), printed] -= step
+        grad = (problem.initial_torque(plus) - problem.initial_torque(minus)) / (2 * step)  # (n_printed, 2)
+        u0 = problem.initial_torque(x[None])[0]
+        bound = np.abs(grad).sum(axis=0) * h
+        corners = np.repeat(x[None], 2, axis=0)
+        for j in range(2):
+            corners[j, list(printed)] += h * np.sign(grad[:, j] * np.sign(u0[j]))
+        corners = np.clip(corners, problem.xl, problem.xu)
+        sims = problem.simulate(np.concatenate([x[None], corners]))
+        out[name] = dict(u0=u0.tolist(), bound=bound.tolist(), peak=sims.max_abs_torque[0].tolist(),
+                         corner_peak=[float(sims.max_abs_torque[1 + j, j]) for j in range(2)],
+                         within=bool(np.all(np.abs(u0) - bound <= limit)), limit=limit, half_unit=h)
+    return out
 
 
 # -- the sequential design (section 4) --------------------------------------------------------
@@ -545,6 +662,15 @@ def analyse(out: Path, scale: float = 1.0, runs: int = 1, table2_scale: float | 
             modulus_at_3s=float(e["modulus"][np.argmin(np.abs(t - 3.0))]),
             modulus_deviation=_after(t, e["modulus"] - R), max_error=_after(t, np.linalg.norm(e["error"], axis=1)))
     results["sequential_run"] = {k: v for k, v in ours_sequential.items() if k != "x"}
+    results["tracking_evidence"] = tracking_evidence(problem, designs)
+    results["print_precision"] = print_precision(problem, designs)
+    last = {name: float(e["kin"]["manipulability"][-1]) for name, e in evaluated.items()}
+    for name, value in last.items():  # J3 on the other reading of the sum: one sample more or less
+        sign = 1.0 if problem.index_samples == "paper" else -1.0
+        results["designs"][name]["J3_other_samples"] = (
+            results["designs"][name]["along_task"]["J3"] + sign * 2.0 / problem.settings.final_time
+            * problem.settings.dt * value if results["designs"][name]["along_task"]["J3"] is not None else None)
+    results["index_samples"] = problem.index_samples
     results["series"]["fig7"] = {name: evaluated[name]["modulus"] for name in evaluated}
     # Figs. 9-11: dead zone
     dead = {}
@@ -577,17 +703,37 @@ def claims(results: dict) -> list[tuple[str, str, str]]:
     track = lambda r: r["along_task"]["J1+J2"]
     rows = []
     J3 = syn["along_task"]["J3"]
-    rows.append(("Table 5: the synergetic design gives J3 = -0.929283", verdict(abs(J3 + 0.929283) < 2e-3),
-                 f"J3 = {J3:.6f}"))
+    samples = {"paper": "Fig. 4's n + 1 samples", "n": "the left sum of n samples"}
+    here = results.get("index_samples", "paper")
+    other = "n" if here == "paper" else "paper"
+    rows.append(("Table 5: the synergetic design gives J3 = -0.929283 (to 2e-5)", verdict(abs(J3 + 0.929283) < 2e-5),
+                 f"J3 = {J3:.6f} ({samples[here]}; {samples[other]}: {_fmt(syn.get('J3_other_samples'))})"))
+    evidence = results.get("tracking_evidence")
     rows.append(("Table 5: J1 + J2 = 0.001160 for the synergetic design",
+                 tracking_verdict(track(syn), evidence).markdown() if evidence else
                  verdict(abs(track(syn) - 0.001160) < 1e-4),
                  f"J1 + J2 = {track(syn):.6f}; the initial error e(0) = (0.148, 0.236) rad dominates the first 50 ms"))
     rows.append(("Sections 3.2, 5: both torques reach the 5 N m limit without passing it (synergetic)",
                  verdict(all(4.9 < p <= 5.0 for p in syn["peaks"])), f"peaks {syn['peaks'][0]:.4f}, {syn['peaks'][1]:.4f} N m"))
+    precision = results.get("print_precision")
+    if precision:
+        pp = precision["sequential"]
+        rows.append(("Tables 3, 5: the published sequential design keeps |u| <= 5 N m (within the precision of "
+                     "Table 3's printed digits)", verdict(pp["within"]),
+                     f"peaks {seq['peaks'][0]:.4f}, {seq['peaks'][1]:.4f} N m (the t = 0 torques); Table 3's 4 "
+                     f"decimals (+-{pp['half_unit']:g}) move u(0) by up to +-{pp['bound'][0]:.4f}, "
+                     f"+-{pp['bound'][1]:.4f} N m (first-order bound; worst corners simulated: "
+                     f"{pp['corner_peak'][0]:.4f}, {pp['corner_peak'][1]:.4f} N m); synergetic +-"
+                     f"{precision['synergetic']['bound'][0]:.4f}, +-{precision['synergetic']['bound'][1]:.4f} N m"))
     q3, q4 = syn["along_task"]["q3_range"], syn["along_task"]["q4_range"]
     close = all(abs(a - b) < 0.1 for a, b in zip(q3 + q4, PAPER_RANGES["q3"] + PAPER_RANGES["q4"]))
-    rows.append(("Section 5: -2.62 <= q3 <= -0.98, 0.76 <= q4 <= 2.47 rad (no singularity)", verdict(close),
-                 f"q3 in [{q3[0]:.3f}, {q3[1]:.3f}], q4 in [{q4[0]:.3f}, {q4[1]:.3f}]"))
+    lem_task = results["lemniscate"]["along_task"]
+    lq3, lq4 = lem_task["q3_range"] or [np.nan] * 2, lem_task["q4_range"] or [np.nan] * 2
+    rows.append(("Section 5: -2.62 <= q3 <= -0.98, 0.76 <= q4 <= 2.47 rad (no singularity); the paper gives these "
+                 "ranges \"as it is observed in Fig. 14\", its second path (not printed), and we compare them with "
+                 "the circle's", verdict(close),
+                 f"circle: q3 in [{q3[0]:.3f}, {q3[1]:.3f}], q4 in [{q4[0]:.3f}, {q4[1]:.3f}]; our lemniscate: q3 in "
+                 f"[{lq3[0]:.3f}, {lq3[1]:.3f}], q4 in [{lq4[0]:.3f}, {lq4[1]:.3f}]"))
     rows.append(("Table 5: the published sequential design tracks worse than the synergetic one",
                  verdict(track(seq) > track(syn)), f"{track(seq):.6f} vs {track(syn):.6f}"))
     rows.append(("Table 5: the published sequential design has the better manipulability (J3)",
@@ -600,8 +746,9 @@ def claims(results: dict) -> list[tuple[str, str, str]]:
                  f"ours {track(ours) if track(ours) is None else format(track(ours), '.6f')} ({ours['status']}) "
                  f"vs {track(syn):.6f}, at scale {results['scale']}"))
     rows.append(("Section 4, our sequential design: better manipulability than the synergetic design",
-                 verdict(ours["along_task"]["J3"] is not None and ours["along_task"]["J3"] < J3),
-                 f"ours J3 = {_fmt(ours['along_task']['J3'])} ({ours['status']})"))
+                 verdict(ours["along_task"]["J3"] < J3) if ok_ours and ours["along_task"]["J3"] is not None
+                 else verdict(None, "our sequential design is not feasible"),
+                 f"ours J3 = {_fmt(ours['along_task']['J3'])} ({ours['status']}), at scale {results['scale']}"))
     dev_syn, dev_seq = syn["modulus_deviation"], seq["modulus_deviation"]
     rows.append(("Fig. 7: the synergetic design halves the largest modulus deviation (0.0003 vs 0.0006 m)",
                  verdict(dev_syn < dev_seq), f"after {SETTLE} s: {dev_syn:.5f} vs {dev_seq:.5f} m; at 3 s "
@@ -695,10 +842,14 @@ def write_report(results: dict, out: Path, command: str, figures: dict[str, str]
     lines += ["", "## Table 5 (and Table 3's designs in our model)", "",
               "| design | status | J1 + J2 | paper | J3 | paper | J | paper | peak u1, u2 (N m) |", "|---|---|---|---|---|---|---|---|---|"]
     csv = ["design,status,J1+J2,J3,J,peak_u1,peak_u2,q3_min,q3_max,q4_min,q4_max"]
+    precision = results.get("print_precision") or {}
     for name, r in d.items():
         a = r["along_task"]
         p = PAPER_TABLE5.get(name, {})
-        lines.append(f"| {name} | {r['status']} | {_fmt(a['J1+J2'])} | {_fmt(p.get('tracking'))} | {_fmt(a['J3'])} | "
+        status = r["status"]
+        if status == "infeasible" and precision.get(name, {}).get("within"):
+            status += f" as printed, feasible within the printed digits (u(0) +-{max(precision[name]['bound']):.4f} N m)"
+        lines.append(f"| {name} | {status} | {_fmt(a['J1+J2'])} | {_fmt(p.get('tracking'))} | {_fmt(a['J3'])} | "
                      f"{_fmt(p.get('J3'))} | {_fmt(r['J'])} | {_fmt(p.get('J'))} | {r['peaks'][0]:.4f}, {r['peaks'][1]:.4f} |")
         q3, q4 = a["q3_range"] or [None, None], a["q4_range"] or [None, None]
         csv.append(",".join(str(v) for v in (name, r["status"], a["J1+J2"], a["J3"], r["J"], *r["peaks"], *q3, *q4)))
