@@ -771,11 +771,18 @@ def demo(
 def reproduce(
     paper: str = typer.Argument(..., help="Which paper: paper1 (seed 000, MOEED vs MODE) or paper2 (seed 001, 5R robot)."),
     out: Path = typer.Option(..., "--out", "-o", help="Output folder (runs, tables, figures, summary.md)."),
-    scale: float = typer.Option(1.0, "--scale", help="Share of the paper's generations (1 = 960,000 evaluations)."),
-    runs: int = typer.Option(5, "--runs", help="Runs (seeds 1..R) per experiment (paper: 5)."),
-    table2_scale: Optional[float] = typer.Option(None, "--table2-scale",
-                                                 help="paper2: share of Table 2's G_max (default: --scale)."),
-    table2_runs: Optional[int] = typer.Option(None, "--table2-runs", help="paper2: Table 2 seeds (default: --runs)."),
+    scale: float = typer.Option(1.0, "--scale", help=(
+        "Share of the paper's budget. paper1: of its generations (1 = 960,000 evaluations per run, as the "
+        "paper). paper2: of our sequential design's DE generations (1 = 100 for stage 1, 300 for stage 2; the "
+        "paper prints none), and the default of --table2-scale.")),
+    runs: int = typer.Option(5, "--runs", help=(
+        "paper1: runs (seeds 1..R) per experiment (paper: 5). paper2: seeds of our sequential design, and the "
+        "default of --table2-runs.")),
+    table2_scale: Optional[float] = typer.Option(None, "--table2-scale", help=(
+        "paper2: share of Table 2's G_max (1 = the paper: G_max 100 to 7200 generations of NP 100; ours "
+        "max(2, round(G_max x scale))) (default: --scale).")),
+    table2_runs: Optional[int] = typer.Option(None, "--table2-runs", help=(
+        "paper2: Table 2 seeds (default: --runs); its claims need at least 2.")),
     table2_gmax: str = typer.Option("all", "--table2-gmax",
                                     help="paper2: the paper's G_max values to run, e.g. 100,500,1600; all; none."),
     table2_pop_size: int = typer.Option(100, "--table2-pop-size", help="paper2: NP of the hybrid and DE (paper: 100)."),
@@ -787,7 +794,7 @@ def reproduce(
     paper1: experiments 1-5, Tables 2-6, Figs. 3-7 (Figs. 5-7 need a non-empty front in experiment 2).
     paper2: Table 2 and Fig. 6 (the hybrid's G_max sweep, and DE alone at equal simulations and wall
     time, runs under OUT/table2), Tables 3-5, the sequential design, Figs. 7, 9-11, 14. Each summary's claims are
-    confirmed, not confirmed, or inconclusive and why.
+    confirmed, not confirmed, inconclusive (and why) or not reproducible from the printed data (and why).
 
     Every run is a resumable run directory under OUT/expK/runR: rerunning the command continues an
     interrupted reproduction and skips the finished runs. With --scheduler or --local-cluster each run is
