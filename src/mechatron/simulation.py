@@ -444,14 +444,20 @@ def _compiled_kernels(loop: ClosedLoop):
                     for k in range(nx):
                         rec_x[n, i, k] = x[k]
                 done = i + 1
-                if i == n_steps and not final_cost:
+                if i == n_steps:
+                    if final_cost:  # a compile-time constant: without it the loop is the left sum's, as compiled before
+                        running_cost(work, t, q, dq, e, u, cost)
+                        for c in range(nc):
+                            costs[n, c] += cost[c] * dt
+                            if not np.isfinite(costs[n, c]):
+                                code = DIVERGED
                     break
                 running_cost(work, t, q, dq, e, u, cost)  # q, dq still hold x (stage 1 at t_i)
                 for c in range(nc):
                     costs[n, c] += cost[c] * dt
                     if not np.isfinite(costs[n, c]):
                         code = DIVERGED
-                if code != COMPLETED or i == n_steps:
+                if code != COMPLETED:
                     break
                 if use_rk4:
                     # classical RK4: k1 = dx (already evaluated at t_i)
