@@ -877,3 +877,18 @@ def test_card_axis_titles_do_not_overlap_panel_titles(tmp_path):
         return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
 
     assert not any(overlap(a, b) for a in boxes["x"] for b in boxes["panels"]), boxes
+
+
+def test_cards_simulate_on_the_settings_the_run_recorded(tmp_path):
+    """A card re-simulates a design on the problem the run ran (as a resume would): the kernel run.json
+    names, and for a run recorded before the kernel option, v1."""
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(FIXTURE, run)
+    assert "kernel" not in json.loads((run / "run.json").read_text())["problem"]
+    assert RunView(run).problem().kernel == "v1"  # recorded before the option: the loop it ran
+    info = json.loads((run / "run.json").read_text())
+    info["problem"]["kernel"] = "v2"
+    (run / "run.json").write_text(json.dumps(info))
+    assert RunView(run).problem().kernel == "v2"

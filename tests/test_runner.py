@@ -677,7 +677,7 @@ def test_a_five_bar_run_recorded_before_index_samples_resumes_on_n(tmp_path, mon
     it continues on ``index_samples="n"`` (the problem it is evaluated on says so) and ends exactly as
     an uninterrupted "n" run; a run recorded with the option resumes on the recorded value; a recorded
     value out of range is refused, naming run.json, and nothing is changed."""
-    from mechatron.experiments.runner import RUN_JSON, _problem_as_recorded
+    from mechatron.experiments.runner import RUN_JSON, problem_as_recorded
     from mechatron.io import write_json_atomic
     from mechatron.problems.five_bar import FiveBar
 
@@ -698,11 +698,11 @@ def test_a_five_bar_run_recorded_before_index_samples_resumes_on_n(tmp_path, mon
     monkeypatch.undo()
     info = read_run_info(old)
     assert info["problem"]["index_samples"] == "n"
-    assert _problem_as_recorded(config, info).index_samples == "n"  # recorded with the option: as recorded
+    assert problem_as_recorded(config, info).index_samples == "n"  # recorded with the option: as recorded
     del info["problem"]["index_samples"]  # as written before the option existed
     write_json_atomic(old / RUN_JSON, info)
-    assert _problem_as_recorded(config, info).index_samples == "n"
-    assert _problem_as_recorded(config, {"problem": {**info["problem"], "index_samples": "paper"}}).index_samples \
+    assert problem_as_recorded(config, info).index_samples == "n"
+    assert problem_as_recorded(config, {"problem": {**info["problem"], "index_samples": "paper"}}).index_samples \
         == "paper" == config.build_problem().index_samples
     bad = tmp_path / "bad"
     shutil.copytree(old, bad)

@@ -147,6 +147,7 @@ __all__ = [
     "read_history",
     "read_pareto",
     "read_run_info",
+    "problem_as_recorded",
     "request_stop",
     "restart_overwrites",
     "resume_run",
@@ -1542,7 +1543,7 @@ RECORDED_BEFORE = {"kernel": "v1", "index_samples": "n"}
 ran on (its ``run.json`` describes the problem without that key)."""
 
 
-def _problem_as_recorded(config: RunConfig, info: dict | None, out: Path | None = None):
+def problem_as_recorded(config: RunConfig, info: dict | None, out: Path | None = None):
     """The problem a resumed run continues on: the one its ``run.json`` describes, on the settings it
     ran (bit for bit). For each option of :data:`RECORDED_BEFORE` the problem has (as an attribute)
     and the run's options do not name: the recorded value, or, for a run recorded before the option
@@ -1634,7 +1635,7 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
                     (out / name).unlink()
         else:
             raise RunError(f"{out} holds no {RUN_JSON} or {CHECKPOINT} to resume from")
-        problem = _with_executor(_problem_as_recorded(config, info, out), executor)
+        problem = _with_executor(problem_as_recorded(config, info, out), executor)
         engine_cfg = config.engine_config()
         fresh = _initial_info(config, engine_cfg, problem)
         if info is None:

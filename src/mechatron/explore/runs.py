@@ -32,6 +32,7 @@ from mechatron.experiments.runner import (
     CheckpointError,
     RunConfig,
     load_live_front,
+    problem_as_recorded,
 )
 from mechatron.problems.base import FAILED_OBJECTIVE
 
@@ -302,12 +303,17 @@ class RunView:
 
     # -- the problem ------------------------------------------------------------------------
     def problem(self):
-        """The problem the run recorded (built once, through the registry or pymoo's test problems;
-        nothing a request names is imported). Raises ValueError if it cannot be built."""
+        """The problem the run recorded, on the settings it ran (its kernel, its index samples:
+        :func:`~mechatron.experiments.runner.problem_as_recorded`, as a resume would), built once,
+        through the registry or pymoo's test problems; nothing a request names is imported. Raises
+        ValueError if it cannot be built."""
         if self._problem is None:
             if self.info is None:
                 raise ValueError(f"{self.path}: no readable {RUN_JSON}")
-            self._problem = RunConfig.from_dict(self.info["config"]).build_problem()
+            try:
+                self._problem = problem_as_recorded(RunConfig.from_dict(self.info["config"]), self.info)
+            except CheckpointError as error:
+                raise ValueError(str(error)) from None
         return self._problem
 
     def design(self, k: int) -> tuple[np.ndarray, np.ndarray, int]:
