@@ -34,10 +34,7 @@ def test_five_bar_v1_bit_identical(tmp_path):
                    check=True, capture_output=True, env=env)
     old, new = np.load(DATA / "five_bar_regression.npz"), np.load(out)
     assert sorted(old.files) == sorted(new.files)
-    spec = importlib.util.spec_from_file_location("make_five_bar_regression", DATA / "make_five_bar_regression.py")
-    maker = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(maker)
-    spread = spread_of(maker.compute)  # the designs moved by one rounding unit
+    spread = spread_of(_maker().compute)  # the designs moved by one rounding unit
     for key in old.files:
         if np.issubdtype(old[key].dtype, np.floating):  # on the designs that did not fail
             finished = old[key.split("_")[0] + "_failure"] == ""
@@ -47,17 +44,11 @@ def test_five_bar_v1_bit_identical(tmp_path):
             assert old[key].tobytes() == new[key].tobytes(), key
 
 
-def _fixture_designs(p, rng):
-    """The fixture's designs, drawn as ``make_five_bar_regression.py`` draws them."""
-    ref = p.reference_designs()
-    X = [rng.uniform(p.xl, p.xu, (16, p.n_var))]
-    for name in ("synergetic", "sequential"):
-        batch = np.repeat(ref[name][None], 8, axis=0)
-        batch[:, 45:51] *= rng.uniform(0.95, 1.05, (8, 6))
-        X.append(batch)
-    wild = ref["synergetic"].copy()
-    wild[47] = 5.5
-    return np.concatenate(X + [wild[None]])
+def _maker():
+    spec = importlib.util.spec_from_file_location("make_five_bar_regression", DATA / "make_five_bar_regression.py")
+    maker = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(maker)
+    return maker
 
 
 @pytest.mark.slow
@@ -70,7 +61,7 @@ def test_five_bar_paper_samples_against_the_fixture(integrator):
 
     old = np.load(DATA / "five_bar_regression.npz")
     p = get_problem("five-bar", integrator=integrator, final_time=0.5, kernel="v1", index_samples="paper")
-    X = _fixture_designs(p, np.random.default_rng(2026))
+    X = _maker().fixture_designs(p)
     r = p.simulate(X, record=True)
     assert list(r.status) == list(old[f"{integrator}_status"]) and list(r.failure) == list(old[f"{integrator}_failure"])
     np.testing.assert_array_equal(r.samples, old[f"{integrator}_samples"])

@@ -14,6 +14,21 @@ from mechatron.problems import get_problem
 from mechatron.problems.five_bar import FiveBar
 
 
+def fixture_designs(p) -> np.ndarray:
+    """The fixture's designs (33, n_var) of problem ``p``: 16 random box designs, the two Table 3 designs
+    with 8 gain-jittered copies each, one diverging copy (kd1 = 5.5)."""
+    draw = np.random.default_rng(2026)
+    ref = p.reference_designs()
+    X = [draw.uniform(p.xl, p.xu, (16, p.n_var))]
+    for name in ("synergetic", "sequential"):
+        batch = np.repeat(ref[name][None], 8, axis=0)
+        batch[:, 45:51] *= draw.uniform(0.95, 1.05, (8, 6))
+        X.append(batch)
+    wild = ref["synergetic"].copy()
+    wild[47] = 5.5
+    return np.concatenate(X + [wild[None]])
+
+
 def compute(rng=None) -> dict:
     """The fixture's arrays; with ``rng``, on designs moved by one rounding unit (random signs)."""
     opts = {"kernel": "v1"} if "kernel" in inspect.signature(FiveBar).parameters else {}
@@ -22,16 +37,7 @@ def compute(rng=None) -> dict:
     out = {}
     for integ in ("euler", "rk4"):
         p = get_problem("five-bar", integrator=integ, final_time=0.5, **opts)
-        draw = np.random.default_rng(2026)
-        ref = p.reference_designs()
-        X = [draw.uniform(p.xl, p.xu, (16, p.n_var))]
-        for name in ("synergetic", "sequential"):
-            batch = np.repeat(ref[name][None], 8, axis=0)
-            batch[:, 45:51] *= draw.uniform(0.95, 1.05, (8, 6))
-            X.append(batch)
-        wild = ref["synergetic"].copy()
-        wild[47] = 5.5
-        X = np.concatenate(X + [wild[None]])
+        X = fixture_designs(p)
         if rng is not None:
             X = X * (1.0 + rng.choice([-1.0, 1.0], size=X.shape) * np.finfo(float).eps)
         r = p.simulate(X)
