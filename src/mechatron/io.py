@@ -31,12 +31,12 @@ import math
 import os
 import re
 import stat
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from mechatron.atomic import write_bytes_atomic, write_json_atomic  # noqa: F401  (re-exported)
 from mechatron.problems import get_problem, problem_names
 from mechatron.problems.base import CoDesignProblem, SimulationResult
 
@@ -328,41 +328,6 @@ def save_design(path: str | os.PathLike, *, problem: str = "serial-parallel-3dof
     design = validate_design(design, os.fspath(path))
     write_json_atomic(path, design)
     return design
-
-
-def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically: readers see the old file or the new one, never a part.
-
-    A temporary file in the same directory is written, flushed and fsynced, then
-    ``os.replace``d onto ``path``; the directory is fsynced where the OS allows it.
-    """
-    path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    with contextlib.suppress(OSError):  # make the rename durable
-        dir_fd = os.open(directory, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
-
-
-def write_json_atomic(path: str | os.PathLike, obj: Any, *, indent: int = 2) -> None:
-    """Write ``obj`` as strict JSON (no NaN) to ``path`` atomically (:func:`write_bytes_atomic`)."""
-    write_bytes_atomic(path, (json.dumps(obj, indent=indent, allow_nan=False) + "\n").encode("utf-8"))
 
 
 # -- evaluation -------------------------------------------------------------------------

@@ -395,7 +395,7 @@ def _sealed(text: str) -> bool:
 def generate(model, n_gains: int):
     """The imported generated module of ``model`` with ``n_gains`` gains: loaded from the cache
     directory where a sealed file of that key is there, else generated and written."""
-    from mechatron.io import write_bytes_atomic
+    from mechatron.atomic import write_bytes_atomic
 
     key = model_key(model, n_gains)
     name = f"mechatron_model_{key}"
