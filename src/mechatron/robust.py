@@ -440,9 +440,9 @@ class RobustProblem(CoDesignProblem):
         p, K = self.nominal, self.n_scenarios
         X = p.check_designs(X)
         N = len(X)
-        theta, static, box = p._design_terms(X)
+        theta, static, box = p.design_terms(X)
         rows, x0 = self.scenarios.apply(np.asarray(theta))
-        flat = p._simulate_rows(np.repeat(X, K, axis=0), rows, np.repeat(static, K, axis=0),
+        flat = p.simulate_rows(np.repeat(X, K, axis=0), rows, np.repeat(static, K, axis=0),
                                 np.repeat(box, K, axis=0), record, initial_states=x0)
         per = _per_scenario(flat, N, K)
         return self._aggregate(per, N, K, record)

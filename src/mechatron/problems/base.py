@@ -223,12 +223,13 @@ class CoDesignProblem(Problem):
     def simulate(self, X, record: bool = False) -> SimulationResult:
         """Evaluate designs ``X`` (N, n_var); never raises for bad values in ``X``."""
         X = self.check_designs(X)
-        theta, static, box = self._design_terms(X)
-        return self._simulate_rows(X, theta, static, box, record)
+        theta, static, box = self.design_terms(X)
+        return self.simulate_rows(X, theta, static, box, record)
 
-    def _design_terms(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def design_terms(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``theta`` (N, n_theta), static constraints (N, n_static) and box violations (N, n_var) of
-        checked designs ``X``: what a simulation needs besides the closed loop."""
+        checked designs ``X`` (N, n_var; see :meth:`check_designs`): what a simulation needs besides
+        the closed loop. Public so that wrappers (:class:`mechatron.robust.RobustProblem`) reuse it."""
         with np.errstate(all="ignore"):
             theta = self.design_map(X)
             static = np.asarray(self.static_constraints(X), dtype=float)
@@ -240,15 +241,19 @@ class CoDesignProblem(Problem):
             box = np.maximum(0.0, np.maximum(self.xl - X, X - self.xu)) / span
         return theta, static, box
 
-    def _simulate_rows(self, X, theta, static, box, record: bool, initial_states=None) -> SimulationResult:
+    def simulate_rows(self, X, theta, static, box, record: bool, initial_states=None) -> SimulationResult:
         """Simulate rows (designs ``X``, parameters ``theta``, their static and box terms), each from
-        ``initial_states[n]`` (N, n_states) if given; non-physical rows are not simulated."""
+        ``initial_states[n]`` (N, n_states) if given; non-physical rows are not simulated. The
+        rows of :meth:`design_terms`, possibly repeated (a wrapper's scenarios)."""
         with np.errstate(all="ignore"):
             nonphysical = ~np.asarray(self.physically_valid(theta), dtype=bool) & np.all(np.isfinite(theta), axis=1)
         theta = np.where(nonphysical[:, None], np.nan, theta)  # the kernel skips them at once
         raw = self._run(theta, record, initial_states)
         raw.status[nonphysical] = NONPHYSICAL
         return self._assemble(X, raw, static, box, record)
+
+    _design_terms = design_terms  # the former private names, kept for callers outside the package
+    _simulate_rows = simulate_rows
 
     def simulate_theta(self, theta, record: bool = False, initial_states=None) -> SimulationResult:
         """Evaluate kernel parameter vectors directly (N, n_theta), bypassing the design map;
