@@ -7,6 +7,7 @@ import pytest
 
 from mechatron.experiments.runner import RunConfig, read_history, resume_run, start_run
 from mechatron.problems import get_problem, problem_names
+from test_checkpoint_data import _Stop, _stop_after  # an interruption after a generation
 
 SHORT = {"final_time": 0.2}  # a short horizon: every problem takes it, and it keeps the file fast
 
@@ -42,18 +43,6 @@ def test_two_instances_share_no_state(name):
     after = _evaluate(b, Y)
     assert b.xl[0] != a.xl[0]  # ... leaves the other's alone
     assert all(np.array_equal(u, v) for u, v in zip(before, after))
-
-
-class _Stop(KeyboardInterrupt):
-    pass
-
-
-def _stop_after(generation):
-    def progress(row):
-        if row["generation"] >= generation:
-            raise _Stop
-
-    return progress
 
 
 @pytest.mark.parametrize("name", problem_names())
