@@ -31,7 +31,6 @@ MAX_LINES = 600
 LONG_FILES = {  # path under src/mechatron -> why it may be longer
     "plants/five_bar.py": "being reworked (the five-bar kernel generations, issue 22 point 4)",
     "algorithms/hybrid.py": "being reworked (the engine protocol, issue 22 point 5)",
-    "experiments/paper2.py": "the paper-2 reproduction, claim by claim; to be split (table 2 sweep)",
     "experiments/runner.py": "the run driver, its module docstring (the run directory's format) and the "
                              "re-exports of its parts; tests patch runner.write_bytes_atomic, so the "
                              "driver's writes stay in this module",
