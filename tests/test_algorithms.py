@@ -487,7 +487,7 @@ def test_presets_fill_the_options_not_given_and_refuse_unknown_names():
     assert get_algorithm("moeed", preset="improved").config == improved
     assert get_algorithm("mode", preset="improved").config.phase1_selection == "crowding"
     assert MOEEDConfig.for_budget(19_000, preset="improved").phase1_selection == "crowding"
-    with pytest.raises(ValueError, match="preset must be one of 'paper', 'improved', got 'best'"):
+    with pytest.raises(ValueError, match="preset must be one of 'paper', 'improved', 'improved-2', got 'best'"):
         MOEED(preset="best")
     with pytest.raises(ValueError, match="phase1_selection must be one of"):
         MOEED(phase1_selection="tournament")
@@ -575,7 +575,8 @@ def test_zdt2_no_longer_collapses_under_the_improved_preset():
 NON_DEFAULT = {"pop_size": 37, "second_pop_size": 51, "archive_size": 333, "grid_divisions": 7, "cell_capacity": 9,
                "eef": 0.3, "max_generations": 77, "F": (0.4, 0.8), "CR": (0.5, 0.6), "bound_handling": "reflect",
                "phase2_selection": "dominates-base", "archive_initial": False, "phase1_selection": "crowding",
-               "preset": "improved", "max_evaluations": 5000, "adaptation": "jde"}
+               "preset": "improved", "max_evaluations": 5000, "adaptation": "jde",
+               "constraint_handling": "epsilon"}
 """A valid value other than the default for every :class:`MOEEDConfig` field."""
 
 

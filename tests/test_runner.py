@@ -720,3 +720,23 @@ def test_a_five_bar_run_recorded_before_index_samples_resumes_on_n(tmp_path, mon
     assert built and built[-1] == "n"
     assert final(old) == final(tmp_path / "n")
     assert "index_samples" not in read_run_info(old)["problem"]
+
+
+@pytest.mark.parametrize("problem", ["pymoo:zdt1", "pymoo:mw3"])
+def test_improved_2_preset_resumes_identically(tmp_path, problem):
+    """preset="improved-2": SHADE's memory and the epsilon level's start are part of the checkpointed state
+    (statedata, no pickle), so a run interrupted in phase 1 resumes bit-identically, on an unconstrained and
+    a constrained problem."""
+    config = replace(ZDT1, problem=problem, algorithm_options={"pop_size": 20, "second_pop_size": 40,
+                                                               "preset": "improved-2"})
+    whole = tmp_path / "whole"
+    start_run(config, whole)
+    run = tmp_path / "interrupted"
+    with pytest.raises(_Stop):
+        start_run(config, run, progress=_stop_after(20))
+    state = load_checkpoint(run / "checkpoint.npz")["state"]
+    assert state.memory_F is not None and state.memory_F.shape == (5,) and state.epsilon_start is not None
+    assert not np.all(state.memory_F == state.memory_F[0]) or state.memory_index != 0  # the memory was updated
+    resume_run(run)
+    assert (run / "pareto.csv").read_bytes() == (whole / "pareto.csv").read_bytes()
+    assert _history_without_time(run / "history.csv") == _history_without_time(whole / "history.csv")

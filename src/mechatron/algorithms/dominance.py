@@ -127,6 +127,28 @@ def constrained_dominates(a: Evaluation, b: Evaluation, rng: np.random.Generator
     )
 
 
+def epsilon_relaxed(evaluation: Evaluation, epsilon: float | None) -> Evaluation:
+    """``evaluation`` as the epsilon-level comparison sees it (Takahama and Sakai): an infeasible design
+    with finite objectives and constraint distance at most ``epsilon`` ranks as feasible (tier 0,
+    no violations); the others unchanged. ``epsilon`` None or no such design: ``evaluation`` itself."""
+    if epsilon is None:
+        return evaluation
+    relax = ((evaluation.tier == INFEASIBLE) & (evaluation.constraint_distance <= epsilon)
+             & np.all(np.isfinite(evaluation.F), axis=1))
+    if not relax.any():
+        return evaluation
+    return Evaluation(evaluation.F, np.where(relax, 0, evaluation.violation_count),
+                      np.where(relax, 0.0, evaluation.constraint_distance), np.where(relax, FEASIBLE, evaluation.tier))
+
+
+def initial_epsilon(evaluation: Evaluation, theta: float = 0.2) -> float:
+    """epsilon(0) of the level schedule: the constraint distance at the ``theta`` quantile (the
+    ``floor(theta n)``-th smallest, 0-based) of the designs that did not fail; 0 if all failed."""
+    distance = np.sort(np.where(evaluation.tier == FEASIBLE, 0.0, evaluation.constraint_distance)
+                       [evaluation.tier != FAILED])
+    return float(distance[int(theta * len(distance))]) if len(distance) else 0.0
+
+
 def best_index(evaluation: Evaluation) -> int:
     """Index of the best design of a single-objective batch (Mezura-Montes and Coello Coello 2005).
 

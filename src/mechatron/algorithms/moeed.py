@@ -56,17 +56,39 @@ from mechatron.algorithms.archive import Archive, accept, grid_cells
 from mechatron.statedata import DataError, array_field, field as _field
 from mechatron.algorithms.de import BOUND_HANDLING, binomial_crossover, distinct_indices, handle_bounds, rand1_bin
 from mechatron.algorithms.dominance import (FEASIBLE, Evaluation, constrained_dominates, crowded_survivors,
-                                           pareto_dominates, population_evaluation)
+                                           epsilon_relaxed, initial_epsilon, pareto_dominates,
+                                           population_evaluation)
 
 PHASE2_SELECTION = ("non-dominated", "dominates-base")
 PHASE1_SELECTION = ("replace", "crowding")
-ADAPTATION = ("none", "jde")
+ADAPTATION = ("none", "jde", "shade")
 """``"none"``: ``F`` and ``CR`` drawn per generation (the paper). ``"jde"`` (Brest et al. 2006):
 in phase 1 each base member carries its own ``F_i`` and ``CR_i`` (starting at the middle of
 the ``F`` and ``CR`` intervals); before a trial is bred, with probability ``JDE_TAU`` each is
 redrawn (``F_i`` from ``U[F]``, ``CR_i`` from ``U[0, 1]``), and the values travel with the trial
-when it survives selection, so settings that breed survivors spread. Phase 2 is unchanged."""
+when it survives selection, so settings that breed survivors spread. ``"shade"`` (Tanabe and
+Fukunaga 2013, success history): a memory of ``SHADE_MEMORY`` pairs ``(M_F, M_CR)``, all
+starting at the middle of the ``F`` and ``CR`` intervals; each phase-1 trial draws one pair
+at random, ``CR_i ~ N(M_CR, 0.1)`` clipped to [0, 1] and ``F_i ~ Cauchy(M_F, 0.1)`` clipped to
+the ``F`` interval; after selection, if any trial survived into the base population, the next
+memory slot (cyclically) becomes the Lehmer mean of the survivors' ``F_i`` and the mean of
+their ``CR_i`` (unweighted: no scalar fitness improvement exists with several objectives).
+Phase 2 is unchanged in both."""
 JDE_TAU = 0.1
+SHADE_MEMORY = 5
+CONSTRAINT_HANDLING = ("dominance", "epsilon")
+"""``"dominance"``: the constrained dominance of :mod:`mechatron.algorithms.dominance` (the paper).
+``"epsilon"`` (Takahama and Sakai's epsilon-constrained method, its level schedule): in the
+phase-1 selection an infeasible design whose constraint distance is at most ``epsilon(t)``
+ranks as a feasible one (by its objectives), so the base population can cross infeasible
+gaps between feasible regions; ``epsilon(0)`` is the constraint distance of the
+``EPSILON_THETA`` quantile of the initial population (failed designs aside), and
+``epsilon(t) = epsilon(0) (1 - t / T_c)^EPSILON_CP`` for generations ``t < T_c =
+EPSILON_SHARE x`` the phase-1 generations, 0 after. The archive still takes only truly
+feasible designs, and phase 2 is unchanged."""
+EPSILON_THETA = 0.2
+EPSILON_CP = 5.0
+EPSILON_SHARE = 0.8
 PYMOO_OPTIONS = ("output", "display", "callback", "archive", "save_history", "verbose", "seed", "evaluator")
 """Keyword options passed on to ``pymoo.core.algorithm.Algorithm`` (it would swallow any other)."""
 
@@ -98,8 +120,12 @@ def _interval(name: str, value, low: float, high: float) -> tuple[float, float]:
 
 
 PRESETS = {
-    "paper": {"eef": 0.54, "CR": 0.85, "phase1_selection": "replace"},
-    "improved": {"eef": 0.9, "CR": 0.3, "phase1_selection": "crowding"},
+    "paper": {"eef": 0.54, "F": (0.3, 0.9), "CR": 0.85, "phase1_selection": "replace", "adaptation": "none",
+              "constraint_handling": "dominance"},
+    "improved": {"eef": 0.9, "F": (0.3, 0.9), "CR": 0.3, "phase1_selection": "crowding", "adaptation": "none",
+                 "constraint_handling": "dominance"},
+    "improved-2": {"eef": 0.9, "F": (0.1, 1.0), "CR": 0.3, "phase1_selection": "crowding", "adaptation": "shade",
+                   "constraint_handling": "epsilon"},
 }
 """Values of the preset-governed options (``None`` in :class:`MOEEDConfig` = the preset's value).
 
@@ -108,7 +134,11 @@ three things, each chosen by the measurements in docs/moeed-improved.md: GDE3's 
 with crowding in phase 1 (the paper's one-to-one replacement lets the base population
 collapse onto one end of a concave front, ZDT2), ``CR = 0.3`` (the paper's 0.85 converges
 ~10x slower on ZDT1-3 at 19,000 evaluations) and ``eef = 0.9`` (phase 1 spends most of
-the budget; phase 2 refines the archive).
+the budget; phase 2 refines the archive). ``"improved-2"`` (issue 19) is ``"improved"`` with
+SHADE's success-history ``F`` and ``CR`` (:data:`ADAPTATION`; ``CR = 0.3`` is the memory's
+start, and ``F`` ranges over SHADE's (0, 1], from 0.1: ``F = (0.1, 1.0)``, phase 2 included) and the epsilon-level constraint handling (:data:`CONSTRAINT_HANDLING`). A preset's
+values never change once released (a run records only the preset's name, and a resumed run
+must continue as it started): a stronger set of values is a new name.
 """
 
 
@@ -116,8 +146,9 @@ the budget; phase 2 refines the archive).
 class MOEEDConfig:
     """Frozen hyper-parameters (paper defaults); see the module docstring.
 
-    ``preset`` (``"paper"`` or ``"improved"``, :data:`PRESETS`) fills ``eef``, ``CR`` and
-    ``phase1_selection`` where they are left ``None``; a value given explicitly wins.
+    ``preset`` (``"paper"``, ``"improved"`` or ``"improved-2"``, :data:`PRESETS`) fills ``eef``,
+    ``F``, ``CR``, ``phase1_selection``, ``adaptation`` and ``constraint_handling`` where they are left
+    ``None``; a value given explicitly wins.
     """
 
     pop_size: int = 100
@@ -127,7 +158,7 @@ class MOEEDConfig:
     cell_capacity: int = 40
     eef: float | None = None  # paper: 0.54
     max_generations: int = 6000
-    F: tuple = (0.3, 0.9)
+    F: tuple | float | None = None  # paper: (0.3, 0.9)
     CR: tuple | float | None = None  # paper: 0.85
     bound_handling: str = "clip"
     phase2_selection: str = "non-dominated"
@@ -135,7 +166,8 @@ class MOEEDConfig:
     phase1_selection: str | None = None  # paper: "replace"
     preset: str = "paper"
     max_evaluations: int | None = None  # a budget: run until it is spent (see ``for_budget``)
-    adaptation: str = "none"  # "jde": each base member's own F and CR in phase 1 (see ADAPTATION)
+    adaptation: str | None = None  # paper: "none"; "jde", "shade": F and CR adapted in phase 1 (ADAPTATION)
+    constraint_handling: str | None = None  # paper: "dominance"; "epsilon": a level schedule (CONSTRAINT_HANDLING)
 
     def __post_init__(self) -> None:
         def positive_int(name, minimum=1):
@@ -165,6 +197,14 @@ class MOEEDConfig:
             raise ValueError(f"phase2_selection must be one of {PHASE2_SELECTION}, got {self.phase2_selection!r}")
         if self.adaptation not in ADAPTATION:
             raise ValueError(f"adaptation must be one of {ADAPTATION}, got {self.adaptation!r}")
+        if self.constraint_handling not in CONSTRAINT_HANDLING:
+            raise ValueError(f"constraint_handling must be one of {CONSTRAINT_HANDLING}, "
+                             f"got {self.constraint_handling!r}")
+
+    @property
+    def epsilon_generations(self) -> int:
+        """``T_c``: the generations over which the epsilon level falls to 0 (:data:`CONSTRAINT_HANDLING`)."""
+        return max(1, int(round(EPSILON_SHARE * self.phase1_generations)))
 
     @property
     def phase1_generations(self) -> int:
@@ -227,6 +267,10 @@ class EngineState:
     last: dict = field(default_factory=dict)  # statistics of the last tell
     member_F: np.ndarray | None = None  # adaptation "jde": each base member's F (BP,) and CR (BP,)
     member_CR: np.ndarray | None = None
+    memory_F: np.ndarray | None = None  # adaptation "shade": the success history (SHADE_MEMORY,) of F and CR
+    memory_CR: np.ndarray | None = None
+    memory_index: int = 0  # the slot the next success updates
+    epsilon_start: float | None = None  # constraint_handling "epsilon": epsilon(0), set by the initial population
 
     def to_data(self) -> dict:
         """The state as a :mod:`mechatron.statedata` tree (the generator as its bit generator's state)."""
@@ -234,7 +278,9 @@ class EngineState:
                 "n_evaluations": self.n_evaluations, "n_failed": self.n_failed, "X": self.X,
                 "evaluation": None if self.evaluation is None else self.evaluation.to_data(),
                 "archive": None if self.archive is None else self.archive.to_data(),
-                "pending": self.pending, "last": self.last, "member_F": self.member_F, "member_CR": self.member_CR}
+                "pending": self.pending, "last": self.last, "member_F": self.member_F, "member_CR": self.member_CR,
+                "memory_F": self.memory_F, "memory_CR": self.memory_CR, "memory_index": self.memory_index,
+                "epsilon_start": self.epsilon_start}
 
     @classmethod
     def from_data(cls, data: dict, where: str = "state") -> "EngineState":
@@ -243,7 +289,10 @@ class EngineState:
         return cls(**common, n_failed=_field(data, "n_failed", int, where, minimum=0),
                    archive=_optional(Archive.from_data, data, "archive", where, n_var=len(common["xl"])),
                    pending=_field(data, "pending", dict, where), last=_field(data, "last", dict, where),
-                   **{name: array_field(data, name, where, 1, optional=True) for name in ("member_F", "member_CR")})
+                   **{name: array_field(data, name, where, 1, optional=True)
+                      for name in ("member_F", "member_CR", "memory_F", "memory_CR")},
+                   memory_index=_field(data, "memory_index", int, where, optional=True, minimum=0) or 0,
+                   epsilon_start=_field(data, "epsilon_start", float, where, optional=True, minimum=0.0))
 
 
 def _optional(from_data, data: dict, name: str, where: str, **options):
@@ -301,6 +350,11 @@ class MOEEDEngine:
             trial, parent = rand1_bin(state.X, F[:, None], CR[:, None], rng)
             state.pending = {"kind": "phase1", "F": F, "CR": CR}
             return handle_bounds(trial, state.xl, state.xu, c.bound_handling, rng, parent=parent)
+        if c.adaptation == "shade" and (self.phase(state) == 1 or len(state.archive) == 0):
+            F, CR = self._shade_parameters(state)
+            trial, parent = rand1_bin(state.X, F[:, None], CR[:, None], rng)
+            state.pending = {"kind": "phase1", "shade_F": F, "shade_CR": CR}
+            return handle_bounds(trial, state.xl, state.xu, c.bound_handling, rng, parent=parent)
         F = rng.uniform(*c.F)
         CR = rng.uniform(*c.CR)
         if self.phase(state) == 1 or len(state.archive) == 0:
@@ -323,6 +377,36 @@ class MOEEDEngine:
         F = np.where(u[0] < JDE_TAU, c.F[0] + u[1] * (c.F[1] - c.F[0]), state.member_F)
         CR = np.where(u[2] < JDE_TAU, u[3], state.member_CR)
         return F, CR
+
+    def _shade_parameters(self, state: EngineState) -> tuple[np.ndarray, np.ndarray]:
+        """Each trial's ``F`` and ``CR`` (BP,) drawn around a random slot of the success history
+        (:data:`ADAPTATION`)."""
+        c, rng, n = self.config, state.rng, len(state.X)
+        if state.memory_F is None:
+            state.memory_F = np.full(SHADE_MEMORY, np.mean(c.F))
+            state.memory_CR = np.full(SHADE_MEMORY, np.mean(c.CR))
+        slot = rng.integers(0, len(state.memory_F), n)
+        CR = np.clip(rng.normal(state.memory_CR[slot], 0.1), 0.0, 1.0)
+        F = np.clip(state.memory_F[slot] + 0.1 * rng.standard_cauchy(n), c.F[0], c.F[1])
+        return F, CR
+
+    def _update_memory(self, state: EngineState, survived: np.ndarray) -> None:
+        """SHADE's memory update from the trials that survived into the base population (N,) bool."""
+        if not survived.any():
+            return
+        F, CR = state.pending["shade_F"][survived], state.pending["shade_CR"][survived]
+        state.memory_F = state.memory_F.copy()
+        state.memory_CR = state.memory_CR.copy()
+        state.memory_F[state.memory_index] = float(np.sum(F ** 2) / np.sum(F)) if np.sum(F) > 0 else np.mean(F)
+        state.memory_CR[state.memory_index] = float(np.mean(CR))
+        state.memory_index = (state.memory_index + 1) % len(state.memory_F)
+
+    def epsilon(self, state: EngineState) -> float | None:
+        """The epsilon level of the selection after the next generation (None: constrained dominance)."""
+        if self.config.constraint_handling != "epsilon" or state.epsilon_start is None:
+            return None
+        t, T = state.generation, self.config.epsilon_generations
+        return state.epsilon_start * (1.0 - t / T) ** EPSILON_CP if t < T else 0.0
 
     def _phase2_parents(self, state: EngineState):
         c, rng, A = self.config, state.rng, state.archive
@@ -363,11 +447,19 @@ class MOEEDEngine:
             state.X, state.evaluation = X, evaluation
             state.archive = Archive.empty(X.shape[1], evaluation.F.shape[1])
             offered = feasible if c.archive_initial else np.zeros(len(X), dtype=bool)
+            if c.constraint_handling == "epsilon":
+                state.epsilon_start = initial_epsilon(evaluation, EPSILON_THETA)
         elif kind == "phase1" and c.phase1_selection == "crowding":
-            offered = self._crowding_selection(state, X, evaluation)
+            offered, survived = self._crowding_selection(state, X, evaluation)
+            if "shade_F" in state.pending:
+                self._update_memory(state, survived)
             state.generation += 1
         elif kind == "phase1":
-            wins = constrained_dominates(evaluation, state.evaluation, rng)
+            epsilon = self.epsilon(state)
+            wins = constrained_dominates(epsilon_relaxed(evaluation, epsilon),
+                                         epsilon_relaxed(state.evaluation, epsilon), rng)
+            if "shade_F" in state.pending:
+                self._update_memory(state, wins)
             if "F" in state.pending:  # adaptation "jde": a winning trial's F and CR replace its target's
                 state.member_F = np.where(wins, state.pending["F"], state.member_F)
                 state.member_CR = np.where(wins, state.pending["CR"], state.member_CR)
@@ -397,27 +489,34 @@ class MOEEDEngine:
         """GDE3's selection (Kukkonen and Lampinen 2005): a trial that constrained-dominates its target
         replaces it, one its target dominates is dropped, and a feasible trial and feasible target that
         do not dominate each other both stay; the pool (``pop_size`` to ``2 pop_size`` designs) is cut
-        back to ``pop_size`` by :func:`crowded_survivors`. Returns the trials offered to the archive (N,)."""
-        rng, old = state.rng, state.evaluation
-        wins = constrained_dominates(evaluation, old, rng)
-        loses = constrained_dominates(old, evaluation, rng)
-        both = (evaluation.tier == FEASIBLE) & (old.tier == FEASIBLE) & ~wins & ~loses
+        back to ``pop_size`` by :func:`crowded_survivors`. Under the epsilon level (:meth:`epsilon`) the
+        comparisons see :func:`epsilon_relaxed` evaluations; the base population keeps the true ones.
+        Returns (the trials offered to the archive (N,), the trials now in the base population (N,))."""
+        rng, epsilon = state.rng, self.epsilon(state)
+        old, new = epsilon_relaxed(state.evaluation, epsilon), epsilon_relaxed(evaluation, epsilon)
+        wins = constrained_dominates(new, old, rng)
+        loses = constrained_dominates(old, new, rng)
+        both = (new.tier == FEASIBLE) & (old.tier == FEASIBLE) & ~wins & ~loses
         keep_target, keep_trial = ~wins, wins | both
         pool_X = np.concatenate([state.X[keep_target], X[keep_trial]])
-        pool = Evaluation.concatenate([old.take(keep_target), evaluation.take(keep_trial)])
+        pool = Evaluation.concatenate([state.evaluation.take(keep_target), evaluation.take(keep_trial)])
+        ranked = Evaluation.concatenate([old.take(keep_target), new.take(keep_trial)])
+        origin = np.concatenate([np.full(int(keep_target.sum()), -1), np.flatnonzero(keep_trial)])
         jde = "F" in state.pending  # adaptation "jde": F and CR travel with their members
         if jde:
             pool_F = np.concatenate([state.member_F[keep_target], state.pending["F"][keep_trial]])
             pool_CR = np.concatenate([state.member_CR[keep_target], state.pending["CR"][keep_trial]])
         if len(pool) > self.config.pop_size:
-            survivors = np.sort(crowded_survivors(pool, self.config.pop_size, rng))
-            pool_X, pool = pool_X[survivors], pool.take(survivors)
+            survivors = np.sort(crowded_survivors(ranked, self.config.pop_size, rng))
+            pool_X, pool, origin = pool_X[survivors], pool.take(survivors), origin[survivors]
             if jde:
                 pool_F, pool_CR = pool_F[survivors], pool_CR[survivors]
         state.X, state.evaluation = pool_X, pool
         if jde:
             state.member_F, state.member_CR = pool_F, pool_CR
-        return keep_trial & (evaluation.tier == FEASIBLE)
+        survived = np.zeros(len(X), dtype=bool)
+        survived[origin[origin >= 0]] = True
+        return keep_trial & (evaluation.tier == FEASIBLE), survived
 
     def history_row(self, state: EngineState) -> dict:
         """Per-generation record: generation, evaluations, archive size, occupied cells, shares."""
@@ -468,9 +567,9 @@ class MOEED(Algorithm):
     default_max_generations = 6000
 
     def __init__(self, pop_size=100, second_pop_size=200, archive_size=1000, grid_divisions=10, cell_capacity=40,
-                 eef=None, max_generations=None, F=(0.3, 0.9), CR=None, bound_handling="clip",
+                 eef=None, max_generations=None, F=None, CR=None, bound_handling="clip",
                  phase2_selection="non-dominated", archive_initial=True, phase1_selection=None, preset="paper",
-                 max_evaluations=None, adaptation="none", termination=None, **kwargs):
+                 max_evaluations=None, adaptation=None, constraint_handling=None, termination=None, **kwargs):
         refuse_unknown_options(type(self).__name__, kwargs,
                                [*(f.name for f in fields(MOEEDConfig)), "termination", *PYMOO_OPTIONS])
         if type(self) is MOEED and eef is not None:
@@ -479,7 +578,7 @@ class MOEED(Algorithm):
                        grid_divisions=grid_divisions, cell_capacity=cell_capacity, eef=eef, F=F, CR=CR,
                        bound_handling=bound_handling, phase2_selection=phase2_selection,
                        archive_initial=archive_initial, phase1_selection=phase1_selection, preset=preset,
-                       adaptation=adaptation)
+                       adaptation=adaptation, constraint_handling=constraint_handling)
         self.config = budget_config(options, max_generations, max_evaluations, termination,
                                     self.default_max_generations)
         if termination is None:
