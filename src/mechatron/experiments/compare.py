@@ -122,15 +122,31 @@ def run_dir(out: Path, label: str, seed: int) -> Path:
     return Path(out) / label / f"seed-{seed}"
 
 
+class _DownloadRefused(Exception):
+    """pymoo asked for a front it would download (nothing is fetched)."""
+
+
+def _refuse_download(*args, **kwargs):
+    raise _DownloadRefused(f"pymoo front {'/'.join(map(str, args))} would be downloaded")
+
+
 def reference_front(config: RunConfig) -> np.ndarray | None:
-    """The true front of a pymoo test problem (``pareto_front()``), else None."""
+    """The true front of a pymoo test problem where pymoo computes it locally (``pareto_front()``), else
+    None: a front pymoo would download (``pymoo.util.remote.Remote``, e.g. MW5, MW7, MW9-11, MW13-14)
+    is never fetched, so those problems get the union's normalisation and no IGD."""
     if not config.problem.startswith("pymoo:"):
         return None
+    from pymoo.util.remote import Remote
+
+    remote = Remote.get_instance()
+    remote.load = _refuse_download  # this instance only, undone below
     try:
         front = config.build_problem().pareto_front()
-    except Exception:  # pymoo raises for problems without a known front
+    except Exception:  # pymoo raises for problems without a known front; _DownloadRefused
         return None
-    return None if front is None else np.asarray(front, dtype=float)
+    finally:
+        del remote.load
+    return None if front is None or np.size(front) == 0 else np.asarray(front, dtype=float)
 
 
 def _first_feasible(out: Path) -> int | None:
