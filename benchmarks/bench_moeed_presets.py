@@ -12,7 +12,9 @@ reference points, both stated in the output: "wide", 1.1 x the largest value of 
 objective over the fronts of all runs in the table (every point of every run counts), and
 "tight", 1.1 x the nadir of their non-dominated union (only points near the best-known front
 count); a run without a feasible design has hypervolume 0. ``--codesign-evaluations 0`` skips it. Variants are MOEED option sets
-(``VARIANTS``): the presets and the one-change ablations that chose the improved preset.
+(``VARIANTS``): the presets and the one-change ablations that chose the improved presets
+(``--variants improved improved-2 "improved-2, no SHADE" ...`` for the improved-2 ablation of
+docs/moeed-improved.md).
 """
 
 from __future__ import annotations
@@ -35,6 +37,11 @@ VARIANTS = {  # label: MOEED options
     "improved, midpoint bounds": {"preset": "improved", "bound_handling": "midpoint"},
     "paper + crowding": {"phase1_selection": "crowding"},
     "paper + CR 0.3": {"CR": 0.3},
+    "improved-2": {"preset": "improved-2"},  # issue 19: its ingredients undone one at a time
+    "improved-2, no SHADE": {"preset": "improved-2", "adaptation": "none"},
+    "improved-2, jDE": {"preset": "improved-2", "adaptation": "jde"},
+    "improved-2, F U[0.3, 0.9]": {"preset": "improved-2", "F": (0.3, 0.9)},
+    "improved-2, dominance": {"preset": "improved-2", "constraint_handling": "dominance"},
 }
 
 

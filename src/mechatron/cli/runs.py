@@ -238,8 +238,9 @@ def optimize(
                                                             "exploitation, in (0, 1) (default: the preset's, "
                                                             "paper 0.54)."),
     preset: Optional[str] = typer.Option(None, "--preset",
-                                         help="moeed, mode: paper (seed 000's algorithm, default) or improved "
-                                              "(GDE3 selection in phase 1, CR 0.3, eef 0.9; docs/moeed-improved.md)."),
+                                         help="moeed, mode: paper (seed 000's algorithm, default), improved "
+                                              "(GDE3 selection in phase 1, CR 0.3, eef 0.9) or improved-2 (improved "
+                                              "+ SHADE F and CR, epsilon constraints; docs/moeed-improved.md)."),
     pop_size: Optional[int] = typer.Option(None, "--pop-size", "--population",
                                            help="Population: MOEED's base population BP, the hybrid's NP "
                                                 "(default 100)."),
