@@ -146,3 +146,14 @@ def test_compare_takes_only_fronts_pymoo_computes_locally(monkeypatch):
     from pymoo.util.remote import Remote
 
     assert "load" not in vars(Remote.get_instance())  # the instance's own load is back
+
+
+def test_compare_gives_no_igd_for_a_run_without_a_feasible_design():
+    """A run with an empty front on a problem with a known front (MW1 at 20,000 evaluations, GDE3) has no
+    IGD (None, not inf: compare.json is strict JSON, and inf stopped the table being written)."""
+    from mechatron.experiments.compare import indicators
+
+    reference = np.array([[0.0, 1.0], [1.0, 0.0]])
+    ind = indicators({"a": np.array([[0.5, 0.5]]), "b": np.empty((0, 2))}, reference)
+    assert ind["igd"](np.empty((0, 2))) is None and ind["hv"](np.empty((0, 2))) == 0.0
+    assert ind["igd"](np.array([[0.0, 1.0], [1.0, 0.0]])) == 0.0

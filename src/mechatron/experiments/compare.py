@@ -13,7 +13,8 @@ archive, pymoo's feasible non-dominated ``opt``):
   exists), ``f' = (f - z*) / (z^nad - z*)``, reference point ``(1.1, ..., 1.1)``; so 1.0 is
   about the union's hypervolume and an empty front scores 0;
 - IGD against the reference front where one exists (pymoo test problems' ``pareto_front()``),
-  in the same normalised objectives;
+  in the same normalised objectives; none for a run without a feasible design (its medians are
+  over the runs that have one, and "runs with feasible" says how many);
 - evaluations to the first feasible design: the evaluations of the first generation whose
   front (archive) is non-empty (generation granularity, the same rule for every algorithm);
 - front size, evaluations spent and wall time (``run.json``; the machine may be shared).
@@ -32,7 +33,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 import os
 import re
 from dataclasses import dataclass, field
@@ -189,7 +189,7 @@ def indicators(fronts: dict, reference: np.ndarray | None) -> dict:
     def igd_of(F):
         if reference is None:
             return None
-        return igd(normalise(F), normalise(reference)) if len(F) else math.inf
+        return igd(normalise(F), normalise(reference)) if len(F) else None  # no feasible design: no IGD
 
     return {"ideal": ideal, "nadir": nadir, "reference_point": point, "hv": hv,
             "igd": igd_of if reference is not None else None}
