@@ -125,6 +125,13 @@ INDEX_SAMPLES = {"paper": True, "n": False}
 (Fig. 4's "For k = 0 to n"), ``"n"`` the ``n`` samples of the left Riemann sum."""
 DEFAULT_INDEX_SAMPLES = "paper"
 
+GRADIENT_METHODS = ("sensitivity", "complex-step")
+"""How :meth:`FiveBar.gradients` differentiates the simulation: ``"sensitivity"`` (default: forward
+sensitivities in real arithmetic, one run per design, :mod:`mechatron.plants.five_bar_sensitivity`)
+or ``"complex-step"`` (one complex run per kernel parameter, about 30 per design: the oracle, and
+the gradients of runs recorded before this option). Both exact; they differ at the rounding level."""
+DEFAULT_GRADIENT = "sensitivity"
+
 
 def closed_loop(kernel: str = DEFAULT_KERNEL, index_samples: str = DEFAULT_INDEX_SAMPLES) -> ClosedLoop:
     """The loop of ``kernel`` ("v1", "v2") whose index integrals sum the samples ``index_samples``
@@ -162,6 +169,8 @@ class FiveBar(CoDesignProblem):
     kernel : "v2" (default, the fast loop) or "v1" (the earlier loop, bit for bit: earlier results)
     index_samples : "paper" (default: the index integrals sum t_0 .. t_n, Fig. 4's loop) or "n"
         (t_0 .. t_{n-1}, the left Riemann sum: the results of runs recorded before this option)
+    gradient : "sensitivity" (default) or "complex-step": how :meth:`gradients` differentiates
+        (:data:`GRADIENT_METHODS`; "complex-step" for runs recorded before this option)
     """
 
     failure_names = {**FAILURE_NAMES, DYNAMICS_FAILED: "singular-or-unassembled"}
@@ -173,8 +182,11 @@ class FiveBar(CoDesignProblem):
                  dead_zone: str = "none", dead_zone_parameters=(0.01, 0.01, 0.4, 0.4),
                  initial_state=INITIAL_STATE, torque_limit: float = TORQUE_LIMIT,
                  density: float = ALUMINIUM_DENSITY, executor=None, kernel: str = DEFAULT_KERNEL,
-                 index_samples: str = DEFAULT_INDEX_SAMPLES):
+                 index_samples: str = DEFAULT_INDEX_SAMPLES, gradient: str = DEFAULT_GRADIENT):
         xl, xu = bounds(variant)
+        if not isinstance(gradient, str) or gradient not in GRADIENT_METHODS:
+            raise ValueError(f"gradient must be one of {GRADIENT_METHODS}, got {gradient!r}")
+        self.gradient = gradient
         loop = closed_loop(kernel, index_samples)
         self.kernel, self.index_samples = kernel, index_samples
         if form not in FORMS:
@@ -305,42 +317,41 @@ class FiveBar(CoDesignProblem):
         return out
 
     # -- gradients ------------------------------------------------------------------------
-    def gradients(self, X) -> dict[str, np.ndarray]:
-        """Exact derivatives by the complex step, for designs ``X`` (N, 51).
+    def gradients(self, X, method: str | None = None) -> dict[str, np.ndarray]:
+        """Exact derivatives for designs ``X`` (N, 51), by ``method`` (default: this problem's
+        ``gradient`` option, see :data:`GRADIENT_METHODS`).
 
         Returns ``F`` (N, n_obj), ``G`` (N, n_ieq) the smooth ``constraint_values`` (not pymoo's
         ranking code, see :mod:`mechatron.problems.base`), ``dF`` (N, n_obj, 51), ``dG`` (N, n_ieq, 51),
-        ``simulations`` (N,) closed-loop simulations spent per design (1 + directions).
-        The kernel is run once per design along each kernel parameter that the design map
-        moves (the lengths, inertial parameters and gains: about 30 directions, not 51), and
-        the chain rule through the complex-stepped design map gives all 51 columns. Failed
-        or unsimulated designs get zero objective and torque derivatives (their box and static
-        derivatives are kept); the peak-torque constraint is differentiated at its peak sample
-        (a subgradient where two samples tie).
+        ``simulations`` (N,) closed-loop runs spent per design (complex step: 1 + directions;
+        sensitivity: 2, the evaluation and the one run carrying the tangents).
+
+        ``"complex-step"``: the kernel is run once per design along each kernel parameter that the
+        design map moves (the lengths, inertial parameters and gains: about 30 directions, not 51).
+        ``"sensitivity"``: one run of :mod:`mechatron.plants.five_bar_sensitivity` carries the
+        tangents along the 27 loop parameters in real arithmetic. Either way the chain rule through
+        the complex-stepped design map gives all 51 columns. Failed or unsimulated designs get zero
+        objective and torque derivatives (their box and static derivatives are kept); the
+        peak-torque constraint is differentiated at its peak sample (a subgradient where two
+        samples tie).
         """
+        method = self.gradient if method is None else method
+        if not isinstance(method, str) or method not in GRADIENT_METHODS:
+            raise ValueError(f"gradient method must be one of {GRADIENT_METHODS}, got {method!r}")
         X = self.check_designs(X)
         n, h = len(X), COMPLEX_STEP
         result = self.simulate(X)
         eye = np.eye(self.n_var)
         Xc = (X[:, None, :] + 1j * h * eye[None]).reshape(n * self.n_var, self.n_var)
+        ok = result.failure == ""  # simulated to the end (not failed, not non-physical)
         with np.errstate(all="ignore"):
             theta0 = self.design_map(X)
-            dtheta = (self.design_map(Xc).imag / h).reshape(n, self.n_var, -1)  # (N, 51, n_theta)
+            thetac = self.design_map(Xc)
             dstatic = (np.asarray(self.static_constraints(Xc)).imag / h).reshape(n, self.n_var, -1)
-        dtheta = np.nan_to_num(dtheta)
-        active = np.flatnonzero(np.any(dtheta != 0, axis=(0, 1)))
-        k = len(active)
-        thetac = np.repeat(theta0[:, None, :], k, axis=1).astype(complex)
-        thetac[:, np.arange(k), active] += 1j * h
-        ok = result.failure == ""  # simulated to the end (not failed, not non-physical)
-        thetac[~ok] = np.nan  # not simulated again
-        raw = self._run(thetac.reshape(n * k, -1), False)
-        dcost = (raw.costs.imag / h).reshape(n, k, -1)  # d cost / d theta_active
-        u_max = np.asarray(self.settings.input_limit, dtype=float)
-        sign = np.sign(raw.peak_value.real)
-        dpeak = (sign * raw.peak_value.imag / h / u_max).reshape(n, k, -1)
-        same = (raw.status == COMPLETED).reshape(n, k) | ~ok[:, None]
-        chain = dtheta[:, :, active]  # (N, 51, k)
+        if method == "complex-step":
+            chain, dcost, dpeak, same, spent = self._complex_step_directions(theta0, thetac, ok)
+        else:
+            chain, dcost, dpeak, same, spent = self._sensitivity_directions(theta0, thetac, ok)
         dcost_dx = np.einsum("nvk,nkc->ncv", chain, dcost)  # (N, n_costs, 51)
         dF = self._objective_jacobian(dcost_dx)
         dinput = np.einsum("nvk,nkj->njv", chain, dpeak)
@@ -350,12 +361,53 @@ class FiveBar(CoDesignProblem):
                              np.zeros((n, 1, self.n_var))], axis=1)
         # no simulation to differentiate: zero objective and torque derivatives; the box and
         # static columns keep theirs (analytic), so a gradient method is led back into the box
-        bad = ~ok | ~np.all(same, axis=1) | ~np.all(np.isfinite(dF), axis=(1, 2)) | ~np.all(np.isfinite(dinput), axis=(1, 2))
+        bad = ~ok | ~same | ~np.all(np.isfinite(dF), axis=(1, 2)) | ~np.all(np.isfinite(dinput), axis=(1, 2))
         dF[bad] = 0.0
         dG[bad, : self.closed_loop.n_inputs] = 0.0
         dG = np.nan_to_num(dG, nan=0.0, posinf=0.0, neginf=0.0)
         return dict(F=result.objectives, G=result.constraint_values, dF=dF, dG=dG,
-                    simulations=np.where(ok, 1 + k, 1), result=result)
+                    simulations=np.where(ok, spent, 1), result=result)
+
+    def _complex_step_directions(self, theta0, thetac, ok):
+        """``(chain, dcost, dpeak, same, spent)`` by the complex step along each kernel parameter the
+        design map moves: ``chain`` (N, 51, k) = d theta_active / d X, ``dcost`` (N, k, n_costs),
+        ``dpeak`` (N, k, n_inputs) (d peak |u| / d theta_active, over u_max), ``same`` (N,) every
+        perturbed run completed, ``spent`` simulations per design."""
+        n, h = len(theta0), COMPLEX_STEP
+        dtheta = np.nan_to_num((thetac.imag / h).reshape(n, self.n_var, -1))  # (N, 51, n_theta)
+        active = np.flatnonzero(np.any(dtheta != 0, axis=(0, 1)))
+        k = len(active)
+        directions = np.repeat(theta0[:, None, :], k, axis=1).astype(complex)
+        directions[:, np.arange(k), active] += 1j * h
+        directions[~ok] = np.nan  # not simulated again
+        raw = self._run(directions.reshape(n * k, -1), False)
+        dcost = (raw.costs.imag / h).reshape(n, k, -1)  # d cost / d theta_active
+        u_max = np.asarray(self.settings.input_limit, dtype=float)
+        sign = np.sign(raw.peak_value.real)
+        dpeak = (sign * raw.peak_value.imag / h / u_max).reshape(n, k, -1)
+        same = np.all((raw.status == COMPLETED).reshape(n, k) | ~ok[:, None], axis=1)
+        return dtheta[:, :, active], dcost, dpeak, same, 1 + k
+
+    def _sensitivity_directions(self, theta0, thetac, ok):
+        """:meth:`_complex_step_directions` by forward sensitivities: one real run per design along
+        the 27 loop parameters (``chain`` = d work[P_INDEX] / d X by the complex step of the design
+        map and the per-design constants, no simulation)."""
+        from mechatron.plants import five_bar_sensitivity as sens
+
+        n, h = len(theta0), COMPLEX_STEP
+        with np.errstate(all="ignore"):
+            works = np.zeros((n, plant.N_WORK))
+            sens.prepare_rows(np.ascontiguousarray(theta0, dtype=float), works)
+            worksc = np.zeros((len(thetac), plant.N_WORK), dtype=complex)
+            sens.prepare_rows(np.ascontiguousarray(thetac, dtype=complex), worksc)
+        chain = np.nan_to_num((worksc.imag / h)[:, sens.P_INDEX].reshape(n, self.n_var, sens.N_DIR))
+        works[~ok] = np.nan  # not simulated again
+        raw = sens.sensitivities(works, self.settings, self.closed_loop.final_sample_cost)
+        u_max = np.asarray(self.settings.input_limit, dtype=float)
+        sign = np.sign(raw["peak_value"])
+        dpeak = np.transpose(sign[:, :, None] * raw["dpeak"] / u_max[None, :, None], (0, 2, 1))
+        same = (raw["status"] == COMPLETED) | ~ok
+        return chain, np.transpose(raw["dcosts"], (0, 2, 1)), dpeak, same, 2
 
     def _objective_jacobian(self, dcost_dx):
         """d objectives / d X (N, n_obj, 51) from d cost integrals / d X (N, 3, 51)."""
@@ -504,7 +556,8 @@ class FiveBar(CoDesignProblem):
         """Variant, form, task, actuator, settings and corrections, for result files."""
         s = self.settings
         return {"problem": "five-bar", "variant": self.variant, "form": self.form, "weights": self.weights.tolist(),
-                "kernel": self.kernel, "index_samples": self.index_samples, "integrator": s.integrator, "dt": s.dt, "final_time": s.final_time,
+                "kernel": self.kernel, "index_samples": self.index_samples, "gradient": self.gradient,
+                "integrator": s.integrator, "dt": s.dt, "final_time": s.final_time,
                 "initial_state": list(s.initial_state), "torque_limit": s.input_limit[0], "density": self.density,
                 **self.options, "gain_bounds": list(GAIN_BOUNDS),
                 "corrections": [] if self.variant == "as-printed" else
