@@ -11,7 +11,8 @@ reads from the work vector of :func:`mechatron.plants.five_bar.prepare_kernel`:
   centre-of-mass distances and angles enter the loop only through these),
 - directions 21-26: the gains ``kp1, ki1, kd1, kp2, ki2, kd2`` (``work[GAINS]``).
 
-Each closed-loop derivative is the v2 arithmetic once (the primal) followed by one loop over
+Each closed-loop derivative (:func:`_derivative`, one compiled function called by the kernel at
+every stage, so that it compiles once) is the v2 arithmetic once (the primal) followed by one loop over
 the directions holding its linearisation (straight-line scalar code per direction, so that the
 loop over the directions vectorises). The tangents go through the integrator's own steps
 (explicit Euler or classical RK4): the result is the derivative of the discrete scheme, what
@@ -32,13 +33,19 @@ from mechatron.plants.five_bar import (ACTUATOR, ASSEMBLY_INDEX, FASTMATH_V2, GA
                                        W_A3C, W_A3S, W_A4C, W_A4S, W_D11, W_D22, W_D33, W_D44, W_G1C, W_G1S,
                                        W_G2C, W_G2S, W_G3C, W_G3S, W_G4C, W_G4S, _sincos, prepare_kernel)
 from mechatron.references import planar_path
-from mechatron.simulation import COMPLETED, DIVERGED, DYNAMICS_FAILED, INVALID_DESIGN, REFERENCE_FAILED
+from mechatron.simulation import COMPLETED, DIVERGED, DYNAMICS_FAILED, INVALID_DESIGN, REFERENCE_FAILED, _call_kernel
 
 N_DIR = 27
 P_INDEX = np.array(list(range(5)) + list(range(W_D11, W_G4S + 1)) + list(range(GAINS.start, GAINS.stop)))
 """Work-vector entry of each direction (N_DIR,)."""
 assert len(P_INDEX) == N_DIR and W_G4S - W_D11 == 15
 N_STATES, N_COSTS = 6, 3
+# rows of the per-design tangent buffer (flat, row r at r * N_DIR: every access a constant offset from
+# one base, so that the loops over the directions vectorise): the state, the stage state the
+# derivative is taken at, the RK4 sum, the derivative, the reference and its rate, the torques, the
+# running cost, and the tangents of c1, s1, c13, s13, r30, r31 the cost reads
+R_X, R_XS, R_KS, R_DX, R_R, R_DR, R_U, R_C, R_POSE = 0, 6, 12, 18, 24, 26, 28, 30, 33
+N_ROWS = 39
 
 
 @numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy")
@@ -49,11 +56,11 @@ def prepare_rows(thetas, works):
         prepare_kernel(thetas[n], works[n])
 
 
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
-def _reference(work, t, r, dr, TR, TDR):
+@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy")
+def _reference(work, t, r, dr, T):
     """Reference ``r, dr`` (2,) at ``t`` (the inverse kinematics of the path, as
-    :func:`~mechatron.plants.five_bar.reference_kernel_v2`) and their tangents ``TR, TDR`` (2, N_DIR)
-    (nonzero along ``a1..a5`` only). False where the path point is out of reach."""
+    :func:`~mechatron.plants.five_bar.reference_kernel_v2`) and their tangents into rows R_R, R_DR of
+    ``T`` (nonzero along ``a1..a5`` only). False where the path point is out of reach."""
     x, y, vx, vy = planar_path(work[TASK.start], work[TASK.start + 1], work[TASK.start + 2],
                                work[TASK.start + 3], work[TASK.start + 4], work[TASK.start + 5], t)
     for j in range(2):
@@ -84,12 +91,12 @@ def _reference(work, t, r, dr, TR, TDR):
             t_rr = t_rr2 / (2.0 * rr)
             t_c = (t_rr2 + 2.0 * a * da - 2.0 * b * db - c * 2.0 * (da * rr + a * t_rr)) / (2.0 * a * rr)
             t_root = -c * t_c / root
-            TR[j, k] = -dy * ddx / rr2 - sign * t_c / root
+            T[(R_R + j) * N_DIR + k] = -dy * ddx / rr2 - sign * t_c / root
             t_vr = (ddx * vx - vr * t_rr) / rr
             t_qn = (t_rr2 - 2.0 * a * da + 2.0 * b * db - qn * (2.0 * da * rr2 + 2.0 * a * t_rr2)) / (2.0 * a * rr2)
             t_dcv = t_qn * vr + qn * t_vr
             t_m = (ddx * vy - m * t_rr2) / rr2
-            TDR[j, k] = t_m - sign * (t_dcv - dcv / root * t_root) / root
+            T[(R_DR + j) * N_DIR + k] = t_m - sign * (t_dcv - dcv / root * t_root) / root
     return True
 
 
@@ -106,11 +113,12 @@ def _slope(v, b_r, b_l, m_r, m_l, mode):
     return v, s
 
 
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
-def _derivative(work, x, TX, r, dr, TR, TDR, dx, TDX, u, TU, cost, TC):
-    """The closed loop's derivative ``dx`` (6,) at state ``x`` (6,) and its tangent ``TDX`` (6, N_DIR)
-    from ``TX`` (6, N_DIR) and the reference's; also the torques ``u`` (2,), ``TU`` and the running
-    cost ``cost`` (3,), ``TC`` at this state. Returns the outcome code (COMPLETED or the failure)."""
+@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy")
+def _derivative(work, x, r, dr, dx, u, cost, pose, T):
+    """The closed loop's derivative ``dx`` (6,) at state ``x`` (6,), the torques ``u`` (2,) and the
+    running cost ``cost`` (3,) there, and their tangents into rows R_DX, R_U, R_POSE of ``T`` from
+    the state's (rows R_XS) and the reference's (R_R, R_DR); :func:`_cost_tangent` gives the cost's
+    from them and ``pose`` (15,) the primal values it needs. Returns the outcome code (COMPLETED or the failure)."""
     q1, q2, v1, v2, i1, i2 = x[0], x[1], x[2], x[3], x[4], x[5]
     e0, e1 = r[0] - q1, r[1] - q2
     de0, de1 = dr[0] - v1, dr[1] - v2
@@ -216,7 +224,9 @@ def _derivative(work, x, TX, r, dr, TR, TDR, dx, TDX, u, TU, cost, TC):
     nrm = j00 * j00 + j01 * j01 + j10 * j10 + j11 * j11
     cost[0], cost[1] = e0 * e0, e1 * e1
     cost[2] = sgn * jdet / nrm
-    c2v = cost[2]
+    pose[0], pose[1], pose[2], pose[3], pose[4], pose[5], pose[6] = c1, s1, c13, s13, r30, r31, e0
+    pose[7], pose[8], pose[9], pose[10], pose[11], pose[12] = e1, j00, j01, j10, j11, sgn
+    pose[13], pose[14] = nrm, cost[2]
     for k in range(N_DIR):
         # seeds: d p / d p_k
         da1, da2, da3, da4, da5 = (1.0 if k == 0 else 0.0), (1.0 if k == 1 else 0.0), (1.0 if k == 2 else 0.0), \
@@ -231,12 +241,14 @@ def _derivative(work, x, TX, r, dr, TR, TDR, dx, TDX, u, TU, cost, TC):
             (1.0 if k == 20 else 0.0)
         tkp1, tki1, tkd1 = (1.0 if k == 21 else 0.0), (1.0 if k == 22 else 0.0), (1.0 if k == 23 else 0.0)
         tkp2, tki2, tkd2 = (1.0 if k == 24 else 0.0), (1.0 if k == 25 else 0.0), (1.0 if k == 26 else 0.0)
-        tq1, tq2, tv1, tv2, ti1, ti2 = TX[0, k], TX[1, k], TX[2, k], TX[3, k], TX[4, k], TX[5, k]
-        te0, te1 = TR[0, k] - tq1, TR[1, k] - tq2
-        tde0, tde1 = TDR[0, k] - tv1, TDR[1, k] - tv2
+        b = R_XS * N_DIR + k
+        tq1, tq2, tv1, tv2 = T[b], T[b + N_DIR], T[b + 2 * N_DIR], T[b + 3 * N_DIR]
+        ti1, ti2 = T[b + 4 * N_DIR], T[b + 5 * N_DIR]
+        te0, te1 = T[R_R * N_DIR + k] - tq1, T[(R_R + 1) * N_DIR + k] - tq2
+        tde0, tde1 = T[R_DR * N_DIR + k] - tv1, T[(R_DR + 1) * N_DIR + k] - tv2
         tu0 = sl0 * (tkp1 * e0 + kp1 * te0 + tki1 * i1 + ki1 * ti1 + tkd1 * de0 + kd1 * tde0)
         tu1 = sl1 * (tkp2 * e1 + kp2 * te1 + tki2 * i2 + ki2 * ti2 + tkd2 * de1 + kd2 * tde1)
-        TU[0, k], TU[1, k] = tu0, tu1
+        T[R_U * N_DIR + k], T[(R_U + 1) * N_DIR + k] = tu0, tu1
         # closed chain
         tc1, ts1, tc2, ts2 = -s1 * tq1, c1 * tq1, -s2 * tq2, c2 * tq2
         tax, tay = da1 * c1 + a1 * tc1, da1 * s1 + a1 * ts1
@@ -310,10 +322,31 @@ def _derivative(work, x, TX, r, dr, TR, TDR, dx, TDX, u, TU, cost, TC):
         tf1 = tu1 - (tw2 + tr31 * w3 + r31 * tw3 + tr41 * w4 + r41 * tw4)
         rhs0 = tf0 - (tm00 * dd0 + tm01 * dd1)  # M d(ddq) = d f - (d M) ddq
         rhs1 = tf1 - (tm10 * dd0 + tm11 * dd1)
-        TDX[0, k], TDX[1, k] = tv1, tv2
-        TDX[2, k] = (m11 * rhs0 - m01 * rhs1) * inv
-        TDX[3, k] = (m00 * rhs1 - m10 * rhs0) * inv
-        TDX[4, k], TDX[5, k] = te0, te1
+        b = R_DX * N_DIR + k
+        T[b], T[b + N_DIR] = tv1, tv2
+        T[b + 2 * N_DIR] = (m11 * rhs0 - m01 * rhs1) * inv
+        T[b + 3 * N_DIR] = (m00 * rhs1 - m10 * rhs0) * inv
+        T[b + 4 * N_DIR], T[b + 5 * N_DIR] = te0, te1
+        b = R_POSE * N_DIR + k
+        T[b], T[b + N_DIR], T[b + 2 * N_DIR] = tc1, ts1, tc13
+        T[b + 3 * N_DIR], T[b + 4 * N_DIR], T[b + 5 * N_DIR] = ts13, tr30, tr31
+    return COMPLETED
+
+
+@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy")
+def _cost_tangent(work, pose, T):
+    """Tangent of the running cost into rows R_C of ``T``, from the values :func:`_derivative` left
+    in ``pose`` and its tangents in rows R_DX (the errors' are d e = d r - d q), R_POSE."""
+    c1, s1, c13, s13, r30, r31, e0 = pose[0], pose[1], pose[2], pose[3], pose[4], pose[5], pose[6]
+    e1, j00, j01, j10, j11, sgn, nrm, c2v = pose[7], pose[8], pose[9], pose[10], pose[11], pose[12], pose[13], pose[14]
+    a1, a3 = work[0], work[2]
+    wc = 1.0 + r30
+    for k in range(N_DIR):
+        da1, da3 = (1.0 if k == 0 else 0.0), (1.0 if k == 2 else 0.0)
+        b = R_POSE * N_DIR + k
+        tc1, ts1, tc13, ts13, tr30, tr31 = T[b], T[b + N_DIR], T[b + 2 * N_DIR], T[b + 3 * N_DIR], \
+            T[b + 4 * N_DIR], T[b + 5 * N_DIR]
+        te0, te1 = T[(R_DX + 4) * N_DIR + k], T[(R_DX + 5) * N_DIR + k]
         # running cost
         twc = tr30
         tj00 = -(da1 * s1 + a1 * ts1) - (da3 * s13 + a3 * ts13) * wc - a3 * s13 * twc
@@ -322,16 +355,15 @@ def _derivative(work, x, TX, r, dr, TR, TDR, dx, TDX, u, TU, cost, TC):
         tj11 = (da3 * c13 + a3 * tc13) * r31 + a3 * c13 * tr31
         tjdet = tj00 * j11 + j00 * tj11 - tj01 * j10 - j01 * tj10
         tnrm = 2.0 * (j00 * tj00 + j01 * tj01 + j10 * tj10 + j11 * tj11)
-        TC[0, k], TC[1, k] = 2.0 * e0 * te0, 2.0 * e1 * te1
-        TC[2, k] = (sgn * tjdet - c2v * tnrm) / nrm
-    return COMPLETED
+        T[R_C * N_DIR + k], T[(R_C + 1) * N_DIR + k] = 2.0 * e0 * te0, 2.0 * e1 * te1
+        T[(R_C + 2) * N_DIR + k] = (sgn * tjdet - c2v * tnrm) / nrm
 
 
 @numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
-def _fetch(work, t, r, dr, TR, TDR, ref_t):
+def _fetch(work, t, r, dr, T, ref_t):
     """The reference at ``t``, reusing the held one where ``t`` repeats (as the simulator does)."""
     if t != ref_t[0]:
-        if not _reference(work, t, r, dr, TR, TDR):
+        if not _reference(work, t, r, dr, T):
             return False
         ref_t[0] = t
     return True
@@ -348,17 +380,14 @@ def sensitivity_kernel(works, x0, dt, n_steps, use_rk4, final_cost, u_max, tol,
     :func:`mechatron.simulation.compile_closed_loop`'s kernel: same samples, limits, checks).
     ``x0`` (6,) the initial state (its tangent is zero); ``final_cost``: sum the cost at ``t_n`` too.
     """
+    M = N_STATES * N_DIR  # one block of state tangents
     for n in numba.prange(works.shape[0]):
         work = works[n]
         x = x0.copy()
-        TX = np.zeros((N_STATES, N_DIR))
-        dx, TDX = np.empty(N_STATES), np.empty((N_STATES, N_DIR))
-        ks, TKS = np.empty(N_STATES), np.empty((N_STATES, N_DIR))
-        xs, TXS = np.empty(N_STATES), np.empty((N_STATES, N_DIR))
-        r, dr = np.empty(2), np.empty(2)
-        TR, TDR = np.empty((2, N_DIR)), np.empty((2, N_DIR))
-        u, TU = np.empty(2), np.empty((2, N_DIR))
-        cost, TC = np.empty(N_COSTS), np.empty((N_COSTS, N_DIR))
+        T = np.zeros(N_ROWS * N_DIR)  # the state's tangent starts at 0: x0 does not depend on p
+        dx, ks, xs = np.empty(N_STATES), np.empty(N_STATES), np.empty(N_STATES)
+        r, dr, u = np.empty(2), np.empty(2), np.empty(2)
+        cost, pose = np.empty(N_COSTS), np.empty(15)
         ref_t = np.full(1, np.nan)
         peak = np.zeros(2)
         for c in range(N_COSTS):
@@ -376,10 +405,12 @@ def sensitivity_kernel(works, x0, dt, n_steps, use_rk4, final_cost, u_max, tol,
         i = 0
         while code == COMPLETED and i <= n_steps:
             t = i * dt
-            if not _fetch(work, t, r, dr, TR, TDR, ref_t):
+            if not _fetch(work, t, r, dr, T, ref_t):
                 code = REFERENCE_FAILED
                 break
-            code = _derivative(work, x, TX, r, dr, TR, TDR, dx, TDX, u, TU, cost, TC)
+            for m in range(M):
+                T[R_XS * N_DIR + m] = T[R_X * N_DIR + m]
+            code = _derivative(work, x, r, dr, dx, u, cost, pose, T)
             if code != COMPLETED:
                 break
             for j in range(2):
@@ -388,13 +419,14 @@ def sensitivity_kernel(works, x0, dt, n_steps, use_rk4, final_cost, u_max, tol,
                     peak[j] = a
                     peak_u[n, j] = u[j]
                     for k in range(N_DIR):
-                        dpeak[n, j, k] = TU[j, k]
+                        dpeak[n, j, k] = T[(R_U + j) * N_DIR + k]
             if i == n_steps and not final_cost:
                 break
+            _cost_tangent(work, pose, T)
             for c in range(N_COSTS):
                 costs[n, c] += cost[c] * dt
                 for k in range(N_DIR):
-                    dcosts[n, c, k] += TC[c, k] * dt
+                    dcosts[n, c, k] += T[(R_C + c) * N_DIR + k] * dt
                 if not np.isfinite(costs[n, c]):
                     code = DIVERGED
             if code != COMPLETED or i == n_steps:
@@ -403,15 +435,15 @@ def sensitivity_kernel(works, x0, dt, n_steps, use_rk4, final_cost, u_max, tol,
                 for s in range(N_STATES):
                     ks[s] = dx[s]
                     xs[s] = x[s] + 0.5 * dt * dx[s]
-                    for k in range(N_DIR):
-                        TKS[s, k] = TDX[s, k]
-                        TXS[s, k] = TX[s, k] + 0.5 * dt * TDX[s, k]
+                for m in range(M):
+                    T[R_KS * N_DIR + m] = T[R_DX * N_DIR + m]
+                    T[R_XS * N_DIR + m] = T[R_X * N_DIR + m] + 0.5 * dt * T[R_DX * N_DIR + m]
                 for stage in range(3):
                     h = 0.5 * dt if stage < 2 else dt
-                    if not _fetch(work, t + h, r, dr, TR, TDR, ref_t):
+                    if not _fetch(work, t + h, r, dr, T, ref_t):
                         code = REFERENCE_FAILED
                         break
-                    code = _derivative(work, xs, TXS, r, dr, TR, TDR, dx, TDX, u, TU, cost, TC)
+                    code = _derivative(work, xs, r, dr, dx, u, cost, pose, T)
                     if code != COMPLETED:
                         break
                     w = 2.0 if stage < 2 else 1.0
@@ -419,20 +451,20 @@ def sensitivity_kernel(works, x0, dt, n_steps, use_rk4, final_cost, u_max, tol,
                     for s in range(N_STATES):
                         ks[s] += w * dx[s]
                         xs[s] = x[s] + step_next * dx[s]
-                        for k in range(N_DIR):
-                            TKS[s, k] += w * TDX[s, k]
-                            TXS[s, k] = TX[s, k] + step_next * TDX[s, k]
+                    for m in range(M):
+                        T[R_KS * N_DIR + m] += w * T[R_DX * N_DIR + m]
+                        T[R_XS * N_DIR + m] = T[R_X * N_DIR + m] + step_next * T[R_DX * N_DIR + m]
                 if code != COMPLETED:
                     break
                 for s in range(N_STATES):
                     x[s] += dt / 6.0 * ks[s]
-                    for k in range(N_DIR):
-                        TX[s, k] += dt / 6.0 * TKS[s, k]
+                for m in range(M):
+                    T[R_X * N_DIR + m] += dt / 6.0 * T[R_KS * N_DIR + m]
             else:
                 for s in range(N_STATES):
                     x[s] += dt * dx[s]
-                    for k in range(N_DIR):
-                        TX[s, k] += dt * TDX[s, k]
+                for m in range(M):
+                    T[R_X * N_DIR + m] += dt * T[R_DX * N_DIR + m]
             for s in range(N_STATES):
                 if not (abs(x[s]) < tol):
                     code = DIVERGED
@@ -453,7 +485,7 @@ def sensitivities(works, settings, final_sample_cost: bool) -> dict:
     n = len(works)
     out = dict(costs=np.empty((n, N_COSTS)), dcosts=np.empty((n, N_COSTS, N_DIR)), peak_value=np.empty((n, 2)),
                dpeak=np.empty((n, 2, N_DIR)), status=np.empty(n, dtype=np.int64))
-    sensitivity_kernel(works, x0, float(settings.dt), int(settings.n_steps), settings.integrator == "rk4",
+    _call_kernel(sensitivity_kernel, works, x0, float(settings.dt), int(settings.n_steps), settings.integrator == "rk4",
                        bool(final_sample_cost), np.asarray(settings.input_limit, dtype=float),
                        float(settings.divergence_limit), out["costs"], out["dcosts"], out["peak_value"],
                        out["dpeak"], out["status"])
