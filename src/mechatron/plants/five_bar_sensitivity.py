@@ -3,7 +3,7 @@
 One run per design carries, next to the state ``x`` (6,) of the v2 loop
 (:data:`mechatron.problems.five_bar.CLOSED_LOOP_V2`: the reference and inverse kinematics, the
 joint PID through the dead zone, the reduced dynamics, the running cost), its tangents
-``dx / dp`` (6, ``N_DIR``) with respect to the ``N_DIR`` = 27 loop parameters ``p`` the loop
+``dx / dp`` (6, 27) with respect to the 27 loop parameters ``p`` the loop
 reads from the work vector of :func:`mechatron.plants.five_bar.prepare_kernel`:
 
 - directions 0-4: ``a1..a5`` (``work[0:5]``),
@@ -35,10 +35,13 @@ from mechatron.plants.five_bar import (ACTUATOR, ASSEMBLY_INDEX, FASTMATH_V2, GA
 from mechatron.references import planar_path
 from mechatron.simulation import COMPLETED, DIVERGED, DYNAMICS_FAILED, INVALID_DESIGN, REFERENCE_FAILED, _call_kernel
 
-N_DIR = 27
 P_INDEX = np.array(list(range(5)) + list(range(W_D11, W_G4S + 1)) + list(range(GAINS.start, GAINS.stop)))
-"""Work-vector entry of each direction (N_DIR,)."""
-assert len(P_INDEX) == N_DIR and W_G4S - W_D11 == 15
+"""Work-vector entry of each direction (N_PARAMETERS,)."""
+N_PARAMETERS = len(P_INDEX)  # 27
+N_DIR = 28
+"""Directions carried: the 27 parameters and one that no parameter seeds (always 0), so that the
+loops over them are whole AVX2 vectors (7 x 4, no scalar remainder)."""
+assert N_PARAMETERS == 27 and W_G4S - W_D11 == 15 and N_DIR % 4 == 0 and N_DIR >= N_PARAMETERS
 N_STATES, N_COSTS = 6, 3
 # rows of the per-design tangent buffer (flat, row r at r * N_DIR: every access a constant offset from
 # one base, so that the loops over the directions vectorise): the state, the stage state the
@@ -83,7 +86,7 @@ def _reference(work, t, r, dr, T):
         m = (dx * vy - dy * vx) / rr2
         dr[j] = m - sign * dcv / root
         ia, ib = (0, 2) if j == 0 else (1, 3)
-        for k in range(N_DIR):
+        for k in range(5):  # along a1..a5; the other directions' rows stay 0 (the buffer starts at 0)
             da = 1.0 if k == ia else 0.0
             db = 1.0 if k == ib else 0.0
             ddx = -1.0 if (j == 1 and k == 4) else 0.0
@@ -475,7 +478,8 @@ def sensitivity_kernel(works, x0, dt, n_steps, use_rk4, final_cost, u_max, tol,
 def sensitivities(works, settings, final_sample_cost: bool) -> dict:
     """Run :func:`sensitivity_kernel` on ``works`` (N, N_WORK) under ``settings``
     (:class:`mechatron.simulation.SimulationSettings`). Returns ``status`` (N,), ``costs`` (N, 3),
-    ``dcosts`` (N, 3, N_DIR), ``peak_value`` (N, 2) (signed torque at the peak) and ``dpeak`` (N, 2, N_DIR)."""
+    ``dcosts`` (N, 3, N_PARAMETERS), ``peak_value`` (N, 2) (signed torque at the peak) and ``dpeak``
+    (N, 2, N_PARAMETERS): derivatives along the parameters of :data:`P_INDEX`."""
     works = np.ascontiguousarray(works, dtype=float)
     if works.ndim != 2 or works.shape[1] != N_WORK:
         raise ValueError(f"works must have shape (N, {N_WORK}), got {works.shape}")
@@ -489,4 +493,5 @@ def sensitivities(works, settings, final_sample_cost: bool) -> dict:
                        bool(final_sample_cost), np.asarray(settings.input_limit, dtype=float),
                        float(settings.divergence_limit), out["costs"], out["dcosts"], out["peak_value"],
                        out["dpeak"], out["status"])
+    out["dcosts"], out["dpeak"] = out["dcosts"][:, :, :N_PARAMETERS], out["dpeak"][:, :, :N_PARAMETERS]
     return out

@@ -400,7 +400,7 @@ class FiveBar(CoDesignProblem):
             sens.prepare_rows(np.ascontiguousarray(theta0, dtype=float), works)
             worksc = np.zeros((len(thetac), plant.N_WORK), dtype=complex)
             sens.prepare_rows(np.ascontiguousarray(thetac, dtype=complex), worksc)
-        chain = np.nan_to_num((worksc.imag / h)[:, sens.P_INDEX].reshape(n, self.n_var, sens.N_DIR))
+        chain = np.nan_to_num((worksc.imag / h)[:, sens.P_INDEX].reshape(n, self.n_var, sens.N_PARAMETERS))
         works[~ok] = np.nan  # not simulated again
         raw = sens.sensitivities(works, self.settings, self.closed_loop.final_sample_cost)
         u_max = np.asarray(self.settings.input_limit, dtype=float)
