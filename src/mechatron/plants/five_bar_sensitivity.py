@@ -46,9 +46,16 @@ N_STATES, N_COSTS = 6, 3
 # rows of the per-design tangent buffer (flat, row r at r * N_DIR: every access a constant offset from
 # one base, so that the loops over the directions vectorise): the state, the stage state the
 # derivative is taken at, the RK4 sum, the derivative, the reference and its rate, the torques, the
-# running cost, and the tangents of c1, s1, c13, s13, r30, r31 the cost reads
-R_X, R_XS, R_KS, R_DX, R_R, R_DR, R_U, R_C, R_POSE = 0, 6, 12, 18, 24, 26, 28, 30, 33
-N_ROWS = 39
+# running cost, the running cost
+R_X, R_XS, R_KS, R_DX, R_R, R_DR, R_U, R_C = 0, 6, 12, 18, 24, 26, 28, 30
+N_LOCAL = 12  # local inputs of the dynamics: q1, q2, dq1, dq2, a1..a5, and 3 unseeded (whole AVX2 vectors)
+# then, flat: the local derivatives of ddq0, ddq1, the manipulability (3 x N_LOCAL), of ddq0, ddq1 along
+# the constants (2 x 16), and each direction's own partial of ddq0, ddq1, the manipulability (3 x N_DIR;
+# 0 for the gains, whose effect goes through u, and for the padding)
+O_LOCAL = 33 * N_DIR
+O_CONST = O_LOCAL + 3 * N_LOCAL
+O_PART = O_CONST + 32
+N_BUFFER = O_PART + 3 * N_DIR
 
 
 @numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy")
@@ -117,11 +124,16 @@ def _slope(v, b_r, b_l, m_r, m_l, mode):
 
 
 @numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy")
-def _derivative(work, x, r, dr, dx, u, cost, pose, T):
+def _derivative(work, x, r, dr, dx, u, cost, T):
     """The closed loop's derivative ``dx`` (6,) at state ``x`` (6,), the torques ``u`` (2,) and the
-    running cost ``cost`` (3,) there, and their tangents into rows R_DX, R_U, R_POSE of ``T`` from
-    the state's (rows R_XS) and the reference's (R_R, R_DR); :func:`_cost_tangent` gives the cost's
-    from them and ``pose`` (15,) the primal values it needs. Returns the outcome code (COMPLETED or the failure)."""
+    running cost ``cost`` (3,) there, and their tangents into rows R_DX, R_U, R_C of ``T`` from the
+    state's (rows R_XS) and the reference's (R_R, R_DR).
+
+    In three loops: (A) the linearised loop along the local inputs ``q1, q2, dq1, dq2, a1..a5``
+    (torques held), (B) along the 16 per-design constants (only the inertia and gravity terms
+    move), both into ``T[O_LOCAL:]``; (C) for every direction, the chain rule through those local
+    derivatives and ``d ddq / d u = M^-1`` (a few multiply-adds per direction, not the whole loop).
+    Returns the outcome code (COMPLETED or the failure)."""
     q1, q2, v1, v2, i1, i2 = x[0], x[1], x[2], x[3], x[4], x[5]
     e0, e1 = r[0] - q1, r[1] - q2
     de0, de1 = dr[0] - v1, dr[1] - v2
@@ -227,31 +239,14 @@ def _derivative(work, x, r, dr, dx, u, cost, pose, T):
     nrm = j00 * j00 + j01 * j01 + j10 * j10 + j11 * j11
     cost[0], cost[1] = e0 * e0, e1 * e1
     cost[2] = sgn * jdet / nrm
-    pose[0], pose[1], pose[2], pose[3], pose[4], pose[5], pose[6] = c1, s1, c13, s13, r30, r31, e0
-    pose[7], pose[8], pose[9], pose[10], pose[11], pose[12] = e1, j00, j01, j10, j11, sgn
-    pose[13], pose[14] = nrm, cost[2]
-    for k in range(N_DIR):
-        # seeds: d p / d p_k
-        da1, da2, da3, da4, da5 = (1.0 if k == 0 else 0.0), (1.0 if k == 1 else 0.0), (1.0 if k == 2 else 0.0), \
-            (1.0 if k == 3 else 0.0), (1.0 if k == 4 else 0.0)
-        tD11, tD33, tA3C, tA3S = (1.0 if k == 5 else 0.0), (1.0 if k == 6 else 0.0), (1.0 if k == 7 else 0.0), \
-            (1.0 if k == 8 else 0.0)
-        tG1C, tG1S, tG3C, tG3S = (1.0 if k == 9 else 0.0), (1.0 if k == 10 else 0.0), (1.0 if k == 11 else 0.0), \
-            (1.0 if k == 12 else 0.0)
-        tD22, tD44, tA4C, tA4S = (1.0 if k == 13 else 0.0), (1.0 if k == 14 else 0.0), (1.0 if k == 15 else 0.0), \
-            (1.0 if k == 16 else 0.0)
-        tG2C, tG2S, tG4C, tG4S = (1.0 if k == 17 else 0.0), (1.0 if k == 18 else 0.0), (1.0 if k == 19 else 0.0), \
-            (1.0 if k == 20 else 0.0)
-        tkp1, tki1, tkd1 = (1.0 if k == 21 else 0.0), (1.0 if k == 22 else 0.0), (1.0 if k == 23 else 0.0)
-        tkp2, tki2, tkd2 = (1.0 if k == 24 else 0.0), (1.0 if k == 25 else 0.0), (1.0 if k == 26 else 0.0)
-        b = R_XS * N_DIR + k
-        tq1, tq2, tv1, tv2 = T[b], T[b + N_DIR], T[b + 2 * N_DIR], T[b + 3 * N_DIR]
-        ti1, ti2 = T[b + 4 * N_DIR], T[b + 5 * N_DIR]
-        te0, te1 = T[R_R * N_DIR + k] - tq1, T[(R_R + 1) * N_DIR + k] - tq2
-        tde0, tde1 = T[R_DR * N_DIR + k] - tv1, T[(R_DR + 1) * N_DIR + k] - tv2
-        tu0 = sl0 * (tkp1 * e0 + kp1 * te0 + tki1 * i1 + ki1 * ti1 + tkd1 * de0 + kd1 * tde0)
-        tu1 = sl1 * (tkp2 * e1 + kp2 * te1 + tki2 * i2 + ki2 * ti2 + tkd2 * de1 + kd2 * tde1)
-        T[R_U * N_DIR + k], T[(R_U + 1) * N_DIR + k] = tu0, tu1
+    c2v = cost[2]
+    # (A) local derivatives of ddq (u held) and of the manipulability along the local inputs
+    # z = (q1, q2, dq1, dq2, a1..a5): the whole linearised loop, N_LOCAL directions
+    for j in range(N_LOCAL):
+        tq1, tq2, tv1, tv2 = (1.0 if j == 0 else 0.0), (1.0 if j == 1 else 0.0), (1.0 if j == 2 else 0.0), \
+            (1.0 if j == 3 else 0.0)
+        da1, da2, da3, da4, da5 = (1.0 if j == 4 else 0.0), (1.0 if j == 5 else 0.0), (1.0 if j == 6 else 0.0), \
+            (1.0 if j == 7 else 0.0), (1.0 if j == 8 else 0.0)
         # closed chain
         tc1, ts1, tc2, ts2 = -s1 * tq1, c1 * tq1, -s2 * tq2, c2 * tq2
         tax, tay = da1 * c1 + a1 * tc1, da1 * s1 + a1 * ts1
@@ -297,60 +292,37 @@ def _derivative(work, x, r, dr, dx, u, cost, pose, T):
                 + (da4 * s24 + a4 * ts24) * w24 * w24 + 2.0 * a4 * s24 * w24 * tw24)
         tbias3 = (tvx * p22 + vx * tp22 - tp12 * vy - p12 * tvy - bias3 * tdet) / det
         tbias4 = (tp11 * vy + p11 * tvy - tvx * p21 - vx * tp21 - bias4 * tdet) / det
-        tk3c = tA3C * c3 + A3C * tc3 - tA3S * s3 - A3S * ts3
-        tk4c = tA4C * c4 + A4C * tc4 - tA4S * s4 - A4S * ts4
-        th1 = -(tA3C * s3 + A3C * ts3 + tA3S * c3 + A3S * tc3)
-        thh2 = -(tA4C * s4 + A4C * ts4 + tA4S * c4 + A4S * tc4)
-        td11, td13 = tD11 + 2.0 * tk3c, tD33 + tk3c
-        td22, td24 = tD22 + 2.0 * tk4c, tD44 + tk4c
-        tg3 = tG3C * c13 + G3C * tc13 - tG3S * s13 - G3S * ts13
-        tg4 = tG4C * c24 + G4C * tc24 - tG4S * s24 - G4S * ts24
-        tg1 = tG1C * c1 + G1C * tc1 - tG1S * s1 - G1S * ts1 + tg3
-        tg2 = tG2C * c2 + G2C * tc2 - tG2S * s2 - G2S * ts2 + tg4
+        tk3c = A3C * tc3 - A3S * ts3
+        tk4c = A4C * tc4 - A4S * ts4
+        th1 = -(A3C * ts3 + A3S * tc3)
+        thh2 = -(A4C * ts4 + A4S * tc4)
+        td11, td13 = 2.0 * tk3c, tk3c
+        td22, td24 = 2.0 * tk4c, tk4c
+        tg3 = G3C * tc13 - G3S * ts13
+        tg4 = G4C * tc24 - G4S * ts24
+        tg1 = G1C * tc1 - G1S * ts1 + tg3
+        tg2 = G2C * tc2 - G2S * ts2 + tg4
         tz1 = 2.0 * (tv1 * dq3 + v1 * tdq3 + dq3 * tdq3)
         tz2 = 2.0 * (tv2 * dq4 + v2 * tdq4 + dq4 * tdq4)
         tw1 = th1 * z1 + h1 * tz1 + td13 * bias3 + d13 * tbias3 + tg1
-        tw3 = -th1 * v1 * v1 - 2.0 * h1 * v1 * tv1 + tD33 * bias3 + d33 * tbias3 + tg3
+        tw3 = -th1 * v1 * v1 - 2.0 * h1 * v1 * tv1 + d33 * tbias3 + tg3
         tw2 = thh2 * z2 + hh2 * tz2 + td24 * bias4 + d24 * tbias4 + tg2
-        tw4 = -thh2 * v2 * v2 - 2.0 * hh2 * v2 * tv2 + tD44 * bias4 + d44 * tbias4 + tg4
+        tw4 = -thh2 * v2 * v2 - 2.0 * hh2 * v2 * tv2 + d44 * tbias4 + tg4
         te10, te11 = td11 + td13 * r30 + d13 * tr30, td13 * r31 + d13 * tr31
-        te30, te31 = td13 + tD33 * r30 + d33 * tr30, tD33 * r31 + d33 * tr31
+        te30, te31 = td13 + d33 * tr30, d33 * tr31
         te20, te21 = td24 * r40 + d24 * tr40, td22 + td24 * r41 + d24 * tr41
-        te40, te41 = tD44 * r40 + d44 * tr40, td24 + tD44 * r41 + d44 * tr41
+        te40, te41 = d44 * tr40, td24 + d44 * tr41
         tm00 = te10 + tr30 * e30 + r30 * te30 + tr40 * e40 + r40 * te40
         tm01 = te11 + tr30 * e31 + r30 * te31 + tr40 * e41 + r40 * te41
         tm10 = te20 + tr31 * e30 + r31 * te30 + tr41 * e40 + r41 * te40
         tm11 = te21 + tr31 * e31 + r31 * te31 + tr41 * e41 + r41 * te41
-        tf0 = tu0 - (tw1 + tr30 * w3 + r30 * tw3 + tr40 * w4 + r40 * tw4)
-        tf1 = tu1 - (tw2 + tr31 * w3 + r31 * tw3 + tr41 * w4 + r41 * tw4)
+        tf0 = -(tw1 + tr30 * w3 + r30 * tw3 + tr40 * w4 + r40 * tw4)
+        tf1 = -(tw2 + tr31 * w3 + r31 * tw3 + tr41 * w4 + r41 * tw4)
         rhs0 = tf0 - (tm00 * dd0 + tm01 * dd1)  # M d(ddq) = d f - (d M) ddq
         rhs1 = tf1 - (tm10 * dd0 + tm11 * dd1)
-        b = R_DX * N_DIR + k
-        T[b], T[b + N_DIR] = tv1, tv2
-        T[b + 2 * N_DIR] = (m11 * rhs0 - m01 * rhs1) * inv
-        T[b + 3 * N_DIR] = (m00 * rhs1 - m10 * rhs0) * inv
-        T[b + 4 * N_DIR], T[b + 5 * N_DIR] = te0, te1
-        b = R_POSE * N_DIR + k
-        T[b], T[b + N_DIR], T[b + 2 * N_DIR] = tc1, ts1, tc13
-        T[b + 3 * N_DIR], T[b + 4 * N_DIR], T[b + 5 * N_DIR] = ts13, tr30, tr31
-    return COMPLETED
-
-
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy")
-def _cost_tangent(work, pose, T):
-    """Tangent of the running cost into rows R_C of ``T``, from the values :func:`_derivative` left
-    in ``pose`` and its tangents in rows R_DX (the errors' are d e = d r - d q), R_POSE."""
-    c1, s1, c13, s13, r30, r31, e0 = pose[0], pose[1], pose[2], pose[3], pose[4], pose[5], pose[6]
-    e1, j00, j01, j10, j11, sgn, nrm, c2v = pose[7], pose[8], pose[9], pose[10], pose[11], pose[12], pose[13], pose[14]
-    a1, a3 = work[0], work[2]
-    wc = 1.0 + r30
-    for k in range(N_DIR):
-        da1, da3 = (1.0 if k == 0 else 0.0), (1.0 if k == 2 else 0.0)
-        b = R_POSE * N_DIR + k
-        tc1, ts1, tc13, ts13, tr30, tr31 = T[b], T[b + N_DIR], T[b + 2 * N_DIR], T[b + 3 * N_DIR], \
-            T[b + 4 * N_DIR], T[b + 5 * N_DIR]
-        te0, te1 = T[(R_DX + 4) * N_DIR + k], T[(R_DX + 5) * N_DIR + k]
-        # running cost
+        T[O_LOCAL + j] = (m11 * rhs0 - m01 * rhs1) * inv
+        T[O_LOCAL + N_LOCAL + j] = (m00 * rhs1 - m10 * rhs0) * inv
+        # running cost: the manipulability
         twc = tr30
         tj00 = -(da1 * s1 + a1 * ts1) - (da3 * s13 + a3 * ts13) * wc - a3 * s13 * twc
         tj01 = -(da3 * s13 + a3 * ts13) * r31 - a3 * s13 * tr31
@@ -358,8 +330,79 @@ def _cost_tangent(work, pose, T):
         tj11 = (da3 * c13 + a3 * tc13) * r31 + a3 * c13 * tr31
         tjdet = tj00 * j11 + j00 * tj11 - tj01 * j10 - j01 * tj10
         tnrm = 2.0 * (j00 * tj00 + j01 * tj01 + j10 * tj10 + j11 * tj11)
+        T[O_LOCAL + 2 * N_LOCAL + j] = (sgn * tjdet - c2v * tnrm) / nrm
+    # (B) local derivatives of ddq along the 16 per-design constants (the kinematics does not move)
+    for c in range(16):
+        tD11, tD33, tA3C, tA3S = (1.0 if c == 0 else 0.0), (1.0 if c == 1 else 0.0), (1.0 if c == 2 else 0.0), \
+            (1.0 if c == 3 else 0.0)
+        tG1C, tG1S, tG3C, tG3S = (1.0 if c == 4 else 0.0), (1.0 if c == 5 else 0.0), (1.0 if c == 6 else 0.0), \
+            (1.0 if c == 7 else 0.0)
+        tD22, tD44, tA4C, tA4S = (1.0 if c == 8 else 0.0), (1.0 if c == 9 else 0.0), (1.0 if c == 10 else 0.0), \
+            (1.0 if c == 11 else 0.0)
+        tG2C, tG2S, tG4C, tG4S = (1.0 if c == 12 else 0.0), (1.0 if c == 13 else 0.0), (1.0 if c == 14 else 0.0), \
+            (1.0 if c == 15 else 0.0)
+        tk3c = tA3C * c3 - tA3S * s3
+        tk4c = tA4C * c4 - tA4S * s4
+        th1 = -(tA3C * s3 + tA3S * c3)
+        thh2 = -(tA4C * s4 + tA4S * c4)
+        td11, td13 = tD11 + 2.0 * tk3c, tD33 + tk3c
+        td22, td24 = tD22 + 2.0 * tk4c, tD44 + tk4c
+        tg3 = tG3C * c13 - tG3S * s13
+        tg4 = tG4C * c24 - tG4S * s24
+        tg1 = tG1C * c1 - tG1S * s1 + tg3
+        tg2 = tG2C * c2 - tG2S * s2 + tg4
+        tw1 = th1 * z1 + td13 * bias3 + tg1
+        tw3 = -th1 * v1 * v1 + tD33 * bias3 + tg3
+        tw2 = thh2 * z2 + td24 * bias4 + tg2
+        tw4 = -thh2 * v2 * v2 + tD44 * bias4 + tg4
+        te10, te11 = td11 + td13 * r30, td13 * r31
+        te30, te31 = td13 + tD33 * r30, tD33 * r31
+        te20, te21 = td24 * r40, td22 + td24 * r41
+        te40, te41 = tD44 * r40, td24 + tD44 * r41
+        tm00 = te10 + r30 * te30 + r40 * te40
+        tm01 = te11 + r30 * te31 + r40 * te41
+        tm10 = te20 + r31 * te30 + r41 * te40
+        tm11 = te21 + r31 * te31 + r41 * te41
+        tf0 = -(tw1 + r30 * tw3 + r40 * tw4)
+        tf1 = -(tw2 + r31 * tw3 + r41 * tw4)
+        rhs0 = tf0 - (tm00 * dd0 + tm01 * dd1)
+        rhs1 = tf1 - (tm10 * dd0 + tm11 * dd1)
+        T[O_CONST + c] = (m11 * rhs0 - m01 * rhs1) * inv
+        T[O_CONST + 16 + c] = (m00 * rhs1 - m10 * rhs0) * inv
+    # each direction's partial along its own parameter: a1..a5 (A), the constants (B); gains act through u
+    for k in range(5):
+        T[O_PART + k] = T[O_LOCAL + 4 + k]
+        T[O_PART + N_DIR + k] = T[O_LOCAL + N_LOCAL + 4 + k]
+        T[O_PART + 2 * N_DIR + k] = T[O_LOCAL + 2 * N_LOCAL + 4 + k]
+    for c in range(16):
+        T[O_PART + 5 + c] = T[O_CONST + c]
+        T[O_PART + N_DIR + 5 + c] = T[O_CONST + 16 + c]
+    J0q1, J0q2, J0v1, J0v2 = T[O_LOCAL], T[O_LOCAL + 1], T[O_LOCAL + 2], T[O_LOCAL + 3]
+    J1q1, J1q2, J1v1, J1v2 = T[O_LOCAL + N_LOCAL], T[O_LOCAL + N_LOCAL + 1], T[O_LOCAL + N_LOCAL + 2], \
+        T[O_LOCAL + N_LOCAL + 3]
+    C2q1, C2q2 = T[O_LOCAL + 2 * N_LOCAL], T[O_LOCAL + 2 * N_LOCAL + 1]
+    U00, U01, U10, U11 = m11 * inv, -m01 * inv, -m10 * inv, m00 * inv  # d ddq / d u = M^-1
+    # (C) the tangents along every direction: the chain rule through the local derivatives
+    for k in range(N_DIR):
+        tkp1, tki1, tkd1 = (1.0 if k == 21 else 0.0), (1.0 if k == 22 else 0.0), (1.0 if k == 23 else 0.0)
+        tkp2, tki2, tkd2 = (1.0 if k == 24 else 0.0), (1.0 if k == 25 else 0.0), (1.0 if k == 26 else 0.0)
+        b = R_XS * N_DIR + k
+        tq1, tq2, tv1, tv2 = T[b], T[b + N_DIR], T[b + 2 * N_DIR], T[b + 3 * N_DIR]
+        ti1, ti2 = T[b + 4 * N_DIR], T[b + 5 * N_DIR]
+        te0, te1 = T[R_R * N_DIR + k] - tq1, T[(R_R + 1) * N_DIR + k] - tq2
+        tde0, tde1 = T[R_DR * N_DIR + k] - tv1, T[(R_DR + 1) * N_DIR + k] - tv2
+        tu0 = sl0 * (tkp1 * e0 + kp1 * te0 + tki1 * i1 + ki1 * ti1 + tkd1 * de0 + kd1 * tde0)
+        tu1 = sl1 * (tkp2 * e1 + kp2 * te1 + tki2 * i2 + ki2 * ti2 + tkd2 * de1 + kd2 * tde1)
+        T[R_U * N_DIR + k], T[(R_U + 1) * N_DIR + k] = tu0, tu1
+        b = R_DX * N_DIR + k
+        T[b], T[b + N_DIR] = tv1, tv2
+        T[b + 2 * N_DIR] = J0q1 * tq1 + J0q2 * tq2 + J0v1 * tv1 + J0v2 * tv2 + U00 * tu0 + U01 * tu1 + T[O_PART + k]
+        T[b + 3 * N_DIR] = J1q1 * tq1 + J1q2 * tq2 + J1v1 * tv1 + J1v2 * tv2 + U10 * tu0 + U11 * tu1 \
+            + T[O_PART + N_DIR + k]
+        T[b + 4 * N_DIR], T[b + 5 * N_DIR] = te0, te1
         T[R_C * N_DIR + k], T[(R_C + 1) * N_DIR + k] = 2.0 * e0 * te0, 2.0 * e1 * te1
-        T[(R_C + 2) * N_DIR + k] = (sgn * tjdet - c2v * tnrm) / nrm
+        T[(R_C + 2) * N_DIR + k] = C2q1 * tq1 + C2q2 * tq2 + T[O_PART + 2 * N_DIR + k]
+    return COMPLETED
 
 
 @numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
@@ -387,10 +430,10 @@ def sensitivity_kernel(works, x0, dt, n_steps, use_rk4, final_cost, u_max, tol,
     for n in numba.prange(works.shape[0]):
         work = works[n]
         x = x0.copy()
-        T = np.zeros(N_ROWS * N_DIR)  # the state's tangent starts at 0: x0 does not depend on p
+        T = np.zeros(N_BUFFER)  # the state's tangent starts at 0: x0 does not depend on p
         dx, ks, xs = np.empty(N_STATES), np.empty(N_STATES), np.empty(N_STATES)
         r, dr, u = np.empty(2), np.empty(2), np.empty(2)
-        cost, pose = np.empty(N_COSTS), np.empty(15)
+        cost = np.empty(N_COSTS)
         ref_t = np.full(1, np.nan)
         peak = np.zeros(2)
         for c in range(N_COSTS):
@@ -413,7 +456,7 @@ def sensitivity_kernel(works, x0, dt, n_steps, use_rk4, final_cost, u_max, tol,
                 break
             for m in range(M):
                 T[R_XS * N_DIR + m] = T[R_X * N_DIR + m]
-            code = _derivative(work, x, r, dr, dx, u, cost, pose, T)
+            code = _derivative(work, x, r, dr, dx, u, cost, T)
             if code != COMPLETED:
                 break
             for j in range(2):
@@ -425,7 +468,6 @@ def sensitivity_kernel(works, x0, dt, n_steps, use_rk4, final_cost, u_max, tol,
                         dpeak[n, j, k] = T[(R_U + j) * N_DIR + k]
             if i == n_steps and not final_cost:
                 break
-            _cost_tangent(work, pose, T)
             for c in range(N_COSTS):
                 costs[n, c] += cost[c] * dt
                 for k in range(N_DIR):
@@ -446,7 +488,7 @@ def sensitivity_kernel(works, x0, dt, n_steps, use_rk4, final_cost, u_max, tol,
                     if not _fetch(work, t + h, r, dr, T, ref_t):
                         code = REFERENCE_FAILED
                         break
-                    code = _derivative(work, xs, r, dr, dx, u, cost, pose, T)
+                    code = _derivative(work, xs, r, dr, dx, u, cost, T)
                     if code != COMPLETED:
                         break
                     w = 2.0 if stage < 2 else 1.0
