@@ -6,7 +6,7 @@
 1. Evaluations per second: ``--population`` copies of the published synergetic design
    (Table 3) with gains jittered by +-0.1% (``mechatron.io.replicate_design``), RK4, 1000
    steps of 5 ms; every copy runs the full horizon.
-2. One full gradient (``problem.gradients``: complex step, all 51 columns of J and of every
+2. One full gradient (``problem.gradients``: forward sensitivities by default, all 51 columns of J and of every
    constraint) against one evaluation, both batched over ``--gradient-batch`` designs.
 3. The ``G_max = 1600`` DE phase of seed 001 Table 2 (NP = 100: 160,100 evaluations, 14.5 h
    in the paper): with ``--run-de`` and ``mechatron.algorithms.HybridDESQP`` available, DE
@@ -77,8 +77,9 @@ def main() -> None:
     ratio = min(grad_times) / min(eval_times)
     print(f"2. gradients of {len(B)} designs: one evaluation {min(eval_times):.3f} s, one full gradient "
           f"(dF {grad_out['dF'].shape}, dG {grad_out['dG'].shape}) {min(grad_times):.3f} s "
-          f"-> {ratio:.1f} x an evaluation; {sims:.0f} closed-loop simulations per design "
-          f"(1 + complex directions; complex arithmetic costs more than real)")
+          f"-> {ratio:.1f} x an evaluation; {sims:.0f} closed-loop runs per design "
+          f"(gradient={problem.gradient!r}: 2 for sensitivities; 1 + complex directions for the complex step; "
+          f"benchmarks/bench_five_bar_gradients.py compares the two)")
 
     algorithm = None
     if args.run_de:

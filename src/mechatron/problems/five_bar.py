@@ -21,9 +21,11 @@ five Grashof conditions (18) as static constraints. A kinematic singularity or a
 cannot close (section 2.7) and a reference out of reach are *failed* designs.
 
 Gradients: :meth:`FiveBar.gradients` gives exact derivatives of the objectives and of every
-constraint with respect to all 51 variables by the complex step (the geometry and the
-simulation kernel are complex-safe), so ``problem.evaluate(X, return_values_of=["F", "dF",
-"G", "dG"])`` works in pymoo's convention.
+constraint with respect to all 51 variables, by forward sensitivities in real arithmetic (one
+run per design, :mod:`mechatron.plants.five_bar_sensitivity`; ``gradient="sensitivity"``, the
+default) or by the complex step (``gradient="complex-step"``: the geometry and the simulation
+kernel are complex-safe; the oracle, and the setting of runs recorded before the option), so
+``problem.evaluate(X, return_values_of=["F", "dF", "G", "dG"])`` works in pymoo's convention.
 
 Variants: ``"as-printed"`` is Table 1 as printed (whose ``a`` bounds make Grashof
 unsatisfiable); ``"corrected"`` (default) applies :data:`CORRECTIONS`.
