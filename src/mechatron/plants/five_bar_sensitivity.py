@@ -12,9 +12,11 @@ reads from the work vector of :func:`mechatron.plants.five_bar.prepare_kernel`:
 - directions 21-26: the gains ``kp1, ki1, kd1, kp2, ki2, kd2`` (``work[GAINS]``).
 
 Each closed-loop derivative (:func:`_derivative`, one compiled function called by the kernel at
-every stage, so that it compiles once) is the v2 arithmetic once (the primal) followed by one loop over
-the directions holding its linearisation (straight-line scalar code per direction, so that the
-loop over the directions vectorises). The tangents go through the integrator's own steps
+every stage, so that it compiles once) is the v2 arithmetic once (the primal), then its
+linearisation: the local derivatives of the accelerations along the dynamics' own 9 inputs
+(``q1, q2, dq1, dq2, a1..a5``) and 16 constants, then for every direction the chain rule
+through them and ``d ddq / d u = M^-1`` (straight-line scalar code per direction over a flat
+buffer, so that the loops over the directions vectorise). The tangents go through the integrator's own steps
 (explicit Euler or classical RK4): the result is the derivative of the discrete scheme, what
 the complex step of the same scheme gives, to rounding. Non-smooth pieces are differentiated
 on the branch the primal takes: the dead zone and its inverse by their slope there, ``|det J|``
