@@ -53,6 +53,7 @@ from pymoo.termination.max_eval import MaximumFunctionCallTermination
 from pymoo.termination.max_gen import MaximumGenerationTermination
 
 from mechatron.algorithms.archive import Archive, accept, grid_cells
+from mechatron.algorithms.pending import Pending
 from mechatron.statedata import DataError, array_field, field as _field
 from mechatron.algorithms.de import BOUND_HANDLING, binomial_crossover, distinct_indices, handle_bounds, rand1_bin
 from mechatron.algorithms.dominance import (FEASIBLE, Evaluation, constrained_dominates, crowded_survivors,
@@ -263,7 +264,7 @@ class EngineState:
     X: np.ndarray | None = None  # base population (BP, n_var)
     evaluation: Evaluation | None = None
     archive: Archive | None = None
-    pending: dict = field(default_factory=dict)  # what the last ask produced
+    pending: Pending | None = None  # what the last ask produced for tell (None after tell; a dict is read as one)
     last: dict = field(default_factory=dict)  # statistics of the last tell
     member_F: np.ndarray | None = None  # adaptation "jde": each base member's F (BP,) and CR (BP,)
     member_CR: np.ndarray | None = None
@@ -274,11 +275,13 @@ class EngineState:
 
     def to_data(self) -> dict:
         """The state as a :mod:`mechatron.statedata` tree (the generator as its bit generator's state)."""
+        pending = Pending.of(self.pending)
         return {"rng": self.rng, "xl": self.xl, "xu": self.xu, "generation": self.generation,
                 "n_evaluations": self.n_evaluations, "n_failed": self.n_failed, "X": self.X,
                 "evaluation": None if self.evaluation is None else self.evaluation.to_data(),
                 "archive": None if self.archive is None else self.archive.to_data(),
-                "pending": self.pending, "last": self.last, "member_F": self.member_F, "member_CR": self.member_CR,
+                "pending": {} if pending is None else pending.to_data(), "last": self.last,
+                "member_F": self.member_F, "member_CR": self.member_CR,
                 "memory_F": self.memory_F, "memory_CR": self.memory_CR, "memory_index": self.memory_index,
                 "epsilon_start": self.epsilon_start}
 
@@ -288,7 +291,11 @@ class EngineState:
         common = _population_state(data, where)
         return cls(**common, n_failed=_field(data, "n_failed", int, where, minimum=0),
                    archive=_optional(Archive.from_data, data, "archive", where, n_var=len(common["xl"])),
-                   pending=_field(data, "pending", dict, where), last=_field(data, "last", dict, where),
+                   pending=Pending.from_data(_field(data, "pending", dict, where), f"{where}.pending",
+                                             n_trials=None if common["X"] is None else len(common["X"]),
+                                             n_obj=None if common["evaluation"] is None
+                                             else common["evaluation"].F.shape[1]),
+                   last=_field(data, "last", dict, where),
                    **{name: array_field(data, name, where, 1, optional=True)
                       for name in ("member_F", "member_CR", "memory_F", "memory_CR")},
                    memory_index=_field(data, "memory_index", int, where, optional=True, minimum=0) or 0,
@@ -343,23 +350,23 @@ class MOEEDEngine:
         c, rng = self.config, state.rng
         if state.X is None:
             X = state.xl + rng.random((c.pop_size, len(state.xl))) * (state.xu - state.xl)
-            state.pending = {"kind": "initial"}
+            state.pending = Pending("initial")
             return X
         if c.adaptation == "jde" and (self.phase(state) == 1 or len(state.archive) == 0):
             F, CR = self._jde_parameters(state)
             trial, parent = rand1_bin(state.X, F[:, None], CR[:, None], rng)
-            state.pending = {"kind": "phase1", "F": F, "CR": CR}
+            state.pending = Pending("phase1", F=F, CR=CR)
             return handle_bounds(trial, state.xl, state.xu, c.bound_handling, rng, parent=parent)
         if c.adaptation == "shade" and (self.phase(state) == 1 or len(state.archive) == 0):
             F, CR = self._shade_parameters(state)
             trial, parent = rand1_bin(state.X, F[:, None], CR[:, None], rng)
-            state.pending = {"kind": "phase1", "shade_F": F, "shade_CR": CR}
+            state.pending = Pending("phase1", shade_F=F, shade_CR=CR)
             return handle_bounds(trial, state.xl, state.xu, c.bound_handling, rng, parent=parent)
         F = rng.uniform(*c.F)
         CR = rng.uniform(*c.CR)
         if self.phase(state) == 1 or len(state.archive) == 0:
             trial, parent = rand1_bin(state.X, F, CR, rng)
-            state.pending = {"kind": "phase1"}
+            state.pending = Pending("phase1")
         else:
             base, r2, r3 = self._phase2_parents(state)
             mutant = base + F * (r2 - r3)
@@ -394,7 +401,7 @@ class MOEEDEngine:
         """SHADE's memory update from the trials that survived into the base population (N,) bool."""
         if not survived.any():
             return
-        F, CR = state.pending["shade_F"][survived], state.pending["shade_CR"][survived]
+        F, CR = state.pending.shade_F[survived], state.pending.shade_CR[survived]
         state.memory_F = state.memory_F.copy()
         state.memory_CR = state.memory_CR.copy()
         state.memory_F[state.memory_index] = float(np.sum(F ** 2) / np.sum(F)) if np.sum(F) > 0 else np.mean(F)
@@ -434,12 +441,13 @@ class MOEEDEngine:
                 r2_rows.append(pool[others[:, 0]])
                 r3_rows.append(pool[others[:, 1]])
         base_idx = np.concatenate(base_idx)
-        state.pending = {"kind": "phase2", "base": base_idx, "base_F": A.F[base_idx]}
+        state.pending = Pending("phase2", base=base_idx, base_F=A.F[base_idx])
         return A.X[base_idx], np.concatenate(r2_rows), np.concatenate(r3_rows)
 
     def tell(self, state: EngineState, X: np.ndarray, evaluation: Evaluation) -> None:
         """Selection and archive update for the designs from the last :meth:`ask`."""
-        c, rng, kind = self.config, state.rng, state.pending.get("kind")
+        pending = state.pending = Pending.of(state.pending)
+        c, rng, kind = self.config, state.rng, None if pending is None else pending.kind
         state.n_evaluations += len(X)
         state.n_failed += int(np.sum(evaluation.tier == 2))
         feasible = evaluation.tier == FEASIBLE
@@ -451,24 +459,24 @@ class MOEEDEngine:
                 state.epsilon_start = initial_epsilon(evaluation, EPSILON_THETA)
         elif kind == "phase1" and c.phase1_selection == "crowding":
             offered, survived = self._crowding_selection(state, X, evaluation)
-            if "shade_F" in state.pending:
+            if pending.shade_F is not None:
                 self._update_memory(state, survived)
             state.generation += 1
         elif kind == "phase1":
             epsilon = self.epsilon(state)
             wins = constrained_dominates(epsilon_relaxed(evaluation, epsilon),
                                          epsilon_relaxed(state.evaluation, epsilon), rng)
-            if "shade_F" in state.pending:
+            if pending.shade_F is not None:
                 self._update_memory(state, wins)
-            if "F" in state.pending:  # adaptation "jde": a winning trial's F and CR replace its target's
-                state.member_F = np.where(wins, state.pending["F"], state.member_F)
-                state.member_CR = np.where(wins, state.pending["CR"], state.member_CR)
+            if pending.F is not None:  # adaptation "jde": a winning trial's F and CR replace its target's
+                state.member_F = np.where(wins, pending.F, state.member_F)
+                state.member_CR = np.where(wins, pending.CR, state.member_CR)
             state.X = np.where(wins[:, None], X, state.X)
             state.evaluation = evaluation.where(wins, state.evaluation)
             offered = wins & feasible
             state.generation += 1
         elif kind == "phase2":
-            base_F = state.pending["base_F"]
+            base_F = pending.base_F
             if c.phase2_selection == "dominates-base":
                 offered = feasible & pareto_dominates(evaluation.F, base_F)
             else:
@@ -483,7 +491,7 @@ class MOEEDEngine:
                       "evaluated": len(X), "feasible_fraction": float(feasible.mean()),
                       "failed_fraction": float(np.mean(evaluation.tier == 2)),
                       "offered": int(offered.sum()), "archive_before": before}
-        state.pending = {}
+        state.pending = None
 
     def _crowding_selection(self, state: EngineState, X: np.ndarray, evaluation: Evaluation) -> np.ndarray:
         """GDE3's selection (Kukkonen and Lampinen 2005): a trial that constrained-dominates its target
@@ -502,10 +510,11 @@ class MOEEDEngine:
         pool = Evaluation.concatenate([state.evaluation.take(keep_target), evaluation.take(keep_trial)])
         ranked = Evaluation.concatenate([old.take(keep_target), new.take(keep_trial)])
         origin = np.concatenate([np.full(int(keep_target.sum()), -1), np.flatnonzero(keep_trial)])
-        jde = "F" in state.pending  # adaptation "jde": F and CR travel with their members
+        pending = state.pending
+        jde = pending.F is not None  # adaptation "jde": F and CR travel with their members
         if jde:
-            pool_F = np.concatenate([state.member_F[keep_target], state.pending["F"][keep_trial]])
-            pool_CR = np.concatenate([state.member_CR[keep_target], state.pending["CR"][keep_trial]])
+            pool_F = np.concatenate([state.member_F[keep_target], pending.F[keep_trial]])
+            pool_CR = np.concatenate([state.member_CR[keep_target], pending.CR[keep_trial]])
         if len(pool) > self.config.pop_size:
             survivors = np.sort(crowded_survivors(ranked, self.config.pop_size, rng))
             pool_X, pool, origin = pool_X[survivors], pool.take(survivors), origin[survivors]
@@ -564,12 +573,17 @@ class MOEED(Algorithm):
     wins over the constructor's (pymoo's rule) and sets the horizon again.
     """
 
-    default_max_generations = 6000
+    default_max_generations = MOEEDConfig.max_generations
 
-    def __init__(self, pop_size=100, second_pop_size=200, archive_size=1000, grid_divisions=10, cell_capacity=40,
-                 eef=None, max_generations=None, F=None, CR=None, bound_handling="clip",
-                 phase2_selection="non-dominated", archive_initial=True, phase1_selection=None, preset="paper",
-                 max_evaluations=None, adaptation=None, constraint_handling=None, termination=None, **kwargs):
+    def __init__(self, pop_size=MOEEDConfig.pop_size, second_pop_size=MOEEDConfig.second_pop_size,
+                 archive_size=MOEEDConfig.archive_size, grid_divisions=MOEEDConfig.grid_divisions,
+                 cell_capacity=MOEEDConfig.cell_capacity, eef=MOEEDConfig.eef, max_generations=None,
+                 F=MOEEDConfig.F, CR=MOEEDConfig.CR, bound_handling=MOEEDConfig.bound_handling,
+                 phase2_selection=MOEEDConfig.phase2_selection, archive_initial=MOEEDConfig.archive_initial,
+                 phase1_selection=MOEEDConfig.phase1_selection, preset=MOEEDConfig.preset, max_evaluations=None,
+                 adaptation=MOEEDConfig.adaptation,
+                 constraint_handling=MOEEDConfig.constraint_handling, termination=None,
+                 **kwargs):  # the defaults: MOEEDConfig's
         refuse_unknown_options(type(self).__name__, kwargs,
                                [*(f.name for f in fields(MOEEDConfig)), "termination", *PYMOO_OPTIONS])
         if type(self) is MOEED and eef is not None:
@@ -643,7 +657,7 @@ class MODE(MOEED):
 
     default_max_generations = 9600
 
-    def __init__(self, pop_size=100, **kwargs):
+    def __init__(self, pop_size=MOEEDConfig.pop_size, **kwargs):
         if "eef" in kwargs:
             raise TypeError("MODE has no eef option (it is MOEED with eef = 1)")
         super().__init__(pop_size=pop_size, eef=1.0, **kwargs)
