@@ -1,5 +1,6 @@
-"""``python -m mechatron.cli``: the same app as the ``mechatron`` command."""
+"""``python -m mechatron.cli``: the ``mechatron`` command (as the single-module cli.py allowed)."""
 
 from mechatron.cli import app
 
-app()
+if __name__ == "__main__":  # pragma: no cover
+    app()
