@@ -30,9 +30,6 @@ NEVER_FROM_THE_CORE = {"plotting", "explore", "cli"}
 MAX_LINES = 600
 LONG_FILES = {  # path under src/mechatron -> why it may be longer
     "plants/five_bar.py": "being reworked (the five-bar kernel generations, issue 22 point 4)",
-    "experiments/runner.py": "the run driver, its module docstring (the run directory's format) and the "
-                             "re-exports of its parts; tests patch runner.write_bytes_atomic, so the "
-                             "driver's writes stay in this module",
 }
 
 

@@ -5,8 +5,11 @@ from mechatron.algorithms.dominance import Evaluation, best_index, constrained_d
 from mechatron.algorithms.hybrid import DE, HybridConfig, HybridDESQP, HybridEngine, HybridState
 from mechatron.algorithms.moeed import MODE, MOEED, EmptyArchiveWarning, EngineState, MOEEDConfig, MOEEDEngine
 
-ALGORITHMS = {"moeed": MOEED, "mode": MODE, "de": DE, "hybrid": HybridDESQP}
-SINGLE_OBJECTIVE = ("de", "hybrid")
+from mechatron.algorithms.engine import ENGINES
+
+ALGORITHMS = {name: spec.adapter for name, spec in ENGINES.items() if spec.adapter is not None}
+"""Our algorithms as pymoo ``Algorithm`` classes by name (moeed, mode, de, hybrid), from the engines' table."""
+SINGLE_OBJECTIVE = tuple(name for name, spec in ENGINES.items() if spec.single_objective)
 
 
 def get_algorithm(name: str, **options):

@@ -12,6 +12,8 @@ from rich.progress import BarColumn, Progress, TextColumn
 from rich.table import Table
 
 from mechatron.problems import get_problem, problem_names
+from mechatron.algorithms.hybrid import HybridConfig
+from mechatron.algorithms.moeed import MOEEDConfig
 from mechatron.cli.common import Integrator, Variant, _LOCAL_CLUSTER_HELP, _ROBUST_HELP, _SCHEDULER_HELP, _check_new_run, _check_outputs, _check_plot, _cluster, _fail, _fmt, _robust_problem, app, console, err_console
 
 
@@ -243,9 +245,10 @@ def optimize(
                                               "+ SHADE F and CR, epsilon constraints; docs/moeed-improved.md)."),
     pop_size: Optional[int] = typer.Option(None, "--pop-size", "--population",
                                            help="Population: MOEED's base population BP, the hybrid's NP "
-                                                "(default 100)."),
+                                                f"(default {MOEEDConfig.pop_size})."),
     second_pop_size: Optional[int] = typer.Option(None, "--second-pop-size",
-                                                  help="MOEED: phase-2 trials per generation BP2 (default 200)."),
+                                                  help=f"MOEED: phase-2 trials per generation BP2 (default "
+                                                       f"{MOEEDConfig.second_pop_size})."),
     variant: Optional[Variant] = typer.Option(None, "--variant", metavar="VARIANT",
                                               help="serial-parallel-3dof bounds variant: corrected (default) or "
                                                    "as-printed."),
@@ -255,7 +258,8 @@ def optimize(
                                                     help="hybrid: DE generations before the SQP (G_max, "
                                                          ">= 1; instead of --evaluations)."),
     sqp_max_iter: Optional[int] = typer.Option(None, "--sqp-max-iter",
-                                               help="hybrid: SQP iterations (default 50; 0 = DE alone)."),
+                                               help=f"hybrid: SQP iterations (default {HybridConfig.sqp_max_iter}; "
+                                                    f"0 = DE alone)."),
     checkpoint_seconds: float = typer.Option(60.0, "--checkpoint-seconds", help="Checkpoint interval (s)."),
     checkpoint_generations: Optional[int] = typer.Option(None, "--checkpoint-generations",
                                                          help="Also checkpoint every this many generations."),
@@ -295,7 +299,7 @@ def optimize(
         if switch_generation < 1:
             raise _fail(f"--switch-generation must be an integer >= 1 (DE generations before the SQP), "
                         f"got {switch_generation}")
-        size = pop_size if pop_size is not None else 100
+        size = pop_size if pop_size is not None else HybridConfig.pop_size
         evaluations = size * (switch_generation + 1) if size > 0 else 1  # pop_size itself is checked below
     elif evaluations is None:
         raise _fail("--evaluations is required (the evaluation budget)"

@@ -14,8 +14,9 @@ from mechatron import __version__
 from mechatron.algorithms.hybrid import HybridState
 from mechatron.algorithms.moeed import EngineState
 from mechatron.algorithms.pymoo_engine import PymooState
+from mechatron.algorithms.engine import state_classes, state_kind
 from mechatron.statedata import DataError, data_file_bytes, load_npz, read_data_file, restricted_loads
-from mechatron.experiments.config import CHECKPOINT, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, CheckpointError, FRONT_LIVE, LEGACY_CHECKPOINT_VERSION, RunConfig, _LEGACY_GLOBALS, _STATE_CLASSES
+from mechatron.experiments.config import CHECKPOINT, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, CheckpointError, FRONT_LIVE, LEGACY_CHECKPOINT_VERSION, RunConfig, _LEGACY_GLOBALS
 
 
 # -- checkpoints ------------------------------------------------------------------------
@@ -27,10 +28,8 @@ class _EnvelopeUnpickler(pickle.Unpickler):
 
 
 def _engine_kind(state) -> str:
-    for kind, cls in _STATE_CLASSES.items():
-        if isinstance(state, cls):
-            return kind
-    raise TypeError(f"not an engine state: {type(state).__name__}")
+    """The checkpoint's ``engine``: the kind a registered engine gives ``state`` (TypeError for none)."""
+    return state_kind(state)
 
 
 def _checkpoint_bytes(config: RunConfig, state: EngineState | HybridState | PymooState, history: list,
@@ -46,7 +45,8 @@ _CHECKPOINT_HINT = "it was left untouched; restore it from a copy, or start the 
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict:
-    """The checkpoint in ``path``: ``{"config" (dict), "state" (EngineState, HybridState or PymooState),
+    """The checkpoint in ``path``: ``{"config" (dict), "state" (EngineState, HybridState, PymooState or a
+    registered engine's state),
     "history" (list of dicts), "elapsed_seconds", "mechatron_version", "fronts"}``.
 
     ``checkpoint.npz`` (version 2) is data, read without pickle; a ``.pkl`` path is read as a version-1
@@ -73,12 +73,12 @@ def _checked_checkpoint(path: Path, data) -> dict:
     """``data`` (a decoded checkpoint tree) with its state built by the engine's ``from_data``."""
     hint = _CHECKPOINT_HINT.replace("RUN", str(path.parent))
     if not (isinstance(data, dict) and isinstance(data.get("config"), dict) and isinstance(data.get("history"), list)
-            and data.get("engine") in _STATE_CLASSES and isinstance(data.get("state"), dict)
+            and data.get("engine") in state_classes() and isinstance(data.get("state"), dict)
             and all(isinstance(row, dict) for row in data["history"])
             and isinstance(data.get("elapsed_seconds", 0.0), (int, float)) and isinstance(data.get("fronts", []), list)):
         raise CheckpointError(f"the checkpoint {path} does not hold a run (config, engine, state, history); {hint}")
     try:
-        data["state"] = _STATE_CLASSES[data["engine"]].from_data(data["state"])
+        data["state"] = state_classes()[data["engine"]].from_data(data["state"])
         fronts = data.get("fronts", [])
         for k, entry in enumerate(fronts):
             if not (isinstance(entry, tuple) and len(entry) == 2 and isinstance(entry[0], int)
@@ -110,7 +110,7 @@ def _load_legacy_checkpoint(path: Path, raw: bytes) -> dict:
         raise CheckpointError(f"the checkpoint {path} is corrupt (its digest does not match); {hint}")
     try:
         data = restricted_loads(payload, _LEGACY_GLOBALS)
-        if not (isinstance(data, dict) and isinstance(data.get("state"), tuple(_STATE_CLASSES.values()))):
+        if not (isinstance(data, dict) and isinstance(data.get("state"), tuple(state_classes().values()))):
             raise DataError("it holds no engine state")
         state = data["state"]
         data = {**data, "engine": _engine_kind(state), "state": state.to_data()}  # checked as version 2 is

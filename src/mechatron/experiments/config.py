@@ -13,17 +13,17 @@ import numpy as np
 
 from mechatron.algorithms.archive import Archive
 from mechatron.algorithms.dominance import Evaluation
-from mechatron.algorithms.hybrid import HybridConfig, HybridState
-from mechatron.algorithms.moeed import EngineState, MOEEDConfig, check_moeed_eef
-from mechatron.algorithms import ALGORITHMS as _ALGORITHM_CLASSES, SINGLE_OBJECTIVE
-from mechatron.algorithms.pymoo_engine import PYMOO_ALGORITHMS, PYMOO_PICKLE_GLOBALS, PymooConfig, PymooState, _Front
-from mechatron.algorithms.pymoo_peers import PEERS, check_applies
+from mechatron.algorithms.engine import ENGINES, engine_spec
+from mechatron.algorithms.hybrid import HybridState
+from mechatron.algorithms.moeed import EngineState
+from mechatron.algorithms.pymoo_engine import PYMOO_PICKLE_GLOBALS, PymooState, _Front
 from mechatron.statedata import NUMPY_PICKLE_GLOBALS
 from mechatron.problems import get_problem, problem_names
 
 
-ALGORITHMS = tuple(_ALGORITHM_CLASSES) + tuple(PYMOO_ALGORITHMS)
-"""Algorithm names accepted by :class:`RunConfig`: ours, then pymoo's (:mod:`mechatron.algorithms.pymoo_engine`)."""
+ALGORITHMS = tuple(ENGINES)
+"""Algorithm names accepted by :class:`RunConfig` (the built-in engines of
+:data:`mechatron.algorithms.engine.ENGINES`): ours, then pymoo's; an engine registered later is accepted too."""
 
 PYMOO_PREFIX = "pymoo:"
 CHECKPOINT_FORMAT = "mechatron.run-checkpoint"
@@ -36,16 +36,11 @@ LEGACY_CHECKPOINT, FRONT_LIVE = "checkpoint.pkl", "front_live.npz"
 BEST, FRONTS = "best.json", "fronts.npz"
 FRONT_SNAPSHOTS = 40  # fronts.npz: the front each time another 1/40 of the budget is spent
 _RUN_FILES = (RUN_JSON, CHECKPOINT, LEGACY_CHECKPOINT, FRONT_LIVE, HISTORY, PARETO, PARETO_PARQUET, BEST, FRONTS)
-_STATE_CLASSES = {"moeed": EngineState, "hybrid": HybridState, "pymoo": PymooState}  # engine kind -> state
 _LEGACY_GLOBALS = NUMPY_PICKLE_GLOBALS | PYMOO_PICKLE_GLOBALS | {
     f"{cls.__module__}.{cls.__qualname__}" for cls in (EngineState, HybridState, PymooState, _Front, Evaluation,
                                                         Archive)}
 """What a version-1 ``checkpoint.pkl`` may refer to: our state classes, numpy's data and pymoo's
 algorithms (:data:`~mechatron.algorithms.pymoo_engine.PYMOO_PICKLE_GLOBALS`); nothing else is resolved."""
-_ENGINE_FIELDS = tuple(f.name for f in fields(MOEEDConfig))
-_OPTION_FIELDS = tuple(n for n in _ENGINE_FIELDS if n not in ("max_generations", "max_evaluations"))  # the budget's
-_HYBRID_OPTIONS = tuple(f.name for f in fields(HybridConfig) if f.name != "switch_generation")  # derived from the budget
-_DE_OPTIONS = ("pop_size", "F", "CR", "bound_handling")
 
 
 # -- errors ---------------------------------------------------------------------------
@@ -206,43 +201,16 @@ class RunConfig:
             raise ValueError(f"problem_options must be a dict, got {type(self.problem_options).__name__}")
         object.__setattr__(self, "problem_options", _json_canonical("problem_options", self.problem_options))
 
-        # algorithm
-        if not isinstance(self.algorithm, str) or self.algorithm.lower() not in ALGORITHMS:
-            raise ValueError(f"algorithm: unknown algorithm {self.algorithm!r}; valid names: {', '.join(ALGORITHMS)}")
-        object.__setattr__(self, "algorithm", self.algorithm.lower())
+        # algorithm: the engine's entry checks its options (mechatron.algorithms.engine.ENGINES)
+        spec = engine_spec(self.algorithm)
+        object.__setattr__(self, "algorithm", spec.name)
         if not isinstance(self.algorithm_options, dict):
             raise ValueError(f"algorithm_options must be a dict, got {type(self.algorithm_options).__name__}")
         options = _json_canonical("algorithm_options", self.algorithm_options)
-        if self.algorithm in PYMOO_ALGORITHMS:
-            object.__setattr__(self, "algorithm_options", options)
-            self._check_budget_and_checkpoints()
-            self.engine_config()  # PymooConfig checks the options
-            return
-        valid = [n for n in _OPTION_FIELDS if not (self.algorithm == "mode" and n == "eef")]
-        derived = ("max_generations", "max_evaluations")
-        if self.algorithm in SINGLE_OBJECTIVE:
-            valid = list(_HYBRID_OPTIONS if self.algorithm == "hybrid" else _DE_OPTIONS)
-            derived = ("switch_generation",)
-        for name in derived:
-            if name in options:
-                raise ValueError(f"algorithm_options: {name} is derived from evaluations; set evaluations instead")
-        if self.algorithm == "mode" and "eef" in options:
-            raise ValueError("algorithm_options: mode has no eef option (it is MOEED with eef = 1); "
-                             "use algorithm 'moeed' to set eef")
-        unknown = [k for k in options if k not in valid]
-        if unknown:
-            raise ValueError(f"algorithm_options: unknown option(s) {', '.join(map(repr, unknown))}; "
-                             f"valid options: {', '.join(valid)}")
-        if self.algorithm == "moeed" and "eef" in options:
-            check_moeed_eef(options["eef"], alternative="algorithm 'mode'")
-        for name in ("pop_size", "second_pop_size"):
-            if name in options and _is_int(options[name]) and options[name] < (4 if name == "pop_size" else 1):
-                if name == "pop_size":
-                    raise ValueError(f"pop_size: population too small for rand/1 (needs >= 4), got {options[name]}")
-                raise ValueError(f"{name} must be an integer >= 1, got {options[name]}")
+        spec.check_options(options)
         object.__setattr__(self, "algorithm_options", options)
         self._check_budget_and_checkpoints()
-        self.engine_config()  # option values (F, CR, bound_handling, ...) checked by MOEEDConfig
+        self.engine_config()  # option values (F, CR, bound_handling, ...) checked by the engine's config
 
     def _check_budget_and_checkpoints(self) -> None:
         if not _is_int(self.evaluations) or self.evaluations <= 0:
@@ -266,27 +234,11 @@ class RunConfig:
         if self.robust is not None:
             object.__setattr__(self, "robust", _check_robust(self.robust, self.problem))
 
-    def engine_config(self) -> MOEEDConfig | HybridConfig | PymooConfig:
-        """The resolved engine configuration: ``MOEEDConfig.for_budget(evaluations, ...)`` (or
-        ``HybridConfig.for_budget``, with ``sqp_max_iter = 0`` for ``de``)."""
-        options = dict(self.algorithm_options)
-        if self.algorithm in PYMOO_ALGORITHMS:
-            return PymooConfig(self.algorithm, options, self.evaluations)
-        if self.algorithm in SINGLE_OBJECTIVE:
-            if self.algorithm == "de":
-                options["sqp_max_iter"] = 0
-            try:
-                return HybridConfig.for_budget(self.evaluations, **options)
-            except ValueError as error:
-                raise ValueError(f"algorithm_options: {error}") from None
-        if self.algorithm == "mode":
-            options["eef"] = 1.0
-            options.setdefault("pop_size", 100)
-        try:
-            return MOEEDConfig.for_budget(self.evaluations, **options)
-        except ValueError as error:
-            prefix = "" if str(error).startswith("evaluations") else "algorithm_options: "
-            raise ValueError(f"{prefix}{error}") from None
+    def engine_config(self):
+        """The resolved engine configuration, planned from the budget by the engine's entry
+        (``MOEEDConfig.for_budget(evaluations, ...)``, ``HybridConfig.for_budget`` with
+        ``sqp_max_iter = 0`` for ``de``, a :class:`PymooConfig` for pymoo's)."""
+        return engine_spec(self.algorithm).plan(self.evaluations, dict(self.algorithm_options))
 
     def build_problem(self):
         """A fresh problem instance; ValueError naming ``problem``/``problem_options`` if it cannot be
@@ -294,11 +246,7 @@ class RunConfig:
         problem = self._build_problem()
         if self.robust is not None:
             problem = robust_problem(problem, self.robust)
-        if self.algorithm in SINGLE_OBJECTIVE and int(problem.n_obj) != 1:
-            raise ValueError(f"algorithm: {self.algorithm} is single-objective (n_obj == 1), but {self.problem} "
-                             f"has {problem.n_obj} objectives; use moeed or mode, or a single-objective form")
-        if self.algorithm in PEERS:
-            check_applies(self.algorithm, problem, self.algorithm_options)  # e.g. MOEA/D, constrained
+        engine_spec(self.algorithm).check_problem(problem, self.algorithm_options, self.problem)  # n_obj, MOEA/D...
         return problem
 
     def _build_problem(self):

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from mechatron.algorithms.engine import column_names
 from mechatron.io import read_json_file, read_limited, short_repr
 from mechatron.problems import problem_names
 from mechatron.experiments.config import BEST, FRONTS, HISTORY, LOCK, PARETO, PYMOO_PREFIX, RUN_JSON, RunConfig, RunError, RunFileError, RunInUseError, _RUN_FILES, _is_int
@@ -60,11 +61,7 @@ def _remove_stale_temporaries(out_dir: Path) -> None:
 
 
 # -- problem-dependent names and tables ---------------------------------------------------
-def _names(problem, attr: str, prefix: str, n: int) -> list[str]:
-    names = getattr(problem, attr, None)
-    if names is not None and len(names) == n:
-        return [str(v) for v in names]
-    return [f"{prefix}{k + 1}" for k in range(n)]
+_names = column_names  # problem.<attr> as n strings, else prefix1 .. prefixn
 
 
 def _describe(problem, config: RunConfig) -> dict:

@@ -94,22 +94,19 @@ from __future__ import annotations
 import contextlib
 import errno
 import io
-import json
 import math
 import os
 import platform
 import time
-from dataclasses import asdict, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
 from mechatron import __version__
-from mechatron.algorithms.dominance import evaluate
-from mechatron.algorithms.hybrid import HybridConfig, HybridEngine, HybridState
-from mechatron.algorithms.moeed import EngineState, MOEEDConfig, MOEEDEngine
-from mechatron.algorithms.pymoo_engine import PymooConfig, PymooEngine, PymooState
+from mechatron.algorithms.dominance import evaluate  # noqa: F401 (re-exported)
+from mechatron.algorithms.engine import Engine, engine_spec
 from mechatron.experiments.host import host_info
 from mechatron.io import write_bytes_atomic, write_json_atomic
 from mechatron.problems import problem_names
@@ -132,10 +129,8 @@ from mechatron.experiments.checkpoints import (  # noqa: E402,F401
 )
 from mechatron.experiments.config import (  # noqa: E402,F401
     Archive, CHECKPOINT_FORMAT, Evaluation, LEGACY_CHECKPOINT_VERSION, LOCK, NUMPY_PICKLE_GLOBALS,
-    PEERS, PYMOO_ALGORITHMS, PYMOO_PICKLE_GLOBALS, PYMOO_PREFIX, SINGLE_OBJECTIVE, _ALGORITHM_CLASSES,
-    _DE_OPTIONS, _ENGINE_FIELDS, _Front, _HYBRID_OPTIONS, _LEGACY_GLOBALS, _OPTION_FIELDS, _RUN_FILES,
-    _STATE_CLASSES, _check_robust, _is_int, _json_canonical, check_applies, check_moeed_eef, dataclass,
-    field, fields, get_problem, robust_problem, threading
+    PYMOO_PICKLE_GLOBALS, PYMOO_PREFIX, _Front, _LEGACY_GLOBALS, _RUN_FILES, _check_robust, _is_int,
+    _json_canonical, dataclass, field, fields, get_problem, robust_problem, threading
 )
 from mechatron.experiments.lock import (  # noqa: E402,F401
     _in_use_message
@@ -182,56 +177,12 @@ def _versions() -> dict:
             "platform": platform.platform(), "host": host_info()}
 
 
-def _engine_dict(cfg: MOEEDConfig | HybridConfig | PymooConfig) -> dict:
-    out = json.loads(json.dumps(asdict(cfg)))
-    if isinstance(cfg, PymooConfig):
-        return out
-    if isinstance(cfg, HybridConfig):
-        out["de_evaluations"] = cfg.evaluations()  # the SQP's come on top
-        return out
-    out["phase1_generations"] = cfg.phase1_generations
-    out["total_evaluations"] = cfg.evaluations()
-    return out
+def _engine(config: RunConfig, engine_cfg) -> Engine:
+    """The engine of ``config.algorithm`` over its planned ``engine_cfg`` (:data:`~mechatron.algorithms.engine.ENGINES`)."""
+    return engine_spec(config.algorithm).engine(engine_cfg)
 
 
-def _engine(cfg: MOEEDConfig | HybridConfig | PymooConfig):
-    if isinstance(cfg, PymooConfig):
-        return PymooEngine(cfg)
-    return HybridEngine(cfg) if isinstance(cfg, HybridConfig) else MOEEDEngine(cfg)
-
-
-def _finite(value):
-    """``value`` as a float, or None when not finite (strict JSON)."""
-    value = float(value)
-    return value if math.isfinite(value) else None
-
-
-def _best_record(problem, config: RunConfig, engine: HybridEngine, state: HybridState) -> dict:
-    """What ``best.json`` holds (module docstring)."""
-    x, ev = engine.best(state)
-    tier = int(ev.tier[0])
-    sqp = None
-    if state.sqp_done:
-        s = state.sqp
-        sqp = {k: s[k] for k in ("iterations", "message", "success", "gradients", "evaluations", "fd_evaluations")}
-        sqp.update(start_J=_finite(s["start_J"]), start_status=("feasible", "infeasible", "failed")[s["start_tier"]],
-                   improved=bool(not np.array_equal(x, s["start_x"])))
-    record = {"problem": config.problem, "problem_options": config.problem_options, "algorithm": config.algorithm,
-              "x": [float(v) for v in x], "F": [_finite(v) for v in ev.F[0]],
-              "objective_names": _names(problem, "objective_names", "f", int(problem.n_obj)),
-              "variable_names": _names(problem, "variable_names", "x", int(problem.n_var)),
-              "status": ("feasible", "infeasible", "failed")[tier],
-              "violation_count": int(ev.violation_count[0]),
-              "constraint_distance": _finite(ev.constraint_distance[0]),
-              "found_by": "sqp" if sqp is not None and sqp["improved"] else "de", "sqp": sqp}
-    physical = getattr(problem, "physical_parameters", None)
-    if callable(physical):
-        record["physical_parameters"] = {k: np.asarray(v, dtype=float).reshape(-1).tolist()
-                                         for k, v in physical(x[None]).items()}
-    return record
-
-
-def _initial_info(config: RunConfig, engine_cfg: MOEEDConfig, problem) -> dict:
+def _initial_info(config: RunConfig, engine_cfg, problem) -> dict:
     now = _now()
     robust = {} if config.robust is None else {"simulations_per_evaluation": int(problem.n_scenarios)}
     return {
@@ -239,7 +190,7 @@ def _initial_info(config: RunConfig, engine_cfg: MOEEDConfig, problem) -> dict:
         "status": "running",
         "config": config.to_dict(),
         "seed": config.seed,
-        "engine_config": _engine_dict(engine_cfg),
+        "engine_config": _engine(config, engine_cfg).config_record(),
         "problem": _describe(problem, config),
         "variable_names": _names(problem, "variable_names", "x", int(problem.n_var)),
         "objective_names": _names(problem, "objective_names", "f", int(problem.n_obj)),
@@ -253,30 +204,24 @@ def _initial_info(config: RunConfig, engine_cfg: MOEEDConfig, problem) -> dict:
     }
 
 
-def _paths(out_dir: Path, parquet: bool, best: bool = False) -> dict:
+def _paths(out_dir: Path, parquet: bool, artifacts=()) -> dict:
+    """The files of a finished run by key; ``artifacts``: the engine's extra files (key: the name's stem)."""
     paths = {"run": out_dir / RUN_JSON, "checkpoint": out_dir / CHECKPOINT, "history": out_dir / HISTORY,
              "pareto": out_dir / PARETO}
     if parquet:
         paths["pareto_parquet"] = out_dir / PARETO_PARQUET
-    if best:
-        paths["best"] = out_dir / BEST
+    paths.update({Path(name).stem: out_dir / name for name in artifacts})
     return paths
 
 
 class _Driver:
     """The generation loop of one process on one run directory (the lock is held)."""
 
-    def __init__(self, out_dir: Path, config: RunConfig, problem, engine_cfg: MOEEDConfig | HybridConfig | PymooConfig,
-                 info: dict, state: EngineState | HybridState | PymooState | None, history: list, elapsed: float,
-                 progress, fronts: list | None = None):
+    def __init__(self, out_dir: Path, config: RunConfig, problem, engine_cfg, info: dict, state, history: list,
+                 elapsed: float, progress, fronts: list | None = None):
         self.out, self.config, self.problem, self.info = out_dir, config, problem, info
-        self.engine = _engine(engine_cfg)
-        if state is not None:
-            self.state = state
-        elif isinstance(self.engine, PymooEngine):
-            self.state = self.engine.start(problem, config.seed)  # pymoo seeds default_rng(seed) itself
-        else:
-            self.state = self.engine.start(problem.xl, problem.xu, np.random.default_rng(config.seed))
+        self.engine = _engine(config, engine_cfg)
+        self.state = state if state is not None else self.engine.start(problem, config.seed)
         self.fronts = list(fronts or [])  # (evaluations, archive F) snapshots, for indicator-vs-evaluations
         self.history, self.elapsed_before, self.progress = history, float(elapsed), progress
         self.started = time.perf_counter()
@@ -313,9 +258,9 @@ class _Driver:
     def write_live_front(self) -> None:
         """``front_live.npz``: the front at this checkpoint, data only, for the explorer (module docstring)."""
         state, n_var, n_obj = self.state, int(self.problem.n_var), int(self.problem.n_obj)
-        archive = getattr(state, "archive", None) if not isinstance(self.engine, HybridEngine) else None
-        X = np.zeros((0, n_var)) if archive is None else np.asarray(archive.X, dtype=float).reshape(-1, n_var)
-        F = np.zeros((0, n_obj)) if archive is None else np.asarray(archive.F, dtype=float).reshape(-1, n_obj)
+        archive = self.engine.front(state) if self.engine.keeps_archive else None
+        X = np.zeros((0, n_var)) if archive is None else np.asarray(archive[0], dtype=float).reshape(-1, n_var)
+        F = np.zeros((0, n_obj)) if archive is None else np.asarray(archive[1], dtype=float).reshape(-1, n_obj)
         buffer = io.BytesIO()
         np.savez(buffer, X=X, F=F, generation=np.int64(state.generation), n_evaluations=np.int64(state.n_evaluations),
                  archive=np.bool_(archive is not None))
@@ -338,11 +283,7 @@ class _Driver:
         try:
             while not engine.finished(state):
                 consistent = False
-                if isinstance(engine, (HybridEngine, PymooEngine)):
-                    engine.step(state, self.problem)  # a generation (hybrid: or the whole fine search)
-                else:
-                    X = engine.ask(state)
-                    engine.tell(state, X, evaluate(self.problem, X))
+                state = self.state = engine.step(state, self.problem)  # a generation (hybrid: or the fine search)
                 self.snapshot()
                 row = engine.history_row(state)
                 row["elapsed_seconds"] = self.elapsed()
@@ -380,13 +321,13 @@ class _Driver:
 
     def snapshot(self) -> None:
         """Keep the front's objectives each time another ``1 / FRONT_SNAPSHOTS`` of the budget is spent."""
-        if isinstance(self.engine, HybridEngine):
+        if not self.engine.keeps_archive:
             return
         step = self.config.evaluations / FRONT_SNAPSHOTS
         done = self.fronts[-1][0] if self.fronts else 0
         n = int(self.state.n_evaluations)
         if not self.fronts or n >= self.config.evaluations or math.floor(n / step) > math.floor(done / step):
-            self.fronts.append((n, np.array(self.state.archive.F, dtype=float)))
+            self.fronts.append((n, np.array(self.engine.front(self.state)[1], dtype=float)))
 
     def write_fronts(self) -> None:
         arrays = {"evaluations": np.array([n for n, _ in self.fronts], dtype=np.int64)}
@@ -401,30 +342,25 @@ class _Driver:
             self.checkpoint()
         else:
             self.write_history()
-        hybrid = isinstance(self.engine, HybridEngine)
-        best = None
-        if hybrid:  # single objective: the best design is the front
-            best = _best_record(self.problem, self.config, self.engine, state)
-            X, ev = self.engine.best(state)
-            front_X, front_F = X[None], ev.F
-            self.write(BEST, info=best)
-        else:
-            front_X, front_F = state.archive.X, state.archive.F
+        engine = self.engine
+        artifacts = engine.artifacts(state, self.problem)  # e.g. best.json: the single objective's best design
+        run = {"problem": self.config.problem, "problem_options": self.config.problem_options,
+               "algorithm": self.config.algorithm}
+        for name, record in artifacts.items():
+            self.write(name, info={**run, **record})
+        front_X, front_F = engine.front(state)
         header, columns = _pareto_table(self.problem, front_X, front_F)
         self.write(PARETO, _csv_bytes(header, zip(*columns) if len(front_X) else []))
         parquet = _write_parquet(out / PARETO_PARQUET, header, columns, self.write)
-        if not hybrid:
+        if engine.keeps_archive:
             self.write_fronts()
         elapsed = self.elapsed()
-        paths = _paths(out, parquet, best=hybrid)
-        if not hybrid:
+        paths = _paths(out, parquet, artifacts)
+        if engine.keeps_archive:
             paths["fronts"] = out / FRONTS
         summary = {"generations": int(state.generation), "evaluations": int(state.n_evaluations),
                    "failed_evaluations": int(state.n_failed), "archive_size": len(front_X),
-                   "elapsed_seconds": elapsed}
-        if best is not None:
-            summary["best"] = {"F": best["F"], "status": best["status"], "found_by": best["found_by"],
-                               "sqp_iterations": best["sqp"]["iterations"] if best["sqp"] else None}
+                   "elapsed_seconds": elapsed, **engine.summary(artifacts)}
         self.info.update(status="complete", summary=summary, files={k: p.name for k, p in paths.items()})
         self.info["timings"].update(finished=_now(), elapsed_seconds=elapsed)
         self.write_info()  # last: "complete" means every file above is final
