@@ -80,29 +80,27 @@ def _as_json(cfg) -> dict:
     return json.loads(json.dumps(asdict(cfg)))
 
 
-class MOEEDRunEngine:
-    """MOEED (and MODE) through the protocol: one ask, evaluate, tell per step; the front is the archive."""
+class _CoreEngine:
+    """The protocol over a ``core`` engine (``core_class(config)``) that has ``step``, ``finished`` and
+    ``history_row``: the front is ``state.archive``; no artifacts; the config as JSON."""
 
     keeps_archive = True
+    core_class: type
 
-    def __init__(self, config: MOEEDConfig):
-        self.config, self.core = config, MOEEDEngine(config)
+    def __init__(self, config):
+        self.config, self.core = config, self.core_class(config)
 
-    def start(self, problem, seed: int) -> EngineState:
-        return self.core.start(problem.xl, problem.xu, np.random.default_rng(seed))
-
-    def step(self, state: EngineState, problem) -> EngineState:
-        X = self.core.ask(state)
-        self.core.tell(state, X, evaluate(problem, X))
+    def step(self, state, problem):
+        self.core.step(state, problem)
         return state
 
-    def finished(self, state: EngineState) -> bool:
+    def finished(self, state) -> bool:
         return self.core.finished(state)
 
-    def front(self, state: EngineState) -> tuple[np.ndarray, np.ndarray]:
+    def front(self, state) -> tuple[np.ndarray, np.ndarray]:
         return state.archive.X, state.archive.F
 
-    def history_row(self, state: EngineState) -> dict:
+    def history_row(self, state) -> dict:
         return self.core.history_row(state)
 
     def artifacts(self, state, problem) -> dict[str, dict]:
@@ -112,35 +110,40 @@ class MOEEDRunEngine:
         return {}
 
     def config_record(self) -> dict:
+        return _as_json(self.config)
+
+
+class MOEEDRunEngine(_CoreEngine):
+    """MOEED (and MODE) through the protocol: one ask, evaluate, tell per step; the front is the archive."""
+
+    core_class = MOEEDEngine
+
+    def start(self, problem, seed: int) -> EngineState:
+        return self.core.start(problem.xl, problem.xu, np.random.default_rng(seed))
+
+    def step(self, state: EngineState, problem) -> EngineState:
+        X = self.core.ask(state)
+        self.core.tell(state, X, evaluate(problem, X))
+        return state
+
+    def config_record(self) -> dict:
         return {**_as_json(self.config), "phase1_generations": self.config.phase1_generations,
                 "total_evaluations": self.config.evaluations()}
 
 
-class HybridRunEngine:
+class HybridRunEngine(_CoreEngine):
     """The hybrid DE + SQP (and DE alone) through the protocol: a DE generation, or the whole fine
     search, per step; the front is the best design, also written as ``best.json``."""
 
     keeps_archive = False
-
-    def __init__(self, config: HybridConfig):
-        self.config, self.core = config, HybridEngine(config)
+    core_class = HybridEngine
 
     def start(self, problem, seed: int) -> HybridState:
         return self.core.start(problem.xl, problem.xu, np.random.default_rng(seed))
 
-    def step(self, state: HybridState, problem) -> HybridState:
-        self.core.step(state, problem)
-        return state
-
-    def finished(self, state: HybridState) -> bool:
-        return self.core.finished(state)
-
     def front(self, state: HybridState) -> tuple[np.ndarray, np.ndarray]:
         X, ev = self.core.best(state)
         return X[None], ev.F
-
-    def history_row(self, state: HybridState) -> dict:
-        return self.core.history_row(state)
 
     def artifacts(self, state: HybridState, problem) -> dict[str, dict]:
         """``best.json``: the best design ``x``, ``F``, status, violations, constraint distance, who
@@ -177,39 +180,14 @@ class HybridRunEngine:
         return {**_as_json(self.config), "de_evaluations": self.config.evaluations()}  # the SQP's come on top
 
 
-class PymooRunEngine:
+class PymooRunEngine(_CoreEngine):
     """A pymoo algorithm through the protocol (:class:`~mechatron.algorithms.pymoo_engine.PymooEngine`);
     the front is the feasible non-dominated part of its ``opt``."""
 
-    keeps_archive = True
-
-    def __init__(self, config: PymooConfig):
-        self.config, self.core = config, PymooEngine(config)
+    core_class = PymooEngine
 
     def start(self, problem, seed: int) -> PymooState:
         return self.core.start(problem, seed)  # pymoo seeds default_rng(seed) itself
-
-    def step(self, state: PymooState, problem) -> PymooState:
-        self.core.step(state, problem)
-        return state
-
-    def finished(self, state: PymooState) -> bool:
-        return self.core.finished(state)
-
-    def front(self, state: PymooState) -> tuple[np.ndarray, np.ndarray]:
-        return state.archive.X, state.archive.F
-
-    def history_row(self, state: PymooState) -> dict:
-        return self.core.history_row(state)
-
-    def artifacts(self, state, problem) -> dict[str, dict]:
-        return {}
-
-    def summary(self, artifacts: dict[str, dict]) -> dict:
-        return {}
-
-    def config_record(self) -> dict:
-        return _as_json(self.config)
 
 
 # -- the table of engines -----------------------------------------------------------------
