@@ -266,3 +266,21 @@ def test_the_runner_knows_no_engine_by_type():
         checks = [ast.unparse(n) for n in ast.walk(tree)
                   if isinstance(n, ast.Call) and getattr(n.func, "id", "") == "isinstance"]
         assert checks and not [c for c in checks if "Engine" in c or "State" in c], checks
+
+
+def test_a_checkpoint_whose_state_is_another_engines_is_refused(tmp_path):
+    """The checkpoint is untrusted: a state of another engine's kind than the run's algorithm is refused."""
+    from mechatron.experiments import CheckpointError
+    from mechatron.experiments.config import CHECKPOINT
+
+    run = tmp_path / "run"
+    with pytest.raises(_Stop):
+        start_run(ZDT, run, progress=_stop_after(4))
+    tree = read_data_file((run / CHECKPOINT).read_bytes(), CHECKPOINT_FORMAT, CHECKPOINT_VERSION)
+    tree["config"]["algorithm"] = "de"  # a single-objective engine's run would need another problem: names suffice
+    tree["config"]["problem"] = "pymoo:g1"
+    tree["config"]["algorithm_options"] = {}
+    (run / CHECKPOINT).write_bytes(data_file_bytes(tree, CHECKPOINT_FORMAT, CHECKPOINT_VERSION))
+    (run / "run.json").unlink()
+    with pytest.raises(CheckpointError, match=r"holds a 'moeed' state, not the 'de' run's; nothing was changed"):
+        resume_run(run)

@@ -545,6 +545,9 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
             if info is not None and info["config"] != config.to_dict():
                 raise CheckpointError(f"{out / RUN_JSON} and {checkpoint} describe different runs; "
                                       "nothing was changed")
+            if data["engine"] != engine_spec(config.algorithm).state_kind:
+                raise CheckpointError(f"the checkpoint {checkpoint} holds a {data['engine']!r} state, not the "
+                                      f"{config.algorithm!r} run's; nothing was changed")
             state, history, elapsed = data["state"], data["history"], float(data.get("elapsed_seconds", 0.0))
             fronts = data.get("fronts", [])
         elif info is not None:
