@@ -213,9 +213,13 @@ def test_an_old_dict_pending_is_read_and_bad_ones_are_refused_naming_the_key():
     old = EngineState.from_data({**tree, "pending": {"kind": "phase1", "F": F, "CR": CR}})
     assert np.array_equal(old.pending.F, F) and old.pending["CR"] is old.pending.CR and "F" in old.pending
     bad = [({"kind": "phase3"}, r"state.pending.kind: must be one of initial, phase1, phase2, got 'phase3'"),
-           ({"kind": "phase1", "G": F}, r"state.pending: unknown key\(s\) G; valid keys: kind, F, CR, base, base_F"),
+           ({"kind": "phase1", "G": F},
+            r"state.pending: unknown key\(s\) G; valid keys: kind, F, CR, shade_F, shade_CR, base, base_F"),
            ({"F": F, "CR": CR}, r"state.pending.kind: must be one of"),
-           ({"kind": "phase1", "F": F}, r"kind 'phase1' takes no arrays or \{CR, F\}, got \{F\}"),
+           ({"kind": "phase1", "F": F}, r"kind 'phase1' takes no arrays or \{CR, F\} or \{shade_CR, shade_F\}, got \{F\}"),
+           ({"kind": "phase1", "shade_F": F, "CR": CR}, r"got \{CR, shade_F\}"),
+           ({"kind": "phase1", "shade_F": F[:3], "shade_CR": CR[:3]},
+            r"shade_F \(3,\) and shade_CR \(3,\) must have one entry per trial \(10\)"),
            ({"kind": "initial", "F": F, "CR": CR}, r"kind 'initial' takes no arrays, got \{CR, F\}"),
            ({"kind": "phase1", "F": F[:3], "CR": CR[:3]}, r"F \(3,\) and CR \(3,\) must have one entry per trial \(10\)"),
            ({"kind": "phase1", "F": F.astype(str), "CR": CR}, r"state.pending.F: expected a 1-d array of 'f'"),
