@@ -13,6 +13,7 @@ from pymoo.problems import get_problem as pymoo_problem
 from mechatron.algorithms import MOEED, MODE, EngineState, MOEEDConfig, MOEEDEngine
 from mechatron.algorithms.dominance import FAILED, FEASIBLE, INFEASIBLE, Evaluation, epsilon_relaxed, initial_epsilon
 from mechatron.algorithms.moeed import EPSILON_CP, PRESETS, SHADE_MEMORY
+from mechatron.algorithms.pending import Pending
 from mechatron.statedata import DataError
 
 
@@ -104,7 +105,8 @@ def test_shade_memory_takes_the_lehmer_mean_of_the_survivors():
     F, CR = engine._shade_parameters(state)
     assert state.memory_F.tolist() == [0.55] * SHADE_MEMORY and state.memory_CR.tolist() == [0.3] * SHADE_MEMORY
     assert np.all((F >= 0.1) & (F <= 1.0)) and np.all((CR >= 0) & (CR <= 1))
-    state.pending = {"shade_F": np.array([0.2, 0.4, 0.9, 0.6]), "shade_CR": np.array([0.1, 0.3, 0.9, 0.5])}
+    state.pending = Pending("phase1", shade_F=np.array([0.2, 0.4, 0.9, 0.6]),
+                            shade_CR=np.array([0.1, 0.3, 0.9, 0.5]))
     engine._update_memory(state, np.array([True, True, False, False]))
     assert state.memory_F[0] == pytest.approx((0.04 + 0.16) / 0.6) and state.memory_CR[0] == pytest.approx(0.2)
     assert state.memory_index == 1 and state.memory_F[1] == 0.55
