@@ -881,14 +881,22 @@ def test_card_axis_titles_do_not_overlap_panel_titles(tmp_path):
 
 def test_cards_simulate_on_the_settings_the_run_recorded(tmp_path):
     """A card re-simulates a design on the problem the run ran (as a resume would): the kernel run.json
-    names, and for a run recorded before the kernel option, v1."""
+    names; a run recorded on a retired kernel (before the kernel option: v1) on the current one (v3),
+    with a note saying so."""
     import shutil
 
     run = tmp_path / "run"
     shutil.copytree(FIXTURE, run)
-    assert "kernel" not in json.loads((run / "run.json").read_text())["problem"]
-    assert RunView(run).problem().kernel == "v1"  # recorded before the option: the loop it ran
     info = json.loads((run / "run.json").read_text())
-    info["problem"]["kernel"] = "v2"
+    info["problem"]["kernel"] = "v3"
     (run / "run.json").write_text(json.dumps(info))
-    assert RunView(run).problem().kernel == "v2"
+    assert RunView(run).problem().kernel == "v3" and RunView(run).kernel_note() == ""
+    del info["problem"]["kernel"]  # recorded before the option: kernel v1, retired in 0.2.0
+    (run / "run.json").write_text(json.dumps(info))
+    view = RunView(run)
+    assert view.problem().kernel == "v3"
+    assert view.kernel_note().startswith("recorded on kernel v1 of serial-parallel-3dof, retired in mechatron "
+                                         "0.2.0: simulated here on kernel v3")
+    from mechatron.experiments import design_from_pareto  # export: the exact design, and the same note
+
+    assert design_from_pareto(run, 0)["note"].endswith("; " + view.kernel_note())

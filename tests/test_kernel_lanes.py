@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from mechatron.plants import serial_parallel_3dof as plant
-from mechatron.problems.serial_parallel_3dof import CLOSED_LOOP, CLOSED_LOOP_V2, LANES
+from mechatron.problems.serial_parallel_3dof import CLOSED_LOOP, LANES
 from mechatron.simulation import (_HANDED_OFF, COMPLETED, DIVERGED, INVALID_DESIGN, MAX_LANES, ClosedLoop,
                                   _compiled_kernels, lane_layout, simulate_batch)
 
@@ -121,7 +121,7 @@ def test_lane_layout_and_options():
     with pytest.raises(ValueError, match=r"lanes must be an integer in \[0, 64\]"):
         dataclasses.replace(CLOSED_LOOP, lanes=MAX_LANES + 1)
     with pytest.raises(ValueError, match="lanes > 0 needs lane_parts"):
-        dataclasses.replace(CLOSED_LOOP_V2, lanes=8)
+        dataclasses.replace(CLOSED_LOOP, lanes=8, lane_parts=None)
     with pytest.raises(ValueError, match="lane_limit must be > 0"):
         dataclasses.replace(CLOSED_LOOP, lane_limit=0.0)
     assert isinstance(ONE_DESIGN, ClosedLoop) and ONE_DESIGN.lanes == 0

@@ -599,60 +599,88 @@ def test_improved_preset_resumes_identically_and_the_cli_takes_it(tmp_path):
     assert not (tmp_path / "bad").exists()
 
 
-def test_a_run_recorded_before_the_v2_kernel_resumes_on_v1(tmp_path, monkeypatch):
-    """A 3-DOF run whose run.json predates the ``kernel`` option ran the v1 loop; resumed, it
-    continues on v1 and ends exactly as an uninterrupted v1 run (and not as a v2 one)."""
-    from mechatron.experiments.runner import RUN_JSON
+RETIRED_MESSAGE = (r"run {run} was recorded on kernel {kernel} of serial-parallel-3dof, retired in mechatron 0\.2\.0; "
+                   r"`pip install mechatron==0\.1\.0` resumes it bit for bit, or pass --accept-kernel-change to "
+                   r"continue it on kernel v3 \(results change at rounding level\)")
+
+
+def _interrupted_3dof_run(tmp_path):
+    """A short 3-DOF MOEED run stopped after 5 generations, and the same run left alone."""
+    config = RunConfig(problem="serial-parallel-3dof", problem_options={"final_time": 1.0}, evaluations=600, seed=4,
+                       algorithm_options={"pop_size": 20, "second_pop_size": 40})
+    start_run(config, tmp_path / "whole")
+    with pytest.raises(_Stop):
+        start_run(config, tmp_path / "old", progress=_stop_after(5))
+    return config, tmp_path / "old", tmp_path / "whole"
+
+
+def test_a_run_on_a_retired_kernel_is_refused_on_resume_and_continues_when_accepted(tmp_path):
+    """A 3-DOF run whose run.json predates the kernel field ran kernel v1, retired in 0.2.0: resume
+    refuses it in one line naming the release that resumes it bit for bit and --accept-kernel-change,
+    and changes nothing; accepted (API or CLI), it continues on v3, and run.json records the change
+    (and the problem it now runs on), so a later resume goes on without the flag."""
+    from mechatron.experiments.runner import RUN_JSON, KernelRetiredError
     from mechatron.io import write_json_atomic
-    from mechatron.problems.serial_parallel_3dof import SerialParallel3DOF
 
-    options = {"final_time": 1.0}
-    config = RunConfig(problem="serial-parallel-3dof", problem_options=options, evaluations=600, seed=4,
-                       algorithm_options={"pop_size": 20, "second_pop_size": 40})
-    v1 = replace(config, problem_options={**options, "kernel": "v1"})
-    def final(run):  # the last population's objectives and constraint distances
-        ev = load_checkpoint(run / "checkpoint.npz")["state"].evaluation
-        return np.concatenate([ev.F.ravel(), ev.constraint_distance.ravel()]).tobytes()
-
-    start_run(v1, tmp_path / "v1")
-    start_run(config, tmp_path / "v2")
-    assert final(tmp_path / "v2") != final(tmp_path / "v1")  # the kernels' runs part ways
-
-    old = tmp_path / "old"
-    monkeypatch.setattr(SerialParallel3DOF.__init__, "__kwdefaults__",
-                        {**SerialParallel3DOF.__init__.__kwdefaults__, "kernel": "v1"})  # the code before v2
-    with pytest.raises(_Stop):
-        start_run(config, old, progress=_stop_after(5))
-    monkeypatch.undo()
+    config, old, whole = _interrupted_3dof_run(tmp_path)
     info = read_run_info(old)
-    del info["problem"]["kernel"]  # as written before the option existed
+    assert info["problem"]["kernel"] == "v3" and info["versions"]["mechatron"] == __version__ == "0.2.0"
+    del info["problem"]["kernel"]  # as written before the field existed: kernel v1
     write_json_atomic(old / RUN_JSON, info)
-    resume_run(old)
-    assert final(old) == final(tmp_path / "v1")
-    assert (old / "pareto.csv").read_bytes() == (tmp_path / "v1" / "pareto.csv").read_bytes()
-    assert "kernel" not in read_run_info(old)["problem"]
+    before = _snapshot(old)
+    with pytest.raises(KernelRetiredError, match="^" + RETIRED_MESSAGE.format(run=re.escape(str(old)), kernel="v1") + "$"):
+        resume_run(old)
+    assert _snapshot(old) == before
+    refused = runner.invoke(app, ["resume", str(old)])
+    assert refused.exit_code == 1 and "--accept-kernel-change" in refused.output and "mechatron==0.1.0" in refused.output
+    assert _snapshot(old) == before
+    v2 = tmp_path / "v2"
+    shutil.copytree(old, v2)
+    write_json_atomic(v2 / RUN_JSON, {**info, "problem": {**info["problem"], "kernel": "v2"}})
+    with pytest.raises(KernelRetiredError, match=RETIRED_MESSAGE.format(run=re.escape(str(v2)), kernel="v2")):
+        resume_run(v2)
+
+    accepted = runner.invoke(app, ["resume", str(old), "--accept-kernel-change"])
+    assert accepted.exit_code == 0, accepted.output
+    done = read_run_info(old)
+    assert done["status"] == "complete" and done["problem"]["kernel"] == "v3"
+    [change] = done["kernel_changes"]
+    assert (change["session"], change["old"], change["new"], change["mechatron"]) == (2, "v1", "v3", "0.2.0")
+    assert change["date"] == done["timings"]["last_started"]
+    assert (old / "pareto.csv").read_bytes() == (whole / "pareto.csv").read_bytes()  # it ran v3 all along here
+    summary = resume_run(v2, accept_kernel_change=True)
+    assert summary.status == "complete" and read_run_info(v2)["kernel_changes"][0]["old"] == "v2"
 
 
-def test_a_run_recorded_on_the_v2_kernel_resumes_on_v2(tmp_path, monkeypatch):
-    """A 3-DOF run recorded with ``kernel: v2`` in its run.json (the default before v3) resumes on
-    v2, bit for bit, though the default is now v3."""
-    from mechatron.problems.serial_parallel_3dof import SerialParallel3DOF
+def test_an_accepted_kernel_change_is_remembered_and_checked(tmp_path):
+    """After an accepted change a resume goes on without the flag (run.json's kernel_changes names the
+    kernel); a malformed kernel_changes is refused naming run.json, nothing changed; a run whose options
+    name a retired kernel is refused too, and built on the current kernel when accepted."""
+    from mechatron.experiments.runner import RUN_JSON, KernelRetiredError, problem_as_recorded
+    from mechatron.io import write_json_atomic
 
-    options = {"final_time": 1.0}
-    config = RunConfig(problem="serial-parallel-3dof", problem_options=options, evaluations=600, seed=4,
-                       algorithm_options={"pop_size": 20, "second_pop_size": 40})
-    start_run(replace(config, problem_options={**options, "kernel": "v2"}), tmp_path / "v2")
-    old = tmp_path / "old"
-    monkeypatch.setattr(SerialParallel3DOF.__init__, "__kwdefaults__",
-                        {**SerialParallel3DOF.__init__.__kwdefaults__, "kernel": "v2"})  # the code before v3
-    with pytest.raises(_Stop):
-        start_run(config, old, progress=_stop_after(5))
-    monkeypatch.undo()
-    assert read_run_info(old)["problem"]["kernel"] == "v2" and "kernel" not in read_run_info(old)["config"]["problem_options"]
-    resume_run(old)
-    assert (old / "pareto.csv").read_bytes() == (tmp_path / "v2" / "pareto.csv").read_bytes()
-    assert load_checkpoint(old / "checkpoint.npz")["state"].evaluation.F.tobytes() == \
-        load_checkpoint(tmp_path / "v2" / "checkpoint.npz")["state"].evaluation.F.tobytes()
+    config, old, whole = _interrupted_3dof_run(tmp_path)
+    info = read_run_info(old)
+    del info["problem"]["kernel"]
+    later = {**info, "kernel_changes": [{"session": 2, "old": "v1", "new": "v3", "date": "2026-12-17T11:00:00+00:00"}]}
+    bad = tmp_path / "bad"
+    shutil.copytree(old, bad)
+    write_json_atomic(bad / RUN_JSON, {**info, "kernel_changes": [{"old": "v1"}]})
+    before = _snapshot(bad)
+    with pytest.raises(CheckpointError, match=r"run\.json: 'kernel_changes' must be a non-empty list"):
+        resume_run(bad, accept_kernel_change=True)
+    assert _snapshot(bad) == before
+    write_json_atomic(old / RUN_JSON, later)
+    resume_run(old)  # accepted before: no flag needed
+    assert (old / "pareto.csv").read_bytes() == (whole / "pareto.csv").read_bytes()
+    assert len(read_run_info(old)["kernel_changes"]) == 1
+    named = replace(config, problem_options={**config.problem_options, "kernel": "v1"})
+    with pytest.raises(KernelRetiredError, match="kernel v1 of serial-parallel-3dof, retired in mechatron 0.2.0"):
+        problem_as_recorded(named, read_run_info(whole))
+    assert problem_as_recorded(named, read_run_info(whole), accept_kernel_change=True).kernel == "v3"
+    assert problem_as_recorded(named, later).kernel == "v3"
+    helped = runner.invoke(app, ["resume", "--help"], env={"COLUMNS": "200"})
+    assert "--accept-kernel-change" in helped.output and "retired kernel" in helped.output
 
 
 @pytest.mark.parametrize("preset", ["paper", "improved"])

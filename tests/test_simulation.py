@@ -110,20 +110,16 @@ def test_dynamics_kernel_matches_clear_version_at_random_states():
         theta = plant.pack_theta(rng.uniform(0.05, 5, 5), rng.uniform(0.001, 0.3, 5), rng.uniform(-np.pi, np.pi, 5),
                                  rng.uniform(1e-4, 0.1, 5), rng.uniform(0.05, 0.5, 5), rng.uniform(0, 1e4, 9))[0]
         q, dq, u = rng.uniform(-np.pi, np.pi, 3), rng.normal(0, 3, 3), rng.normal(0, 10, 3)
-        fast, slow = np.empty(3), np.empty(3)
-        assert plant.dynamics_kernel(theta, q, dq, u, fast) and plant.dynamics_reference(theta, q, dq, u, slow)
-        np.testing.assert_allclose(fast, slow, rtol=1e-9, atol=1e-9)
+        slow = np.empty(3)
+        assert plant.dynamics_reference(theta, q, dq, u, slow)
         y, dy, J = np.empty(3), np.empty(3), np.empty((3, 3))
         y2, dy2, J2 = np.empty(3), np.empty(3), np.empty((3, 3))
-        plant.output_kernel(theta, q, dq, y, dy, J)
         plant.output_reference(theta, q, dq, y2, dy2, J2)
-        np.testing.assert_allclose(np.concatenate([y, dy, J.ravel()]), np.concatenate([y2, dy2, J2.ravel()]),
-                                   rtol=1e-12, atol=1e-14)
-        # v2: constants once per design, then the output (which leaves the state's sin/cos) and the dynamics
-        work, fast2 = np.zeros(plant.N_WORK), np.empty(3)
+        # constants once per design, then the output (which leaves the state's sin/cos) and the dynamics
+        work, fast = np.zeros(plant.N_WORK), np.empty(3)
         plant.prepare_kernel(theta, work)
-        assert plant.output_kernel_v2(work, q, dq, y, dy, J) and plant.dynamics_kernel_v2(work, q, dq, u, fast2)
-        np.testing.assert_allclose(fast2, slow, rtol=1e-9, atol=1e-9)
+        assert plant.output_kernel_v3(work, q, dq, y, dy, J) and plant.dynamics_kernel_v3(work, q, dq, u, fast)
+        np.testing.assert_allclose(fast, slow, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(np.concatenate([y, dy, J.ravel()]), np.concatenate([y2, dy2, J2.ravel()]),
                                    rtol=1e-12, atol=1e-14)
 

@@ -13,4 +13,4 @@ Layout (numerical core first, leaves last):
 - :mod:`mechatron.plotting`, :mod:`mechatron.cli`   leaves: figures and the command line
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

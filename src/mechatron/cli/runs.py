@@ -366,6 +366,11 @@ def resume(
                                       "checkpoint, history and results first (it names them). A complete run "
                                       "is never restarted."),
     force: bool = typer.Option(False, "--force", help="Overwrite the --plot figure if it exists."),
+    accept_kernel_change: bool = typer.Option(
+        False, "--accept-kernel-change",
+        help="Continue a run recorded on a retired kernel on the current one (results change at rounding "
+             "level) and record the change in run.json (kernel_changes); without it such a run is refused. "
+             "No effect on a run recorded on the current kernel."),
 ) -> None:
     """Continue an interrupted run from its last checkpoint (a completed run is left as it is)."""
     from mechatron.experiments import CheckpointError, RunConfig, RunError, read_run_info, restart_overwrites, resume_run
@@ -386,7 +391,8 @@ def resume(
         err_console.print(f"[yellow]restarting[/yellow] {escape(str(out))} from zero; this removes "
                           f"{escape(', '.join(removed)) if removed else 'nothing (no checkpoint, history or results)'}",
                           soft_wrap=True)
-    summary = _drive(lambda update: resume_run(out, progress=update, restart=restart), total, "resume", out)
+    summary = _drive(lambda update: resume_run(out, progress=update, restart=restart,
+                                                    accept_kernel_change=accept_kernel_change), total, "resume", out)
     if summary.already_complete:
         console.print(escape(summary.message))
     _print_summary(summary)

@@ -18,8 +18,9 @@ import numpy as np
 from mechatron.algorithms.engine import column_names
 from mechatron.io import read_json_file, read_limited, short_repr
 from mechatron.problems import problem_names
-from mechatron.experiments.config import BEST, FRONTS, HISTORY, LOCK, PARETO, PYMOO_PREFIX, RUN_JSON, RunConfig, RunError, RunFileError, RunInUseError, _RUN_FILES, _is_int
+from mechatron.experiments.config import BEST, FRONTS, HISTORY, LOCK, PARETO, PYMOO_PREFIX, RUN_JSON, CheckpointError, RunConfig, RunError, RunFileError, RunInUseError, _RUN_FILES, _is_int
 from mechatron.experiments.lock import _refuse_if_locked
+from mechatron.experiments.recorded import kernel_change, kernel_note, problem_as_recorded
 
 
 # -- low-level file helpers ------------------------------------------------------------
@@ -102,9 +103,9 @@ def design_from_pareto(out_dir: str | os.PathLike, row: int) -> dict:
     config = RunConfig.from_dict(info["config"])
     if config.problem.startswith(PYMOO_PREFIX):
         raise RunError(f"{out} is a run on {config.problem}; design files are for {', '.join(problem_names())}")
-    try:
-        n_var = int(config.build_problem().n_var)
-    except ValueError as error:
+    try:  # a run on a retired kernel: its designs are exact, and evaluated now on the current kernel
+        n_var = int(problem_as_recorded(config, info, out, accept_kernel_change=True).n_var)
+    except (ValueError, CheckpointError) as error:
         raise RunFileError(f"{out / RUN_JSON}: its 'config' cannot build the problem ({error}); it was left "
                            f"untouched") from None
     variables = info.get("variable_names") or []
@@ -118,7 +119,8 @@ def design_from_pareto(out_dir: str | os.PathLike, row: int) -> dict:
         raise ValueError(f"row must be an integer in 0..{len(values) - 1} (the rows of {out / PARETO}), got {row!r}")
     x = values[row, [header.index(name) for name in variables]]
     objectives = ", ".join(f"{name} = {float(values[row, header.index(name)])!r}" for name in info["objective_names"])
-    return run_design(info, x, f"row {row} of {out / PARETO} ({objectives})")
+    note = kernel_note(kernel_change(config, info, out))
+    return run_design(info, x, f"row {row} of {out / PARETO} ({objectives})" + (f"; {note}" if note else ""))
 
 
 def run_design(info: dict, x, note: str) -> dict:

@@ -19,7 +19,8 @@ Files in the run directory:
 - ``run.json``: the full configuration, the resolved :class:`MOEEDConfig`, the seed,
   versions (mechatron, numpy, numba, pymoo, python; ``host``: the CPU, its instruction sets and
   numba's target, :func:`~mechatron.experiments.host.host_info`), ``problem.describe()`` (variant,
-  corrections), the status (``"running"``, ``"interrupted"``, ``"failed"`` with ``"error"``,
+  corrections, ``kernel``), ``kernel_changes`` (resumes that moved a run off a retired kernel:
+  :mod:`~mechatron.experiments.recorded`), the status (``"running"``, ``"interrupted"``, ``"failed"`` with ``"error"``,
   ``"complete"``) and timings.
   Written at the start (and at each resume) and last of all at the end: ``"complete"`` in
   ``run.json`` means every other file is final.
@@ -112,6 +113,8 @@ from mechatron.io import write_bytes_atomic, write_json_atomic
 from mechatron.problems import problem_names
 from mechatron.experiments.config import ALGORITHMS, BEST, CHECKPOINT, CHECKPOINT_VERSION, CheckpointError, FRONTS, FRONT_LIVE, FRONT_SNAPSHOTS, HISTORY, LEGACY_CHECKPOINT, PARETO, PARETO_PARQUET, RUN_JSON, RunConfig, RunError, RunExistsError, RunFileError, RunInUseError, RunSummary, RunWriteError, _STOP, request_stop
 from mechatron.experiments.lock import _RunLock, _refuse_if_locked
+from mechatron.experiments.recorded import (KERNEL_CHANGES, RECORDED_BEFORE, KernelRetiredError,  # noqa: F401
+                                            kernel_change, problem_as_recorded)
 from mechatron.experiments.checkpoints import _checkpoint_bytes, load_checkpoint, load_live_front
 from mechatron.experiments.runfiles import _csv_bytes, _describe, _existing_run_files, _names, _now, _pareto_table, _remove_stale_temporaries, check_output_file, design_from_pareto, load_front, read_best, read_fronts, read_history, read_pareto, read_run_info, run_design
 
@@ -140,6 +143,7 @@ __all__ = [
     "ALGORITHMS",
     "CHECKPOINT_VERSION",
     "CheckpointError",
+    "KernelRetiredError",
     "RunConfig",
     "RunError",
     "RunExistsError",
@@ -471,39 +475,8 @@ def restart_overwrites(out_dir: str | os.PathLike) -> list[str]:
     return [name for name in _PROGRESS_FILES if (Path(out_dir) / name).exists()]
 
 
-RECORDED_BEFORE = {"kernel": "v1", "index_samples": "n"}
-"""Problem options added after runs were recorded, each with the setting a run recorded before it
-ran on (its ``run.json`` describes the problem without that key)."""
-
-
-def problem_as_recorded(config: RunConfig, info: dict | None, out: Path | None = None):
-    """The problem a resumed run continues on: the one its ``run.json`` describes, on the settings it
-    ran (bit for bit). For each option of :data:`RECORDED_BEFORE` the problem has (as an attribute)
-    and the run's options do not name: the recorded value, or, for a run recorded before the option
-    existed, the old setting (``kernel="v1"``, ``index_samples="n"``)."""
-    problem = config.build_problem()
-    recorded = (info or {}).get("problem")
-    if not isinstance(recorded, dict) or not recorded:
-        return problem
-    changed = {}
-    for option, before in RECORDED_BEFORE.items():
-        if getattr(problem, option, None) is None or option in config.problem_options:
-            continue
-        value = recorded.get(option, before)
-        if value != getattr(problem, option):
-            changed[option] = value
-    if changed:
-        try:
-            problem = replace(config, problem_options={**config.problem_options, **changed}).build_problem()
-        except ValueError as error:
-            where = out / RUN_JSON if out is not None else RUN_JSON
-            raise CheckpointError(f"{where}: the recorded problem cannot be rebuilt with {changed}: {error}; "
-                                  "nothing was changed") from None
-    return problem
-
-
 def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | None = None,
-               executor=None, restart: bool = False) -> RunSummary:
+               executor=None, restart: bool = False, accept_kernel_change: bool = False) -> RunSummary:
     """Continue the run in ``out_dir`` from its last checkpoint (or from the start if it was
     killed before its first checkpoint) to completion.
 
@@ -512,7 +485,10 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
     checkpointed (``history.csv`` is there) raises :class:`RunError` naming the way out:
     ``restart=True`` removes :func:`restart_overwrites` and starts it again from zero (same seed,
     same results). A corrupt checkpoint or ``run.json`` raises :class:`CheckpointError` naming the
-    file. Whatever is refused changes nothing in the directory.
+    file. A run recorded on a retired kernel raises :class:`KernelRetiredError` naming the release
+    that resumes it bit for bit; ``accept_kernel_change=True`` continues it on the current kernel and
+    appends ``{session, old, new, date}`` to ``run.json``'s ``kernel_changes``. Whatever is refused
+    changes nothing in the directory.
     """
     out = Path(out_dir)
     if not out.is_dir():
@@ -566,12 +542,13 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
             state, history, fronts = None, [], []
             elapsed = float(elapsed) if isinstance(elapsed, (int, float)) and not isinstance(elapsed, bool) else 0.0
             if restart:
-                config.build_problem()  # before anything is removed
+                problem_as_recorded(config, info, out, accept_kernel_change)  # before anything is removed
                 for name in lost:
                     (out / name).unlink()
         else:
             raise RunError(f"{out} holds no {RUN_JSON} or {CHECKPOINT} to resume from")
-        problem = _with_executor(problem_as_recorded(config, info, out), executor)
+        retired = kernel_change(config, info, out)
+        problem = _with_executor(problem_as_recorded(config, info, out, accept_kernel_change), executor)
         engine_cfg = config.engine_config()
         fresh = _initial_info(config, engine_cfg, problem)
         if info is None:
@@ -583,6 +560,11 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
             timings = info.setdefault("timings", {})
             timings.update(last_started=_now(), finished=None, elapsed_seconds=elapsed,
                            sessions=int(timings.get("sessions", 1)) + 1)
+            if retired is not None:  # accepted: the run goes on on the current kernel, and says so
+                info["problem"] = fresh["problem"]
+                info[KERNEL_CHANGES] = [*info.get(KERNEL_CHANGES, []), {
+                    "session": timings["sessions"], "old": retired.kernel, "new": retired.current,
+                    "date": timings["last_started"], "mechatron": __version__}]
         _remove_stale_temporaries(out)
         driver = _Driver(out, config, problem, engine_cfg, info, state, history, elapsed, progress, fronts)
         driver.write_info()

@@ -173,6 +173,7 @@ class Explorer:
         card = {"run": r, "x": x, "F": F, "error": "", **fields}
         try:
             card.update(design_card(run.problem(), x, F))
+            card["note"] = "; ".join(n for n in (card.get("note", ""), run.kernel_note()) if n)
         except Exception as error:  # a card that cannot be built says why, the page goes on
             card.update(objectives=[(n, float(f), None) for n, f in zip(run.objective_names, F)], summary=None,
                         views=[], note="", error=f"cannot simulate this design: {type(error).__name__}: {error}")

@@ -34,6 +34,7 @@ from mechatron.experiments.runner import (
     load_live_front,
     problem_as_recorded,
 )
+from mechatron.experiments.recorded import kernel_change, kernel_note
 from mechatron.problems.base import FAILED_OBJECTIVE
 
 SERVED_FILES = (RUN_JSON, PARETO, HISTORY, BEST, "front.png")
@@ -304,17 +305,28 @@ class RunView:
     # -- the problem ------------------------------------------------------------------------
     def problem(self):
         """The problem the run recorded, on the settings it ran (its kernel, its index samples:
-        :func:`~mechatron.experiments.runner.problem_as_recorded`, as a resume would), built once,
-        through the registry or pymoo's test problems; nothing a request names is imported. Raises
-        ValueError if it cannot be built."""
+        :func:`~mechatron.experiments.runner.problem_as_recorded`, as a resume would; a run recorded
+        on a retired kernel on the current one, see :meth:`kernel_note`), built once, through the
+        registry or pymoo's test problems; nothing a request names is imported. Raises ValueError if
+        it cannot be built."""
         if self._problem is None:
             if self.info is None:
                 raise ValueError(f"{self.path}: no readable {RUN_JSON}")
             try:
-                self._problem = problem_as_recorded(RunConfig.from_dict(self.info["config"]), self.info)
+                self._problem = problem_as_recorded(RunConfig.from_dict(self.info["config"]), self.info,
+                                                    accept_kernel_change=True)
             except CheckpointError as error:
                 raise ValueError(str(error)) from None
         return self._problem
+
+    def kernel_note(self) -> str:
+        """What a card of this run says when the run was recorded on a retired kernel (else "")."""
+        if self.info is None:
+            return ""
+        try:
+            return kernel_note(kernel_change(RunConfig.from_dict(self.info["config"]), self.info))
+        except (CheckpointError, ValueError):
+            return ""
 
     def design(self, k: int) -> tuple[np.ndarray, np.ndarray, int]:
         """Front member ``k``: its design ``x`` (n_var,), objectives (n_obj,) and source row."""

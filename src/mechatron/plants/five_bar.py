@@ -21,8 +21,10 @@ Two layers, one implementation:
 
 - numba kernels over a flat parameter vector ``theta`` (layout below), complex-safe so that
   a complex-step perturbation of ``theta`` gives exact derivatives (every decision is taken
-  on real parts): :func:`output_kernel`, :func:`dynamics_kernel`, :func:`reference_kernel`,
-  :func:`cost_kernel`, the closed-loop parts of :mod:`mechatron.problems.five_bar`;
+  on real parts): the one-state parts :func:`dynamics_kernel`, :func:`reference_kernel`,
+  :func:`manipulability_kernel`, and the closed-loop parts of :mod:`mechatron.problems.five_bar`
+  (kernel v2: :func:`prepare_kernel`, :func:`output_kernel_v2`, :func:`dynamics_kernel_v2`,
+  :func:`reference_kernel_v2`, :func:`cost_kernel_v2`);
 - plain functions of one state with :class:`Parameters` (``forward_kinematics``,
   ``inverse_kinematics``, ``passive_angles``, ``rho``, ``jacobian``, ``forward_dynamics``, ...)
   that call the same compiled code; they raise :class:`AssemblyError` where the kernels
@@ -207,18 +209,7 @@ def inverse_kinematics_kernel(theta, x, y, vx, vy, r, dr):
     return True
 
 
-# -- closed-loop parts (mechatron.simulation part signatures) ---------------------------
-@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy")
-def output_kernel(theta, q, dq, y, dy, Jy):
-    """Outputs are the actuated angles (joint-space control); :func:`dynamics_kernel` checks the pose."""
-    for i in range(2):
-        y[i] = q[i]
-        dy[i] = dq[i]
-        for j in range(2):
-            Jy[i, j] = 1.0 if i == j else 0.0
-    return True
-
-
+# -- compiled one-state parts (the plain functions below call them) -----------------------
 @numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def dynamics_kernel(theta, q, dq, u, ddq):
     """Reduced-model accelerations ``ddq`` (2,) under torques ``u`` (2,), eq. 9.
@@ -312,14 +303,6 @@ def manipulability_kernel(theta, q1, q2):
     return _abs_real(det) / norm2
 
 
-@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy")
-def cost_kernel(theta, t, q, dq, e, u, cost):
-    """Running cost ``[e1^2, e2^2, sqrt(det A) / tr A]`` (eq. 15 and 16 integrands)."""
-    cost[0] = e[0] * e[0]
-    cost[1] = e[1] * e[1]
-    cost[2] = manipulability_kernel(theta, q[0], q[1])
-
-
 # -- v2 closed-loop parts: per-design constants once, one sincos per joint angle -------------
 FASTMATH_V2 = {"contract", "arcp", "nsz", "afn"}
 """Relaxed float flags of the v2 loop: those of :data:`FASTMATH` without ``reassoc`` (which the
@@ -359,9 +342,9 @@ def _sincos_overload(x):
 def closed_chain(theta, c1, s1, c2, s2):
     """:func:`configuration` from the cosines and sines ``c1, s1, c2, s2`` of ``q1, q2`` (same returns).
 
-    The same circle intersection as :func:`configuration`, kept apart from it: v1's compiled
-    code (under ``reassoc``) changes its last bits when :func:`configuration` is restructured, and
-    v1 must reproduce earlier results bit for bit (``tests/test_regression_five_bar.py``).
+    The same circle intersection as :func:`configuration` (which the plain one-state functions
+    use, under :data:`FASTMATH`), kept apart from it so that the loop's results do not move when
+    the one-state code is restructured (``tests/test_regression_five_bar.py``).
     """
     a1, a2, a3, a4, a5 = theta[0], theta[1], theta[2], theta[3], theta[4]
     ax, ay = a1 * c1, a1 * s1
@@ -416,7 +399,7 @@ def prepare_kernel(theta, work):
 
 @numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
 def output_kernel_v2(work, q, dq, y, dy, Jy):
-    """:func:`output_kernel`, inlined into the loop (the actuated angles)."""
+    """Outputs are the actuated angles (joint-space control); :func:`dynamics_kernel_v2` checks the pose."""
     for i in range(2):
         y[i] = q[i]
         dy[i] = dq[i]
@@ -493,7 +476,8 @@ def reference_kernel_v2(theta, t, r, dr):
 
 @numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
 def cost_kernel_v2(work, t, q, dq, e, u, cost):
-    """:func:`cost_kernel` from the pose :func:`dynamics_kernel_v2` left at this state (no trigonometry)."""
+    """Running cost ``[e1^2, e2^2, sqrt(det A) / tr A]`` (eq. 15 and 16 integrands, as
+    :func:`manipulability_kernel`) from the pose :func:`dynamics_kernel_v2` left at this state (no trigonometry)."""
     c1, s1, c13 = work[W_POSE], work[W_POSE + 1], work[W_POSE + 2]
     s13, r30, r31 = work[W_POSE + 3], work[W_POSE + 4], work[W_POSE + 5]
     j00, j01, j10, j11 = cartesian_jacobian(work, c1, s1, c13, s13, r30, r31)

@@ -25,12 +25,11 @@ Two implementations live here:
   :func:`gravity_vector`, :func:`forward_kinematics`, :func:`jacobian`): numpy, built
   from the body table above by the generic rotating-vector formulas; it is the
   reference the tests hold the fast kernel against (and the SymPy derivation holds it);
-- the *fast* ones, numba closed forms with trigonometric identities: v1
-  (:func:`dynamics_kernel`, :func:`output_kernel`: strict IEEE arithmetic, six
-  ``sin``/``cos`` in each per call; kept so earlier results reproduce bit for bit) and
-  v2, the default (:func:`prepare_kernel` once per design, then :func:`output_kernel_v2`
-  and :func:`dynamics_kernel_v2`: sines and cosines of q1, q2, q3 once per state by
-  :func:`sincos`, relaxed float flags :data:`FASTMATH` that keep NaN, inf and overflow).
+- the *fast* one (kernel v3), numba closed forms with trigonometric identities:
+  :func:`prepare_kernel` once per design, then :func:`output_kernel_v3` and
+  :func:`dynamics_kernel_v3` (and their lane twins :func:`output_lanes`, :func:`dynamics_lanes`):
+  sines and cosines of q1, q2, q3 once per state by :func:`sincos`. Kernels v1 and v2 were
+  retired in 0.2.0 (:mod:`mechatron.problems.kernels`).
 
 The printed mass matrix, Coriolis matrix and Jacobian contain errors; see
 ``docs/printed-equations.md``.
@@ -199,7 +198,7 @@ def energy(params: Parameters, q, dq) -> float:
 
 
 def dynamics_reference(theta, q, dq, u, ddq) -> bool:
-    """Clear version of :func:`dynamics_kernel`: ``ddq = M^-1 (u - C dq - G)``."""
+    """Clear version of :func:`dynamics_kernel_v3`: ``ddq = M^-1 (u - C dq - G)``."""
     p = parameters_from_theta(theta)
     M = mass_matrix(p, q)
     rhs = u - coriolis_matrix(p, q, dq) @ dq - gravity_vector(p, q)
@@ -210,7 +209,7 @@ def dynamics_reference(theta, q, dq, u, ddq) -> bool:
 
 
 def output_reference(theta, q, dq, y, dy, Jy) -> bool:
-    """Clear version of :func:`output_kernel`: pose, its rate ``J dq`` and ``J``."""
+    """Clear version of :func:`output_kernel_v3`: pose, its rate ``J dq`` and ``J``."""
     p = parameters_from_theta(theta)
     y[:] = forward_kinematics(p, q)
     Jy[:, :] = jacobian(p, q)
@@ -219,101 +218,15 @@ def output_reference(theta, q, dq, y, dy, Jy) -> bool:
 
 
 # --------------------------------------------------------------------------------------
-# Fast implementation (numba): closed forms with angle-addition identities.
-# --------------------------------------------------------------------------------------
-
-
-@numba.njit(cache=True, fastmath=False, inline="always")
-def dynamics_kernel(theta, q, dq, u, ddq):
-    """Joint accelerations ``ddq`` (3,) for torques ``u`` (3,); False if M is singular or non-finite."""
-    m1, m2, m3, m4, m5 = theta[0], theta[1], theta[2], theta[3], theta[4]
-    lc1, lc2, lc3, lc4, lc5 = theta[5], theta[6], theta[7], theta[8], theta[9]
-    I1, I2, I3, I4, I5 = theta[15], theta[16], theta[17], theta[18], theta[19]
-    l1, l2, l4 = theta[20], theta[21], theta[23]
-    cg1, cg2, cg3, cg4, cg5 = theta[25], theta[26], theta[27], theta[28], theta[29]
-    sg1, sg2, sg3, sg4, sg5 = theta[30], theta[31], theta[32], theta[33], theta[34]
-    s1, c1 = np.sin(q[0]), np.cos(q[0])
-    s2, c2 = np.sin(q[1]), np.cos(q[1])
-    s3, c3 = np.sin(q[2]), np.cos(q[2])
-    w1, w2, w23 = dq[0], dq[1], dq[1] + dq[2]
-    c12, s12 = c1 * c2 + s1 * s2, s1 * c2 - c1 * s2  # q1 - q2
-    c23, s23 = c2 * c3 - s2 * s3, s2 * c3 + c2 * s3  # q2 + q3
-    c35, s35 = c3 * cg5 - s3 * sg5, s3 * cg5 + c3 * sg5  # q3 + g5
-    cA, sA = c12 * cg3 - s12 * sg3, s12 * cg3 + c12 * sg3  # q1 - q2 + g3
-    cB, sB = c12 * cg4 + s12 * sg4, s12 * cg4 - c12 * sg4  # q1 - q2 - g4
-    cC, sC = c12 * c35 + s12 * s35, s12 * c35 - c12 * s35  # q1 - q2 - q3 - g5
-    k3, k4, k5, k6, k7 = m3 * l2 * lc3, m4 * l1 * lc4, m5 * l1 * l4, m5 * l1 * lc5, m5 * l4 * lc5
-    M11 = m1 * lc1 * lc1 + I1 + m3 * lc3 * lc3 + I3 + (m4 + m5) * l1 * l1
-    M33 = m5 * lc5 * lc5 + I5
-    M23 = M33 + k7 * c35
-    M22 = m2 * lc2 * lc2 + I2 + m3 * l2 * l2 + m4 * lc4 * lc4 + I4 + m5 * l4 * l4 + M33 + 2.0 * k7 * c35
-    M12 = k3 * cA - k4 * cB - k5 * c12 - k6 * cC
-    M13 = -k6 * cC
-    a1, a2 = w1 * w1, w2 * w2
-    a23 = w23 * w23
-    h1 = (k3 * sA - k4 * sB - k5 * s12) * a2 - k6 * sC * a23
-    h2 = (-k3 * sA + k4 * sB + k5 * s12 + k6 * sC) * a1 + k7 * s35 * (a2 - a23)
-    h3 = k6 * sC * a1 + k7 * s35 * a2
-    cq1g1 = c1 * cg1 - s1 * sg1
-    cq2g2 = c2 * cg2 - s2 * sg2
-    cq1g3 = c1 * cg3 - s1 * sg3
-    cq2g4 = c2 * cg4 - s2 * sg4
-    cq23g5 = c23 * cg5 - s23 * sg5
-    G1 = GRAVITY * (m1 * lc1 * cq1g1 + m3 * lc3 * cq1g3 + (m4 + m5) * l1 * c1)
-    G3 = -GRAVITY * m5 * lc5 * cq23g5
-    G2 = GRAVITY * (m2 * lc2 * cq2g2 + (m3 * l2 - m5 * l4) * c2 - m4 * lc4 * cq2g4) + G3
-    r1, r2, r3 = u[0] - h1 - G1, u[1] - h2 - G2, u[2] - h3 - G3
-    # Cramer's rule on the symmetric 3 x 3 system.
-    A11 = M22 * M33 - M23 * M23
-    A12 = M13 * M23 - M12 * M33
-    A13 = M12 * M23 - M13 * M22
-    det = M11 * A11 + M12 * A12 + M13 * A13
-    if not (det > 1e-300) or not np.isfinite(det):
-        return False
-    A22 = M11 * M33 - M13 * M13
-    A23 = M12 * M13 - M11 * M23
-    A33 = M11 * M22 - M12 * M12
-    inv = 1.0 / det
-    ddq[0] = (A11 * r1 + A12 * r2 + A13 * r3) * inv
-    ddq[1] = (A12 * r1 + A22 * r2 + A23 * r3) * inv
-    ddq[2] = (A13 * r1 + A23 * r2 + A33 * r3) * inv
-    return True
-
-
-@numba.njit(cache=True, fastmath=False, inline="always")
-def output_kernel(theta, q, dq, y, dy, Jy):
-    """Pose ``y = (x, z, phi)`` (3,), its rate ``dy = J dq`` and the Jacobian ``Jy`` (3, 3)."""
-    l1, l4, l5 = theta[20], theta[23], theta[24]
-    s1, c1 = np.sin(q[0]), np.cos(q[0])
-    s2, c2 = np.sin(q[1]), np.cos(q[1])
-    s23, c23 = np.sin(q[1] + q[2]), np.cos(q[1] + q[2])
-    y[0] = l1 * c1 - l4 * c2 - l5 * c23
-    y[1] = l1 * s1 - l4 * s2 - l5 * s23
-    y[2] = q[1] + q[2] - np.pi
-    Jy[0, 0] = -l1 * s1
-    Jy[0, 1] = l4 * s2 + l5 * s23
-    Jy[0, 2] = l5 * s23
-    Jy[1, 0] = l1 * c1
-    Jy[1, 1] = -l4 * c2 - l5 * c23
-    Jy[1, 2] = -l5 * c23
-    Jy[2, 0] = 0.0
-    Jy[2, 1] = 1.0
-    Jy[2, 2] = 1.0
-    for i in range(3):
-        dy[i] = Jy[i, 0] * dq[0] + Jy[i, 1] * dq[1] + Jy[i, 2] * dq[2]
-    return True
-
-
-# --------------------------------------------------------------------------------------
-# Fast implementation, v2 (the default): per-design constants once, six sin/cos per state.
+# Fast implementation (kernel v3): per-design constants once, six sin/cos per state.
 # --------------------------------------------------------------------------------------
 
 FASTMATH = {"contract", "arcp", "nsz", "afn"}
-"""Relaxed float flags of the v2 loop: no ``nnan``/``ninf``, so NaN and inf stay detectable, and no
+"""Relaxed float flags of the per-design parts (:func:`prepare_kernel`, the v3 parts): no ``nnan``/``ninf``, so NaN and inf stay detectable, and no
 ``reassoc``: reassociation may fold a product that overflows into one that does not (an inf
 running cost became a finite 1e306, ``tests/test_simulation.py::test_cost_overflow_is_a_divergence``)."""
 
-# Layout of the v2 work vector written by :func:`prepare_kernel` (see ClosedLoop.prepare).
+# Layout of the work vector written by :func:`prepare_kernel` (see ClosedLoop.prepare).
 (W_M11, W_M22, W_M33, W_K6, W_K7, W_A12C, W_A12S, W_P1C, W_P1S, W_P2C, W_P2S, W_G3, W_CG5, W_SG5,
  W_L1, W_L4, W_L5) = range(17)
 W_TRIG = 17  # scratch: sin, cos of q1, q2, q3 at the state the output was last evaluated at
@@ -357,7 +270,7 @@ def sincos(x):
 
 @numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def prepare_kernel(theta, work):
-    """Per-design constants of :func:`dynamics_kernel_v2` (mass-matrix constants, gravity and
+    """Per-design constants of :func:`dynamics_kernel_v3` (mass-matrix constants, gravity and
     Coriolis coefficients with the link angles folded in by angle addition) into ``work`` (N_WORK,)."""
     m1, m2, m3, m4, m5 = theta[0], theta[1], theta[2], theta[3], theta[4]
     lc1, lc2, lc3, lc4, lc5 = theta[5], theta[6], theta[7], theta[8], theta[9]
@@ -383,85 +296,15 @@ def prepare_kernel(theta, work):
     work[W_L1], work[W_L4], work[W_L5] = l1, l4, l5
 
 
-@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
-def output_kernel_v2(work, q, dq, y, dy, Jy):
-    """:func:`output_kernel` on the work vector; leaves sin, cos of q1..q3 in ``work[W_TRIG:]``."""
-    l1, l4, l5 = work[W_L1], work[W_L4], work[W_L5]
-    s1, c1 = sincos(q[0])
-    s2, c2 = sincos(q[1])
-    s3, c3 = sincos(q[2])
-    work[W_TRIG], work[W_TRIG + 1], work[W_TRIG + 2] = s1, c1, s2
-    work[W_TRIG + 3], work[W_TRIG + 4], work[W_TRIG + 5] = c2, s3, c3
-    s23, c23 = s2 * c3 + c2 * s3, c2 * c3 - s2 * s3
-    y[0] = l1 * c1 - l4 * c2 - l5 * c23
-    y[1] = l1 * s1 - l4 * s2 - l5 * s23
-    y[2] = q[1] + q[2] - np.pi
-    Jy[0, 0] = -l1 * s1
-    Jy[0, 1] = l4 * s2 + l5 * s23
-    Jy[0, 2] = l5 * s23
-    Jy[1, 0] = l1 * c1
-    Jy[1, 1] = -l4 * c2 - l5 * c23
-    Jy[1, 2] = -l5 * c23
-    Jy[2, 0] = 0.0
-    Jy[2, 1] = 1.0
-    Jy[2, 2] = 1.0
-    for i in range(3):
-        dy[i] = Jy[i, 0] * dq[0] + Jy[i, 1] * dq[1] + Jy[i, 2] * dq[2]
-    return True
-
-
-@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
-def dynamics_kernel_v2(work, q, dq, u, ddq):
-    """:func:`dynamics_kernel` on the work vector, no transcendental call: reads sin, cos of
-    q1..q3 that :func:`output_kernel_v2` left at this state (the simulator calls it first)."""
-    s1, c1, s2 = work[W_TRIG], work[W_TRIG + 1], work[W_TRIG + 2]
-    c2, s3, c3 = work[W_TRIG + 3], work[W_TRIG + 4], work[W_TRIG + 5]
-    cg5, sg5, k6, k7 = work[W_CG5], work[W_SG5], work[W_K6], work[W_K7]
-    w1, w2, w23 = dq[0], dq[1], dq[1] + dq[2]
-    c12, s12 = c1 * c2 + s1 * s2, s1 * c2 - c1 * s2  # q1 - q2
-    c35, s35 = c3 * cg5 - s3 * sg5, s3 * cg5 + c3 * sg5  # q3 + g5
-    cC, sC = c12 * c35 + s12 * s35, s12 * c35 - c12 * s35  # q1 - q2 - q3 - g5
-    M11, M33 = work[W_M11], work[W_M33]
-    M23 = M33 + k7 * c35
-    M22 = work[W_M22] + 2.0 * k7 * c35
-    M13 = -k6 * cC
-    M12 = work[W_A12C] * c12 - work[W_A12S] * s12 + M13
-    S = work[W_A12C] * s12 + work[W_A12S] * c12  # k3 sin(q1-q2+g3) - k4 sin(q1-q2-g4) - k5 sin(q1-q2)
-    a1, a2, a23 = w1 * w1, w2 * w2, w23 * w23
-    k6sC, k7s35 = k6 * sC, k7 * s35
-    h1 = S * a2 - k6sC * a23
-    h2 = (k6sC - S) * a1 + k7s35 * (a2 - a23)
-    h3 = k6sC * a1 + k7s35 * a2
-    G3 = -work[W_G3] * (c2 * c35 - s2 * s35)  # cos(q2 + q3 + g5)
-    G1 = work[W_P1C] * c1 - work[W_P1S] * s1
-    G2 = work[W_P2C] * c2 - work[W_P2S] * s2 + G3
-    r1, r2, r3 = u[0] - h1 - G1, u[1] - h2 - G2, u[2] - h3 - G3
-    # Cramer's rule on the symmetric 3 x 3 system.
-    A11 = M22 * M33 - M23 * M23
-    A12 = M13 * M23 - M12 * M33
-    A13 = M12 * M23 - M13 * M22
-    det = M11 * A11 + M12 * A12 + M13 * A13
-    if not (det.real > 1e-300) or not np.isfinite(det):
-        return False
-    A22 = M11 * M33 - M13 * M13
-    A23 = M12 * M13 - M11 * M23
-    A33 = M11 * M22 - M12 * M12
-    inv = 1.0 / det
-    ddq[0] = (A11 * r1 + A12 * r2 + A13 * r3) * inv
-    ddq[1] = (A12 * r1 + A22 * r2 + A23 * r3) * inv
-    ddq[2] = (A13 * r1 + A23 * r2 + A33 * r3) * inv
-    return True
-
-
 # --------------------------------------------------------------------------------------
-# v3: v2's arithmetic, shared by the one-design parts and the lane parts (16 designs at a time).
+# v3: one arithmetic, shared by the one-design parts and the lane parts (16 designs at a time).
 # --------------------------------------------------------------------------------------
 
 
 @numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _pose(l1, l4, l5, s1, c1, s2, c2, s3, c3):
     """Pose (x, z) and the Jacobian's first two rows ``(J00, J01, J02, J10, J11, J12)`` from the
-    lengths l1, l4, l5 (m) and the sines and cosines of q1..q3 (the v2 and lane outputs share it)."""
+    lengths l1, l4, l5 (m) and the sines and cosines of q1..q3 (the one-design and lane outputs share it)."""
     s23, c23 = s2 * c3 + c2 * s3, c2 * c3 - s2 * s3
     return (l1 * c1 - l4 * c2 - l5 * c23, l1 * s1 - l4 * s2 - l5 * s23,
             -l1 * s1, l4 * s2 + l5 * s23, l5 * s23, l1 * c1, -l4 * c2 - l5 * c23, -l5 * c23)
@@ -470,9 +313,9 @@ def _pose(l1, l4, l5, s1, c1, s2, c2, s3, c3):
 @numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _accelerations(M11, M22c, M33, k6, k7, a12c, a12s, p1c, p1s, p2c, p2s, g3, cg5, sg5,
                    s1, c1, s2, c2, s3, c3, w1, w2, w3, u1, u2, u3):
-    """``(ok, ddq1, ddq2, ddq3)``: the v2 dynamics from the per-design constants (the ``W_*`` work
+    """``(ok, ddq1, ddq2, ddq3)``: the dynamics from the per-design constants (the ``W_*`` work
     entries, in that order), the sines and cosines of q1..q3, the rates and the torques; ``ok`` is
-    False where the mass matrix is singular or non-finite (the v2 and lane dynamics share it)."""
+    False where the mass matrix is singular or non-finite (the one-design and lane dynamics share it)."""
     w23 = w2 + w3
     c12, s12 = c1 * c2 + s1 * s2, s1 * c2 - c1 * s2  # q1 - q2
     c35, s35 = c3 * cg5 - s3 * sg5, s3 * cg5 + c3 * sg5  # q3 + g5
@@ -507,8 +350,8 @@ def _accelerations(M11, M22c, M33, k6, k7, a12c, a12s, p1c, p1s, p2c, p2s, g3, c
 
 @numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def output_kernel_v3(work, q, dq, y, dy, Jy):
-    """:func:`output_kernel_v2` through :func:`_pose` (the one-design twin of :func:`output_lanes`,
-    for rows the lane kernel hands off); leaves sin, cos of q1..q3 in ``work[W_TRIG:]``."""
+    """Pose ``y = (x, z, phi)`` (3,), its rate ``dy = J dq`` and the Jacobian ``Jy`` (3, 3) through
+    :func:`_pose` (the one-design twin of :func:`output_lanes`, for rows the lane kernel hands off); leaves sin, cos of q1..q3 in ``work[W_TRIG:]``."""
     s1, c1 = sincos(q[0])
     s2, c2 = sincos(q[1])
     s3, c3 = sincos(q[2])
@@ -527,8 +370,8 @@ def output_kernel_v3(work, q, dq, y, dy, Jy):
 
 @numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def dynamics_kernel_v3(work, q, dq, u, ddq):
-    """:func:`dynamics_kernel_v2` through :func:`_accelerations` (the one-design twin of
-    :func:`dynamics_lanes`); reads the sines and cosines :func:`output_kernel_v3` left."""
+    """Joint accelerations ``ddq`` (3,) for torques ``u`` (3,) through :func:`_accelerations` (the
+    one-design twin of :func:`dynamics_lanes`); False if M is singular or non-finite; reads the sines and cosines :func:`output_kernel_v3` left."""
     ok, ddq[0], ddq[1], ddq[2] = _accelerations(
         work[W_M11], work[W_M22], work[W_M33], work[W_K6], work[W_K7], work[W_A12C], work[W_A12S],
         work[W_P1C], work[W_P1S], work[W_P2C], work[W_P2S], work[W_G3], work[W_CG5], work[W_SG5],

@@ -43,6 +43,7 @@ from mechatron.geometry import ALUMINIUM_DENSITY, LinkShape, five_bar_lumped_mas
 from mechatron.plants import five_bar as plant
 from mechatron.problems.base import (CoDesignProblem, SimulationResult, card_input_view, card_link_views,
                                      card_parameter_view, lines_view)
+from mechatron.problems.kernels import CURRENT_KERNELS, check_kernel
 from mechatron.references import planar_path
 from mechatron.simulation import COMPLETED, DYNAMICS_FAILED, FAILURE_NAMES, ClosedLoop, SimulationSettings
 
@@ -94,32 +95,30 @@ def _fields(X: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
-CLOSED_LOOP_V1 = ClosedLoop(
-    reference=plant.reference_kernel,
-    output=plant.output_kernel,
+PROBLEM = "five-bar"
+"""The registered name (:mod:`mechatron.problems.kernels` keys its kernels by it)."""
+
+CLOSED_LOOP = ClosedLoop(
+    reference=plant.reference_kernel_v2,
+    output=plant.output_kernel_v2,
     control=joint_pid_dead_zone,
-    dynamics=plant.dynamics_kernel,
-    running_cost=plant.cost_kernel,
+    dynamics=plant.dynamics_kernel_v2,
+    running_cost=plant.cost_kernel_v2,
     n_joints=2,
     n_outputs=2,
     n_inputs=2,
     n_costs=3,
     n_parameters=plant.N_THETA,
+    prepare=plant.prepare_kernel,
+    n_work=plant.N_WORK,
+    fastmath=plant.FASTMATH_V2,
 )
-"""The v1 loop (parts called, not inlined; the pose computed by the dynamics and again by the cost);
-bit-identical to earlier results (paper 2's), ``tests/test_regression_five_bar.py``."""
+"""The loop (kernel v2): per-design constants once, one sincos per actuated angle per state, the pose
+shared by the dynamics and the cost, every part inlined."""
 
-CLOSED_LOOP_V2 = dataclasses.replace(
-    CLOSED_LOOP_V1, reference=plant.reference_kernel_v2, output=plant.output_kernel_v2,
-    dynamics=plant.dynamics_kernel_v2, running_cost=plant.cost_kernel_v2, prepare=plant.prepare_kernel,
-    n_work=plant.N_WORK, fastmath=plant.FASTMATH_V2)
-"""The v2 loop: per-design constants once, one sincos per actuated angle per state, the pose shared
-by the dynamics and the cost, every part inlined."""
-
-KERNELS = {"v2": CLOSED_LOOP_V2, "v1": CLOSED_LOOP_V1}
-DEFAULT_KERNEL = "v2"
-CLOSED_LOOP = KERNELS[DEFAULT_KERNEL]
-"""The default loop (see ``docs/five-bar.md`` for the measured v1/v2 speeds)."""
+DEFAULT_KERNEL = CURRENT_KERNELS[PROBLEM]
+KERNELS = {DEFAULT_KERNEL: CLOSED_LOOP}
+"""Accepted ``kernel`` options (v1 was retired in 0.2.0: :mod:`mechatron.problems.kernels`)."""
 
 INDEX_SAMPLES = {"paper": True, "n": False}
 """``index_samples`` -> whether the index integrals take the last sample ``t_n`` too
@@ -136,10 +135,9 @@ DEFAULT_GRADIENT = "sensitivity"
 
 
 def closed_loop(kernel: str = DEFAULT_KERNEL, index_samples: str = DEFAULT_INDEX_SAMPLES) -> ClosedLoop:
-    """The loop of ``kernel`` ("v1", "v2") whose index integrals sum the samples ``index_samples``
+    """The loop of ``kernel`` (:data:`KERNELS`) whose index integrals sum the samples ``index_samples``
     names ("paper": ``t_0 .. t_n``; "n": ``t_0 .. t_{n-1}``, exactly :data:`KERNELS`' loops)."""
-    if not isinstance(kernel, str) or kernel not in KERNELS:
-        raise ValueError(f"kernel must be one of {tuple(KERNELS)}, got {kernel!r}")
+    check_kernel(PROBLEM, kernel, tuple(KERNELS))
     if not isinstance(index_samples, str) or index_samples not in INDEX_SAMPLES:
         raise ValueError(f"index_samples must be one of {tuple(INDEX_SAMPLES)}, got {index_samples!r}")
     loop = KERNELS[kernel]
@@ -168,7 +166,7 @@ class FiveBar(CoDesignProblem):
     dead_zone : "none" (default), "uncompensated" or "compensated" (with the inverse, eq. 28);
     dead_zone_parameters : (b_r, b_l, m_r, m_l), default (0.01, 0.01, 0.4, 0.4)
     initial_state : (6,); torque_limit : N m; density : kg/m^3; executor : None or a Dask client
-    kernel : "v2" (default, the fast loop) or "v1" (the earlier loop, bit for bit: earlier results)
+    kernel : "v2" (the compiled loop; v1 was retired in 0.2.0)
     index_samples : "paper" (default: the index integrals sum t_0 .. t_n, Fig. 4's loop) or "n"
         (t_0 .. t_{n-1}, the left Riemann sum: the results of runs recorded before this option)
     gradient : "sensitivity" (default) or "complex-step": how :meth:`gradients` differentiates

@@ -16,7 +16,6 @@ Two variants (SPEC section 4):
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Callable
 
 import numpy as np
@@ -25,6 +24,7 @@ from mechatron.controllers import operational_space_pid, operational_space_pid_l
 from mechatron.geometry import ALUMINIUM_DENSITY, LinkShape, inertial_parameters
 from mechatron.plants import serial_parallel_3dof as plant
 from mechatron.problems.base import CoDesignProblem
+from mechatron.problems.kernels import CURRENT_KERNELS, check_kernel
 from mechatron.references import hypocycloid_reference
 from mechatron.simulation import (ClosedLoop, LaneParts, SimulationSettings, tracking_and_effort_cost,
                                   tracking_and_effort_cost_lanes)
@@ -94,11 +94,43 @@ def _fields(X: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
-CLOSED_LOOP_V1 = ClosedLoop(
+PROBLEM = "serial-parallel-3dof"
+"""The registered name (:mod:`mechatron.problems.kernels` keys its kernels by it)."""
+
+LANES = 16
+"""Designs the loop steps together per thread (16: four AVX2 registers of doubles)."""
+
+CLOSED_LOOP = ClosedLoop(
     reference=hypocycloid_reference,
-    output=plant.output_kernel,
+    output=plant.output_kernel_v3,
     control=operational_space_pid,
-    dynamics=plant.dynamics_kernel,
+    dynamics=plant.dynamics_kernel_v3,
+    running_cost=tracking_and_effort_cost,
+    n_joints=3,
+    n_outputs=3,
+    n_inputs=3,
+    n_costs=2,
+    n_parameters=plant.N_THETA,
+    reference_is_time_only=True,
+    prepare=plant.prepare_kernel,
+    n_work=plant.N_WORK,
+    lanes=LANES,
+    lane_limit=plant.LANE_LIMIT,
+    lane_parts=LaneParts(output=plant.output_lanes, control=operational_space_pid_lanes,
+                         dynamics=plant.dynamics_lanes, running_cost=tracking_and_effort_cost_lanes),
+)
+"""The loop (kernel v3): the reference tabulated per batch, per-design constants once
+(:func:`~mechatron.plants.serial_parallel_3dof.prepare_kernel`), six sin/cos per state, 16 designs
+at a time in vector registers (the lane kernel); a design whose state leaves |x| < 1e5 goes on in
+the one-design kernel. Strict IEEE arithmetic, so that both kernels give every design the same
+result bit for bit (and no design's result depends on its neighbours in the batch or on the thread
+count)."""
+
+CLEAR_LOOP = ClosedLoop(
+    reference=hypocycloid_reference,
+    output=plant.output_reference,
+    control=operational_space_pid,
+    dynamics=plant.dynamics_reference,
     running_cost=tracking_and_effort_cost,
     n_joints=3,
     n_outputs=3,
@@ -106,34 +138,13 @@ CLOSED_LOOP_V1 = ClosedLoop(
     n_costs=2,
     n_parameters=plant.N_THETA,
 )
-"""The v1 loop: strict arithmetic, the reference evaluated per design; bit-identical to earlier results."""
-
-CLOSED_LOOP_V2 = dataclasses.replace(
-    CLOSED_LOOP_V1, output=plant.output_kernel_v2, dynamics=plant.dynamics_kernel_v2,
-    reference_is_time_only=True, prepare=plant.prepare_kernel, n_work=plant.N_WORK, fastmath=plant.FASTMATH)
-"""The v2 loop: the reference tabulated per batch, per-design constants, six sin/cos per state."""
-
-LANES = 16
-"""Designs the v3 loop steps together per thread (16: four AVX2 registers of doubles)."""
-
-CLOSED_LOOP = dataclasses.replace(
-    CLOSED_LOOP_V2, output=plant.output_kernel_v3, dynamics=plant.dynamics_kernel_v3, fastmath=frozenset(),
-    lanes=LANES, lane_limit=plant.LANE_LIMIT,
-    lane_parts=LaneParts(output=plant.output_lanes, control=operational_space_pid_lanes,
-                         dynamics=plant.dynamics_lanes, running_cost=tracking_and_effort_cost_lanes))
-"""The default (v3) loop: v2's arithmetic on 16 designs at a time in vector registers (the lane
-kernel); a design whose state leaves |x| < 1e5 goes on in the one-design kernel. Strict IEEE
-arithmetic, so that both kernels give every design the same result bit for bit (and no design's
-result depends on its neighbours in the batch or on the thread count)."""
-
-CLEAR_LOOP = dataclasses.replace(CLOSED_LOOP_V1, output=plant.output_reference, dynamics=plant.dynamics_reference)
 """The clear numpy plant in the same loop, for :func:`mechatron.simulation.simulate_reference` (the oracle)."""
 
-KERNELS = {"v3": CLOSED_LOOP, "v2": CLOSED_LOOP_V2, "v1": CLOSED_LOOP_V1}
+KERNELS = {CURRENT_KERNELS[PROBLEM]: CLOSED_LOOP}
 KERNEL_NAMES = (*KERNELS, "generated")
-"""Accepted ``kernel`` options: the hand-written loops and ``"generated"``, the same machine from its
+"""Accepted ``kernel`` options: the compiled loop and ``"generated"``, the same machine from its
 Lagrangian through :mod:`mechatron.modeling` (:mod:`mechatron.plants.serial_parallel_3dof_model`,
-built at first use)."""
+built at first use). Kernels v1 and v2 were retired in 0.2.0 (:mod:`mechatron.problems.kernels`)."""
 
 
 def closed_loop_of(kernel: str) -> ClosedLoop:
@@ -157,9 +168,9 @@ class SerialParallel3DOF(CoDesignProblem):
         seed 000 gives no shaft data)
     initial_state : (9,) ``[q, dq, int e]``; torque_limit : N m
     executor : None or a ``distributed.Client``
-    kernel : "v3" (default: v2 on 16 designs at a time in vector registers), "v2" (one design at a
-        time) or "v1" (the earlier loop); each gives its earlier results bit for bit; "generated": the
-        plant parts generated from the arm's Lagrangian (:mod:`mechatron.modeling`), with lanes
+    kernel : "v3" (default: the compiled loop, 16 designs at a time in vector registers) or
+        "generated": the plant parts generated from the arm's Lagrangian (:mod:`mechatron.modeling`),
+        with lanes
     """
 
     def __init__(self, variant: str = "corrected", *, integrator: str = "euler", dt: float = 0.005,
@@ -167,9 +178,7 @@ class SerialParallel3DOF(CoDesignProblem):
                  lumped: Callable | None = None, initial_state=INITIAL_STATE,
                  torque_limit: float = TORQUE_LIMIT, executor=None, kernel: str = "v3"):
         xl, xu = bounds(variant)
-        if kernel not in KERNEL_NAMES:
-            raise ValueError(f"kernel must be one of {KERNEL_NAMES}, got {kernel!r}")
-        self.kernel = kernel
+        self.kernel = check_kernel(PROBLEM, kernel, KERNEL_NAMES)
         if not (np.isfinite(density) and density > 0):
             raise ValueError(f"density must be a positive number (kg/m^3), got {density!r}")
         if not (np.isfinite(torque_limit) and torque_limit > 0):

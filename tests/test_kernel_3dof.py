@@ -1,12 +1,10 @@
-"""The v2 and the default v3 3-DOF kernels against the clear reference and the v1 kernel.
+"""The 3-DOF kernel (v3, the one compiled loop) against the clear reference.
 
-v2 tabulates the time-only reference per batch, computes the per-design constants once
-(``prepare``), takes the sines and cosines of q1..q3 once per state (:func:`plant.sincos`)
-and runs under relaxed float flags without ``nnan``/``ninf``/``reassoc``. Its results cannot be bit-identical to v1 (that is
-``tests/test_regression_3dof.py``'s job, on ``kernel="v1"``); they must agree within
-1e-10 relative, and every failure must still be caught at the same sample. v3 is v2's arithmetic
-under strict IEEE flags, 16 designs at a time (``tests/test_kernel_lanes.py``); it is held to the
-same terms here.
+v3 tabulates the time-only reference per batch, computes the per-design constants once
+(``prepare``), takes the sines and cosines of q1..q3 once per state (:func:`plant.sincos`) and
+steps 16 designs at a time (``tests/test_kernel_lanes.py``) under strict IEEE flags. It must agree
+with the clear numpy reference within 1e-10 relative and catch every failure at the same sample.
+(Kernels v1 and v2 were retired in mechatron 0.2.0.)
 """
 
 import dataclasses
@@ -19,7 +17,7 @@ from pymoo.optimize import minimize
 from mechatron.algorithms import MOEED
 from mechatron.plants import serial_parallel_3dof as plant
 from mechatron.problems import get_problem
-from mechatron.problems.serial_parallel_3dof import CLEAR_LOOP, CLOSED_LOOP, CLOSED_LOOP_V1, CLOSED_LOOP_V2
+from mechatron.problems.serial_parallel_3dof import CLEAR_LOOP, CLOSED_LOOP
 from mechatron.simulation import COMPLETED, DIVERGED, DYNAMICS_FAILED, ClosedLoop, simulate_batch, simulate_reference
 
 RTOL = 1e-10
@@ -45,57 +43,49 @@ def _close(a, b):
     return np.all(np.abs(a - b) <= RTOL * np.abs(b))
 
 
-FAST = {"v2": CLOSED_LOOP_V2, "v3": CLOSED_LOOP}
+ONE_DESIGN = dataclasses.replace(CLOSED_LOOP, lanes=0, lane_parts=None)  # the one-design kernel alone
 
 
-@pytest.mark.parametrize("kernel", ["v2", "v3"])
 @pytest.mark.parametrize("integrator", ["euler", "rk4"])
-def test_fast_kernels_equal_clear_reference_and_v1(problem, tm_design, integrator, kernel):
+def test_kernel_equals_clear_reference(problem, tm_design, integrator):
     settings = dataclasses.replace(problem.settings, integrator=integrator, final_time=0.5)
     thetas = _designs(problem, tm_design)
-    new = simulate_batch(FAST[kernel], thetas, settings)  # v3: the lane kernel (no record)
-    recorded = simulate_batch(FAST[kernel], thetas, settings, record=True)  # v3: the one-design kernel
+    new = simulate_batch(CLOSED_LOOP, thetas, settings)  # the lane kernel (no record)
+    recorded = simulate_batch(CLOSED_LOOP, thetas, settings, record=True)  # the one-design kernel
     for name in ("status", "samples", "costs", "peak_input"):
         np.testing.assert_array_equal(getattr(new, name), getattr(recorded, name))
     new.input, new.state = recorded.input, recorded.state
-    old = simulate_batch(CLOSED_LOOP_V1, thetas, settings, record=True)
-    np.testing.assert_array_equal(new.status, old.status)
-    np.testing.assert_array_equal(new.samples, old.samples)
     assert np.sum(new.status == COMPLETED) >= 6 and np.sum(new.status == DIVERGED) >= 4
     for n, theta in enumerate(thetas):
         slow = simulate_reference(CLEAR_LOOP, theta, settings)
-        assert new.status[n] == slow["status"] or (new.status[n] == old.status[n] == DIVERGED), n
+        assert new.status[n] == slow["status"] or new.status[n] == DIVERGED, n
         assert new.samples[n] == slow["samples"], n
         if new.status[n] == COMPLETED:
-            for fast in (new, old):
-                assert _close(fast.costs[n], slow["costs"]), (n, fast.costs[n], slow["costs"])  # J1, J2
-                assert _close(fast.peak_input[n], slow["peak_input"]), n  # peak torques
+            assert _close(new.costs[n], slow["costs"]), (n, new.costs[n], slow["costs"])  # J1, J2
+            assert _close(new.peak_input[n], slow["peak_input"]), n  # peak torques
         elif slow["samples"] > 0:
             # a diverging run amplifies rounding without bound near its end: compare the torques,
             # the states and the peak torque where the clear run's state is still below 10 (rad, rad/s)
             calm = np.max(np.abs(slow["state"]), axis=1) < 10.0
             assert calm[0], n
-            for fast in (new, old):
-                k = np.nonzero(calm)[0]
-                assert _close(fast.input[n, k], slow["input"][k]), n
-                assert _close(fast.state[n, k], slow["state"][k]), n
-                assert _close(np.max(np.abs(fast.input[n, k]), axis=0), np.max(np.abs(slow["input"][k]), axis=0)), n
+            k = np.nonzero(calm)[0]
+            assert _close(new.input[n, k], slow["input"][k]), n
+            assert _close(new.state[n, k], slow["state"][k]), n
+            assert _close(np.max(np.abs(new.input[n, k]), axis=0), np.max(np.abs(slow["input"][k]), axis=0)), n
 
 
-@pytest.mark.parametrize("kernel", ["v2", "v3"])
 @pytest.mark.parametrize("integrator", ["euler", "rk4"])
-def test_relaxed_flags_still_catch_nan_inf_and_divergence(problem, tm_design, integrator, kernel):
+def test_overflow_nan_and_divergence_are_caught(problem, tm_design, integrator):
     """Gains that overflow the torque to inf, make it NaN (inf - inf), or blow the state up:
     all failures (diverged; with RK4 a stage state of inf can also make the mass matrix NaN,
-    dynamics-singular), at the same sample as the strict v1 kernel (with its outcome, but for
-    RK4's overflowing torques, where an inf or a 1e300 stage state names either failure)."""
+    dynamics-singular), at the first samples, in the lane and the one-design kernel alike."""
     settings = dataclasses.replace(problem.settings, integrator=integrator, final_time=0.5)
     thetas = np.repeat(_tm(tm_design), 4, axis=0)
     g = plant.GAINS.start
     thetas[0, g] = 1e308  # kp1 e1 overflows: u = inf
     thetas[1, g], thetas[1, g + 2] = 1e308, -1e308  # kp1 e1 + kd1 de1 = inf - inf: NaN
     thetas[2, plant.GAINS] *= 40.0  # the state grows past 1e100 (or to inf / NaN)
-    new, old = simulate_batch(FAST[kernel], thetas, settings), simulate_batch(CLOSED_LOOP_V1, thetas, settings)
+    new, old = simulate_batch(CLOSED_LOOP, thetas, settings), simulate_batch(ONE_DESIGN, thetas, settings)
     assert new.status[3] == COMPLETED and new.status[2] == DIVERGED
     assert set(new.status[:2]) <= ({DIVERGED} if integrator == "euler" else {DIVERGED, DYNAMICS_FAILED})
     np.testing.assert_array_equal(new.status[2:] if integrator == "rk4" else new.status,
@@ -110,10 +100,10 @@ def test_time_only_table_equals_per_design_reference(problem, tm_design):
     """The tabulated reference gives the evaluated one's results: bit for bit with Euler (same
     sample times), within 1e-12 with RK4 (the last stage at t_(i+1) rather than t_i + dt)."""
     thetas = _designs(problem, tm_design)[:8]
-    evaluated = dataclasses.replace(CLOSED_LOOP_V2, reference_is_time_only=False)
+    evaluated = dataclasses.replace(ONE_DESIGN, reference_is_time_only=False)
     for integrator, rtol in (("euler", 0.0), ("rk4", 1e-12)):
         settings = dataclasses.replace(problem.settings, integrator=integrator, final_time=0.5)
-        a, b = simulate_batch(CLOSED_LOOP_V2, thetas, settings), simulate_batch(evaluated, thetas, settings)
+        a, b = simulate_batch(ONE_DESIGN, thetas, settings), simulate_batch(evaluated, thetas, settings)
         np.testing.assert_array_equal(a.status, b.status)
         np.testing.assert_allclose(a.costs, b.costs, rtol=rtol, atol=0)
 
@@ -135,6 +125,11 @@ def test_closed_loop_refuses_flags_that_hide_failures():
         dataclasses.replace(CLOSED_LOOP, n_work=0)
     with pytest.raises(ValueError, match="kernel must be one of"):
         get_problem("serial-parallel-3dof", kernel="v4")
+    for retired in ("v1", "v2"):  # retired in 0.2.0: the error names the valid ones and the release that had it
+        with pytest.raises(ValueError, match=rf"one of \('v3', 'generated'\), got '{retired}': kernel {retired} of "
+                                             r"serial-parallel-3dof, retired in mechatron 0\.2\.0 \(`pip install "
+                                             r"mechatron==0\.1\.0` has it\)"):
+            get_problem("serial-parallel-3dof", kernel=retired)
     assert isinstance(CLOSED_LOOP, ClosedLoop) and get_problem("serial-parallel-3dof").describe()["kernel"] == "v3"
 
 

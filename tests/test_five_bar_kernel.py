@@ -1,11 +1,10 @@
-"""The 5R v2 loop against a clear reduced-model loop and the v1 loop.
+"""The 5R loop (kernel v2, the one compiled loop) against a clear reduced-model loop.
 
-v2 (``problems.five_bar.CLOSED_LOOP_V2``) computes the per-design constants once (``prepare``),
-one sincos per actuated angle per state, shares the pose between the dynamics and the cost and
-inlines every part, under relaxed float flags without ``nnan``/``ninf``/``reassoc``. It cannot be
-bit-identical to v1 (``tests/test_regression_five_bar.py`` holds v1); it must agree within 1e-10
-relative and fail where v1 fails, at the same sample. The complex-step gradients run through v2
-(the default) in ``tests/test_five_bar_problem.py``.
+v2 (``problems.five_bar.CLOSED_LOOP``) computes the per-design constants once (``prepare``), one
+sincos per actuated angle per state, shares the pose between the dynamics and the cost and inlines
+every part, under relaxed float flags without ``nnan``/``ninf``/``reassoc``. It must agree with the
+clear loop within 1e-10 relative and fail where it fails, at the same sample. The complex-step
+gradients run through it in ``tests/test_five_bar_problem.py``. (Kernel v1 was retired in 0.2.0.)
 """
 
 import dataclasses
@@ -16,7 +15,7 @@ import pytest
 from mechatron.controllers import joint_pid_dead_zone
 from mechatron.plants import five_bar as plant
 from mechatron.problems import get_problem
-from mechatron.problems.five_bar import CLOSED_LOOP_V1, CLOSED_LOOP_V2
+from mechatron.problems.five_bar import CLOSED_LOOP
 from mechatron.simulation import (COMPLETED, DIVERGED, DYNAMICS_FAILED, REFERENCE_FAILED, simulate_batch,
                                   simulate_reference)
 
@@ -52,8 +51,9 @@ def _clear_cost(theta, t, q, dq, e, u, cost):
     cost[:] = e[0] ** 2, e[1] ** 2, abs(np.linalg.det(J)) / np.sum(J * J)
 
 
-CLEAR_LOOP = dataclasses.replace(CLOSED_LOOP_V1, output=_clear_output, dynamics=_clear_dynamics,
-                                 running_cost=_clear_cost, control=joint_pid_dead_zone.py_func)
+CLEAR_LOOP = dataclasses.replace(CLOSED_LOOP, output=_clear_output, dynamics=_clear_dynamics,
+                                 running_cost=_clear_cost, control=joint_pid_dead_zone.py_func,
+                                 reference=plant.reference_kernel, prepare=None, n_work=0, fastmath=frozenset())
 
 
 @pytest.fixture(scope="module")
@@ -91,35 +91,33 @@ def _close(a, b):
 
 
 @pytest.mark.parametrize("integrator", ["euler", "rk4"])
-def test_v2_equals_v1_and_the_clear_loop(problem, thetas, integrator):
+def test_loop_equals_the_clear_loop(problem, thetas, integrator):
     settings = dataclasses.replace(problem.settings, integrator=integrator)
-    new = simulate_batch(CLOSED_LOOP_V2, thetas, settings, record=True)
-    old = simulate_batch(CLOSED_LOOP_V1, thetas, settings, record=True)
-    np.testing.assert_array_equal(new.status, old.status)
-    np.testing.assert_array_equal(new.samples, old.samples)
+    new = simulate_batch(CLOSED_LOOP, thetas, settings, record=True)
     assert np.all(new.status[:6] == COMPLETED)
     assert new.status[10] == DIVERGED and new.status[11] == REFERENCE_FAILED and new.status[12] == DYNAMICS_FAILED
     assert new.status[13] != COMPLETED and new.status[14] != COMPLETED and max(new.samples[13:]) <= 2
-    for n in np.flatnonzero(new.status == COMPLETED):
-        assert _close(new.costs[n], old.costs[n]), (n, new.costs[n], old.costs[n])  # J1, J2, J3
-        assert _close(new.peak_input[n], old.peak_input[n]), n  # peak torques
-    calm = np.max(np.abs(old.state[10, : old.samples[10]]), axis=1) < 10.0  # before the blow-up
-    assert calm[:5].all() and _close(new.input[10, : old.samples[10]][calm], old.input[10, : old.samples[10]][calm])
-    for n in (0, 6, 10, 11, 12):  # the clear loop: plain Python, numpy matrices
+    for n in (0, 1, 6, 10, 11, 12):  # the clear loop: plain Python, numpy matrices
         slow = simulate_reference(CLEAR_LOOP, thetas[n], settings)
         assert slow["status"] == new.status[n] and slow["samples"] == new.samples[n], n
         if slow["status"] == COMPLETED:
             assert _close(new.costs[n], slow["costs"]), (n, new.costs[n], slow["costs"])
             assert _close(new.peak_input[n], slow["peak_input"]), n
+        elif slow["status"] == DIVERGED:  # before the blow-up
+            calm = np.max(np.abs(slow["state"]), axis=1) < 10.0
+            k = np.flatnonzero(calm)
+            assert calm[:5].all() and _close(new.input[n, k], slow["input"][k]), n
 
 
 def test_kernel_option():
     assert get_problem("five-bar").describe()["kernel"] == "v2"
-    assert get_problem("five-bar", kernel="v1", index_samples="n").closed_loop is CLOSED_LOOP_V1
-    assert get_problem("five-bar", index_samples="n").closed_loop is CLOSED_LOOP_V2
+    assert get_problem("five-bar", index_samples="n").closed_loop is CLOSED_LOOP
     # the default sums Fig. 4's n + 1 samples: the same loop with the last sample's cost added
-    paper = get_problem("five-bar", kernel="v1").closed_loop
-    assert paper.final_sample_cost and paper == dataclasses.replace(CLOSED_LOOP_V1, final_sample_cost=True)
+    paper = get_problem("five-bar").closed_loop
+    assert paper.final_sample_cost and paper == dataclasses.replace(CLOSED_LOOP, final_sample_cost=True)
     with pytest.raises(ValueError, match="kernel must be one of"):
         get_problem("five-bar", kernel="v3")
-    assert not {"nnan", "ninf", "reassoc"} & CLOSED_LOOP_V2.fastmath
+    with pytest.raises(ValueError, match=r"one of \('v2',\), got 'v1': kernel v1 of five-bar, retired in mechatron "
+                                         r"0\.2\.0 \(`pip install mechatron==0\.1\.0` has it\)"):
+        get_problem("five-bar", kernel="v1")
+    assert not {"nnan", "ninf", "reassoc"} & CLOSED_LOOP.fastmath
