@@ -1,7 +1,8 @@
 """MOEED and MODE runs stay the same across changes to the G that pymoo sees.
 
 ``tests/data/algorithm_regression_3dof.npz`` was written by
-``tests/data/make_algorithm_regression.py`` on the code before G was re-encoded (issue 8):
+``tests/data/make_algorithm_regression.py`` (on the code before G was re-encoded, issue 8; recorded
+again on kernel v3 when kernels v1 and v2 were retired in mechatron 0.2.0):
 our algorithms rank on tier, violation count and constraint distance, so their runs must
 not move. What "not move" means across CPUs (tests/rounding.py): every decision the runs
 made (the designs in the population and archive, their violation counts, the evaluations
@@ -31,7 +32,7 @@ def test_moeed_and_mode_runs_unchanged(tmp_path):
                    check=True, capture_output=True)
     old, new = np.load(DATA / "algorithm_regression_3dof.npz"), np.load(out)
     assert sorted(old.files) == sorted(new.files)
-    problem = get_problem("serial-parallel-3dof", final_time=1.0, kernel="v1")  # the fixture's problem
+    problem = get_problem("serial-parallel-3dof", final_time=1.0)  # the fixture's problem
 
     def simulated(X):
         e = evaluate(problem, X)

@@ -1,16 +1,16 @@
-"""The 5R v1 loop stays bit-identical to the code before the v2 kernel (paper 2's committed results).
+"""The 5R loop (kernel v2) stays identical to its recorded results.
 
-``tests/data/five_bar_regression.npz`` was written by ``tests/data/make_five_bar_regression.py`` on
-that code (random box designs, the Table 3 designs with jittered gains, a diverging one; Euler and
-RK4); the script now runs ``kernel="v1"``.
+``tests/data/five_bar_regression.npz`` was written by ``tests/data/make_five_bar_regression.py``
+(random box designs, the Table 3 designs with jittered gains, a diverging one; Euler and RK4); it
+was recorded again on kernel v2 when v1 was retired (mechatron 0.2.0).
 
 Statuses, failures, sample counts and violation counts must come out identical; the float arrays
 equal on the designs that did not fail within their own sensitivity to rounding (tests/rounding.py;
 a diverging design's accumulated torque excess grows without bound until the divergence is caught,
-so its last bits are amplified without bound). Not bit for bit: the v1 loop's last bits depend on how numba compiled it (on the
-code before v2 too, the loop loaded from numba's disk caches differs from a fresh compile in the
-last bits of a few designs' J2, peak torques and constraint distance, and a fresh clone differs
-from a warm checkout), so a bitwise check would test the compile path, not the code.
+so its last bits are amplified without bound). Not bit for bit: under its relaxed float flags the
+loop's last bits can depend on how numba compiled it (in 0.1.0 the v1 loop loaded from numba's disk
+caches differed from a fresh compile in the last bits of a few designs' J2, peak torques and
+constraint distance), so a bitwise check would test the compile path, not the code.
 """
 
 import importlib.util
@@ -27,7 +27,7 @@ DATA = Path(__file__).parent / "data"
 
 
 @pytest.mark.slow
-def test_five_bar_v1_bit_identical(tmp_path):
+def test_five_bar_loop_unchanged(tmp_path):
     out = tmp_path / "now.npz"
     env = {**os.environ, "MECHATRON_CACHE_DIR": str(tmp_path / "kernel-cache")}  # a fresh compile
     subprocess.run([sys.executable, str(DATA / "make_five_bar_regression.py"), str(out)],
@@ -55,12 +55,12 @@ def _maker():
 @pytest.mark.parametrize("integrator", ["euler", "rk4"])
 def test_five_bar_paper_samples_against_the_fixture(integrator):
     """``index_samples="paper"`` (Fig. 4's n + 1 samples) on the fixture's designs: the same motion,
-    statuses, peaks and violations as the fixture (the left sum, v1); each index larger by exactly
+    statuses, peaks and violations as the fixture (the left sum); each index larger by exactly
     its integrand at the last sample t_n times dt."""
     from mechatron.problems import get_problem
 
     old = np.load(DATA / "five_bar_regression.npz")
-    p = get_problem("five-bar", integrator=integrator, final_time=0.5, kernel="v1", index_samples="paper")
+    p = get_problem("five-bar", integrator=integrator, final_time=0.5, index_samples="paper")
     X = _maker().fixture_designs(p)
     r = p.simulate(X, record=True)
     assert list(r.status) == list(old[f"{integrator}_status"]) and list(r.failure) == list(old[f"{integrator}_failure"])

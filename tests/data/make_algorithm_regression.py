@@ -17,8 +17,8 @@ out = {}
 with tempfile.TemporaryDirectory() as tmp:
     for algorithm, options in (("moeed", {"pop_size": 20, "second_pop_size": 40, "eef": 0.5}),
                                ("mode", {"pop_size": 20})):
-        # kernel "v1": the loop the fixture was written with (the v2 default moves runs by rounding)
-        config = RunConfig(problem="serial-parallel-3dof", problem_options={"final_time": 1.0, "kernel": "v1"},
+        # the current kernel (v3; recorded again when kernels v1 and v2 were retired in 0.2.0)
+        config = RunConfig(problem="serial-parallel-3dof", problem_options={"final_time": 1.0},
                            algorithm=algorithm, algorithm_options=options, evaluations=640, seed=7,
                            checkpoint_seconds=None)
         start_run(config, f"{tmp}/{algorithm}")

@@ -1,5 +1,5 @@
-"""Generate the 5R regression fixture (written on the code before the v2 kernel; uses kernel="v1" where
-the problem offers the choice, and index_samples="n"): 16 random box designs, the two Table 3 designs with 8 gain-jittered copies
+"""Generate the 5R regression fixture (on the current kernel, v2: recorded again when v1 was retired in
+0.2.0; index_samples="n" where the problem offers the choice): 16 random box designs, the two Table 3 designs with 8 gain-jittered copies
 each, one diverging copy (kd1 = 5.5), Euler and RK4, 0.5 s.
 
 ``compute(rng)`` moves every design by one rounding unit first (tests/rounding.py), for the rounding
@@ -31,7 +31,7 @@ def fixture_designs(p) -> np.ndarray:
 
 def compute(rng=None) -> dict:
     """The fixture's arrays; with ``rng``, on designs moved by one rounding unit (random signs)."""
-    opts = {"kernel": "v1"} if "kernel" in inspect.signature(FiveBar).parameters else {}
+    opts = {}
     if "index_samples" in inspect.signature(FiveBar).parameters:
         opts["index_samples"] = "n"  # the left Riemann sum the fixture was written with
     out = {}

@@ -1,4 +1,5 @@
-"""Generate the 3-DOF regression fixture (run on the code before a base change); the v1 kernel (the fixture predates v2).
+"""Generate the 3-DOF regression fixture (run on the code before a base change), on the current kernel (v3;
+recorded again when kernels v1 and v2 were retired in 0.2.0).
 
 ``compute(rng)`` moves every design input by one rounding unit first (tests/rounding.py), for the
 rounding spread the test compares against; ``compute()`` is the fixture. Usage: python THIS OUT.npz
@@ -21,7 +22,7 @@ def compute(rng=None) -> dict:
 
     out = {}
     for integ in ("euler", "rk4"):
-        p = get_problem("serial-parallel-3dof", integrator=integ, kernel="v1")
+        p = get_problem("serial-parallel-3dof", integrator=integ)
         draw = np.random.default_rng(2026)
         X = draw.uniform(p.xl, p.xu, (32, p.n_var))
         results = {"random": p.simulate(moved(X))}
