@@ -2,8 +2,8 @@
 
     python benchmarks/bench_evaluator.py [--population 2000] [--repeats 5] [--integrator euler]
 
-The problem's default kernel (v2; ``--kernel v1`` for the earlier one; ``bench_kernels.py``
-compares the two in one process). Population: seed 000's Table 6 triangle-marker design (lengths of our choice) with
+The problem's default kernel (v3; ``--kernel generated`` for the plant generated from its
+Lagrangian; ``bench_kernels.py`` compares v3's lane and one-design kernels in one process). Population: seed 000's Table 6 triangle-marker design (lengths of our choice) with
 +-0.1% perturbations of its gains, so every design runs the full 2000 Euler steps.
 Also times the geometric path (``problem.simulate`` on 64-variable vectors) and the
 slow plain-Python reference simulator on a few designs, and prints the ratio.
@@ -29,7 +29,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--integrator", choices=["euler", "rk4"], default="euler")
     parser.add_argument("--reference-designs", type=int, default=3)
-    parser.add_argument("--kernel", choices=["v2", "v1"], default="v2")
+    parser.add_argument("--kernel", choices=["v3", "generated"], default="v3")
     args = parser.parse_args()
 
     problem = get_problem("serial-parallel-3dof", integrator=args.integrator, kernel=args.kernel)

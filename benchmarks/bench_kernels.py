@@ -1,11 +1,13 @@
-"""Old (v1) against new (v2, v3) closed-loop kernels, in one process, on the same population.
+"""The compiled closed-loop kernels, in one process, on the same population.
 
     python benchmarks/bench_kernels.py [--population 1000] [--repeats 7] [--five-bar-population 200]
     (--population 0 skips the 3-DOF, --five-bar-population 0 the five-bar)
 
 The host is shared and its speed drifts, so the variants run interleaved (A, B, A, B, ...)
-and each is summarised by its best and median time; the ratio is old / new. The 3-DOF runs v1, v2
-and v3 (the default: v2's arithmetic on 16 designs at a time, the lane kernel); the five-bar v1, v2.
+and each is summarised by its best and median time; the ratio is old / new. The 3-DOF runs its
+kernel (v3) without its lane kernel ("one-design", lanes=0) and with it ("v3": 16 designs at a time);
+the five-bar its kernel (v2). (Kernels v1 and v2 of the 3-DOF and v1 of the five-bar were retired in
+mechatron 0.2.0; ``mechatron==0.1.0``'s copy of this script compares them.)
 3-DOF: seed 000's TM design with +-0.1% gain perturbations (every design runs the full
 2000 steps), Euler and RK4. Five-bar: the Table 3 synergetic design with +-0.1% gain
 perturbations (every design runs the full 1000 steps of 5 ms), Euler and RK4.
@@ -23,9 +25,10 @@ import numpy as np
 from mechatron.io import example_design_path, load_design, physical_arguments
 from mechatron.plants import five_bar as plant_five_bar
 from mechatron.plants import serial_parallel_3dof as plant
-from mechatron.problems.serial_parallel_3dof import (CLOSED_LOOP, CLOSED_LOOP_V1, CLOSED_LOOP_V2, INITIAL_STATE,
-                                                     TORQUE_LIMIT)
+from mechatron.problems.serial_parallel_3dof import CLOSED_LOOP, INITIAL_STATE, TORQUE_LIMIT
 from mechatron.simulation import SimulationSettings, simulate_batch
+
+ONE_DESIGN = dataclasses.replace(CLOSED_LOOP, lanes=0, lane_parts=None)  # v3 without its lane kernel
 
 
 def interleaved(runs: dict, repeats: int) -> dict:
@@ -41,7 +44,7 @@ def interleaved(runs: dict, repeats: int) -> dict:
     return times
 
 
-def report(label: str, n: int, times: dict, old: str = "v1") -> None:
+def report(label: str, n: int, times: dict, old: str) -> None:
     for name, t in times.items():
         print(f"  {label} {name}: best {min(t):.3f} s  median {np.median(t):.3f} s  ->  "
               f"{n / min(t):,.0f} evaluations/s (best), {n / np.median(t):,.0f} (median)")
@@ -62,13 +65,13 @@ def three_dof(population: int, repeats: int) -> None:
                                       integrator=integrator)
         out = {}
         runs = {name: (lambda loop=loop, name=name: out.__setitem__(name, simulate_batch(loop, theta, settings)))
-                for name, loop in (("v1", CLOSED_LOOP_V1), ("v2", CLOSED_LOOP_V2), ("v3", CLOSED_LOOP))}
+                for name, loop in (("one-design", ONE_DESIGN), ("v3", CLOSED_LOOP))}
         times = interleaved(runs, repeats)
         full = np.mean(out["v3"].samples == settings.n_steps + 1)
-        rel = {k: np.max(np.abs(out[k].costs - out["v1"].costs) / np.abs(out["v1"].costs)) for k in ("v2", "v3")}
+        same = out["v3"].costs.tobytes() == out["one-design"].costs.tobytes()
         print(f"3-DOF {integrator}, {settings.n_steps} steps, {population} designs, {full:.0%} full length, "
-              f"max relative J difference v2-v1 {rel['v2']:.1e}, v3-v1 {rel['v3']:.1e}")
-        report(f"3-DOF {integrator}", population, times)
+              f"lane and one-design kernels {'bit for bit equal' if same else 'DIFFER'}")
+        report(f"3-DOF {integrator}", population, times, old="one-design")
 
 
 def five_bar(population: int, repeats: int) -> None:
@@ -83,13 +86,12 @@ def five_bar(population: int, repeats: int) -> None:
         settings = dataclasses.replace(problem.settings, integrator=integrator)
         out = {}
         runs = {name: (lambda loop=loop, name=name: out.__setitem__(name, simulate_batch(loop, theta, settings)))
-                for name, loop in (("v1", fb.CLOSED_LOOP_V1), ("v2", fb.CLOSED_LOOP_V2))}
+                for name, loop in (("v2", fb.CLOSED_LOOP),)}
         times = interleaved(runs, repeats)
         full = np.mean(out["v2"].samples == settings.n_steps + 1)
-        rel = np.max(np.abs(out["v2"].costs - out["v1"].costs) / np.abs(out["v1"].costs))
         print(f"five-bar {integrator}, {settings.n_steps} steps, {population} designs (synergetic, gains +-0.1%), "
-              f"{full:.0%} full length, max relative J difference v2-v1 {rel:.1e}")
-        report(f"five-bar {integrator}", population, times)
+              f"{full:.0%} full length")
+        report(f"five-bar {integrator}", population, times, old="v2")
 
 
 def main() -> None:
