@@ -632,7 +632,7 @@ def test_a_run_on_a_retired_kernel_is_refused_on_resume_and_continues_when_accep
         resume_run(old)
     assert _snapshot(old) == before
     refused = runner.invoke(app, ["resume", str(old)])
-    assert refused.exit_code == 1 and "--accept-kernel-change" in refused.output and "mechatron==0.1.0" in refused.output
+    assert refused.exit_code == 2 and "--accept-kernel-change" in refused.output and "mechatron==0.1.0" in refused.output
     assert _snapshot(old) == before
     v2 = tmp_path / "v2"
     shutil.copytree(old, v2)
