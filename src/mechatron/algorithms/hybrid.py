@@ -49,7 +49,8 @@ from pymoo.core.termination import NoTermination
 from mechatron.algorithms.de import BOUND_HANDLING, handle_bounds, rand1_bin
 from mechatron.algorithms.dominance import (FAILED, FEASIBLE, Evaluation, best_index, constrained_dominates,
                                             population_evaluation)
-from mechatron.algorithms.moeed import PYMOO_OPTIONS, _interval, _population_state, refuse_unknown_options
+from mechatron.algorithms.moeed import _population_state
+from mechatron.algorithms.moeed_config import PYMOO_OPTIONS, _interval, refuse_unknown_options
 from mechatron.algorithms.sqp import FAILURE_VALUE, Derivatives, _FineSearch, evaluate_with_gradients  # noqa: F401
 from mechatron.statedata import field as _field
 
