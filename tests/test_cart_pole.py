@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from mechatron.experiments import RunConfig, start_run
+from mechatron.explore.views import card_views
 from mechatron.problems import get_problem, problem_names
 from mechatron.simulation import simulate_batch
 
@@ -58,7 +59,7 @@ def test_an_lqr_design_balances_the_pole_and_lanes_agree(problem):
     x, th = result.state[0, -1, 0], result.state[0, -1, 1]
     assert abs(th) < 1e-3 and abs(x) < 1e-2
     assert result.max_abs_torque[0, 0] < problem.settings.input_limit[0]
-    titles = [v["title"] for v in problem.card_views(np.array(BALANCING), result)]
+    titles = [v["title"] for v in card_views(problem, np.array(BALANCING), result)]
     assert titles == ["x over time", "th over time", "inputs against their limits",
                       "link outlines (holes C at x = 0, B at x = a)", "physical parameters (SI) and gains"]
     # without feedback the pole falls: a large deviation, and no failure

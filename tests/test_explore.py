@@ -25,6 +25,7 @@ from mechatron.cli import app as cli_app
 from mechatron.experiments import RunConfig, start_run
 from mechatron.explore import create_app, figures
 from mechatron.explore.runs import RunView, mcdm_picks, parse_weights, read_csv_table
+from mechatron.explore.views import card_views
 
 FIXTURE = Path(__file__).parent / "data" / "explore_run"
 CHROMIUM = "/usr/bin/chromium"
@@ -151,7 +152,7 @@ def test_mcdm_picks():
 
 
 def test_card_views_of_each_problem():
-    """The hook's default works for a user's own system; the 3-DOF and five-bar draw their links."""
+    """The default views work for a user's own system; the 3-DOF and five-bar draw their links."""
     import mechatron.examples.one_link_arm  # noqa: F401 (registers "one-link-arm")
     from mechatron.problems import get_problem
 
@@ -159,7 +160,7 @@ def test_card_views_of_each_problem():
         problem = get_problem(name)
         x = (problem.xl + problem.xu) / 2
         result = problem.simulate(x[None], record=True)
-        views = problem.card_views(x, result)
+        views = card_views(problem, x, result)
         kinds = [v["kind"] for v in views]
         assert "table" in kinds and kinds.count("lines") >= 2, name
         titles = " | ".join(v["title"] for v in views)

@@ -108,7 +108,7 @@ def test_doc_matches_module():
     for block in excerpts:
         assert block in source, f"doc excerpt is not verbatim in the module:\n{block}"
     # the part signatures the doc lists are the simulator's
-    simulation = (ROOT / "src" / "mechatron" / "simulation.py").read_text()
+    simulation = (ROOT / "src" / "mechatron" / "simulation" / "__init__.py").read_text()  # the parts' signatures
     for signature in ("(theta, t, r, dr) -> bool", "(theta, q, dq, y, dy, Jy) -> bool", "(theta, e, de, ie, Jy, u) -> None",
                       "(theta, q, dq, u, ddq) -> bool", "(theta, t, q, dq, e, u, cost) -> None"):
         assert f"`{signature}`" in doc and signature in simulation

@@ -1,7 +1,6 @@
 """Design cards: a front member simulated again (``record=True``), its views and a robustness check.
 
-The views come from the problem's :meth:`~mechatron.problems.CoDesignProblem.card_views`
-hook (plain data); :mod:`mechatron.explore.figures` draws them. Simulations run one at a
+The views come from :func:`mechatron.explore.views.card_views` (plain data); :mod:`mechatron.explore.figures` draws them. Simulations run one at a
 time (``SIMULATION_LOCK``): the numba kernels run in parallel on their own.
 """
 
@@ -11,6 +10,7 @@ import threading
 
 import numpy as np
 
+from mechatron.explore.views import card_views
 from mechatron.io import result_summary
 from mechatron.robust import RobustProblem, Scenarios, robust, table5_offsets
 
@@ -44,8 +44,7 @@ def design_card(problem, x, F) -> dict:
     with SIMULATION_LOCK:
         result = problem.simulate(x[None], record=True)
     summary = result_summary(problem, result, 0)
-    hook = getattr(problem, "card_views", None)
-    views = hook(x, result, 0) if callable(hook) else []
+    views = card_views(problem, x, result, 0)
     objectives = [(n, float(f), summary.get(n)) for n, f in zip(names, F)]
     return {"objectives": objectives, "summary": summary, "views": views, "note": ""}
 
@@ -64,8 +63,7 @@ def _robust_card(problem: RobustProblem, x, F, names) -> dict:
     per_scenario = {"kind": "table", "title": f"each of the {problem.n_scenarios} scenarios (the objectives are "
                     f"their {statistic}; failed in {100 * summary['failure_share']:.3g} %)",
                     "columns": ["scenario", *names, "status", "failure"], "rows": rows}
-    hook = getattr(nominal, "card_views", None)
-    views = hook(x, recorded, 0) if callable(hook) else []
+    views = card_views(nominal, x, recorded, 0)
     for view in views:
         view["title"] = f"{view['title']} (nominal)"
     objectives = [(n, float(f), summary.get(n)) for n, f in zip(names, F)]

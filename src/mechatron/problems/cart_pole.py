@@ -25,7 +25,7 @@ import numpy as np
 
 from mechatron.controllers import pid_gain_names, summed_pid
 from mechatron.geometry import ALUMINIUM_DENSITY, LinkShape, PointMass, inertial_parameters
-from mechatron.problems.base import CoDesignProblem, card_input_view, card_link_views, card_parameter_view, lines_view
+from mechatron.problems.base import CoDesignProblem
 from mechatron.simulation import SimulationSettings, tracking_and_effort_cost
 
 GRAVITY = 9.81  # m/s^2
@@ -96,15 +96,6 @@ class CartPole(CoDesignProblem):
                                         input_limit=(float(force_limit),), dt=dt, final_time=final_time,
                                         integrator=integrator),
             executor=executor)
-
-    def card_views(self, x, result, i: int = 0) -> list[dict]:
-        """The cart's position and the pole's angle over time against the set point (not one against
-        the other), then the default force, pole outline and parameter views."""
-        t = np.asarray(result.time, dtype=float)
-        views = [lines_view(f"{name} over time", "time (s)", f"{name} ({unit})",
-                            [("set point", t, result.reference[i][:, k], {"dash": True}), (name, t, result.path[i][:, k])])
-                 for k, (name, unit) in enumerate(self.output_labels)]
-        return [*views, card_input_view(self, result, i), *card_link_views(self, x), card_parameter_view(self, x)]
 
     def link_shapes(self, X) -> list[LinkShape]:
         """The pole's :class:`LinkShape` of designs ``X`` (N, 9), fields (N,)."""

@@ -41,8 +41,7 @@ import numpy as np
 from mechatron.controllers import joint_pid_dead_zone, pid_gain_names
 from mechatron.geometry import ALUMINIUM_DENSITY, LinkShape, five_bar_lumped_masses, inertial_parameters
 from mechatron.plants import five_bar as plant
-from mechatron.problems.base import (CoDesignProblem, SimulationResult, card_input_view, card_link_views,
-                                     card_parameter_view, lines_view)
+from mechatron.problems.base import CoDesignProblem, SimulationResult
 from mechatron.problems.kernels import CURRENT_KERNELS, check_kernel
 from mechatron.references import planar_path
 from mechatron.simulation import COMPLETED, DYNAMICS_FAILED, FAILURE_NAMES, ClosedLoop, SimulationSettings
@@ -462,22 +461,6 @@ class FiveBar(CoDesignProblem):
             except plant.AssemblyError:
                 pass
         return out
-
-    def card_views(self, x, result, i: int = 0) -> list[dict]:
-        """Design-card views (:meth:`CoDesignProblem.card_views`): the end-effector path
-        (forward kinematics) against the desired circle, the torques against their limits, the
-        manipulability along the task, the link outlines and the physical parameters."""
-        t = np.asarray(result.time, dtype=float)
-        kin = self.task_kinematics(x, result.path[i])
-        desired, p = self.task_points(t), kin["end_effector"]
-        return [lines_view("end-effector path against the desired path", "x (m)", "y (m)",
-                           [("desired path", desired[:, 0], desired[:, 1], {"dash": True}),
-                            ("end effector", p[:, 0], p[:, 1])], equal=True),
-                card_input_view(self, result, i),
-                lines_view("manipulability along the task", "time (s)", "sqrt(det A) / tr A",
-                           [("manipulability", t, kin["manipulability"])],
-                           hlines=[{"y": 0.5, "name": "isotropic (1/2)"}]),
-                *card_link_views(self, x), card_parameter_view(self, x)]
 
     def task_points(self, time) -> np.ndarray:
         """The desired end-effector path (T, 2) m at ``time`` (T,) s (this problem's path and time law)."""
