@@ -96,6 +96,9 @@ def _print_summary(summary) -> None:
     else:
         table.add_row("archive size", f"{summary.archive_size:,}")
     table.add_row("elapsed", f"{summary.elapsed_seconds:,.1f} s")
+    share = getattr(summary, "evaluation_share", None)
+    if share is not None:
+        table.add_row("evaluating", f"{summary.evaluation_seconds:,.1f} s ({100 * share:.0f}% of the wall time)")
     for name, path in summary.paths.items():
         table.add_row(name, escape(str(path)))
     console.print(table)

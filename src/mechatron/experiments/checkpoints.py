@@ -33,11 +33,12 @@ def _engine_kind(state) -> str:
 
 
 def _checkpoint_bytes(config: RunConfig, state: EngineState | HybridState | PymooState, history: list,
-                      elapsed: float, fronts: list | None = None) -> bytes:
-    """``checkpoint.npz``: the checkpoint as data (:func:`mechatron.statedata.data_file_bytes`)."""
+                      elapsed: float, fronts: list | None = None, evaluation_seconds: float = 0.0) -> bytes:
+    """``checkpoint.npz``: the checkpoint as data (:func:`mechatron.statedata.data_file_bytes`);
+    ``elapsed`` and ``evaluation_seconds``: the run's wall time and the time inside its evaluations (s)."""
     tree = {"config": config.to_dict(), "engine": _engine_kind(state), "state": state.to_data(),
-            "history": history, "elapsed_seconds": float(elapsed), "mechatron_version": __version__,
-            "fronts": list(fronts or [])}
+            "history": history, "elapsed_seconds": float(elapsed), "evaluation_seconds": float(evaluation_seconds),
+            "mechatron_version": __version__, "fronts": list(fronts or [])}
     return data_file_bytes(tree, CHECKPOINT_FORMAT, CHECKPOINT_VERSION)
 
 
@@ -46,8 +47,8 @@ _CHECKPOINT_HINT = "it was left untouched; restore it from a copy, or start the 
 
 def load_checkpoint(path: str | os.PathLike) -> dict:
     """The checkpoint in ``path``: ``{"config" (dict), "state" (EngineState, HybridState, PymooState or a
-    registered engine's state),
-    "history" (list of dicts), "elapsed_seconds", "mechatron_version", "fronts"}``.
+    registered engine's state), "history" (list of dicts), "elapsed_seconds", "evaluation_seconds"
+    (0.0 in checkpoints written before it was recorded), "mechatron_version", "fronts"}``.
 
     ``checkpoint.npz`` (version 2) is data, read without pickle; a ``.pkl`` path is read as a version-1
     checkpoint (:func:`_load_legacy_checkpoint`: a pickle resolving only :data:`_LEGACY_GLOBALS`).
@@ -77,6 +78,10 @@ def _checked_checkpoint(path: Path, data) -> dict:
             and all(isinstance(row, dict) for row in data["history"])
             and isinstance(data.get("elapsed_seconds", 0.0), (int, float)) and isinstance(data.get("fronts", []), list)):
         raise CheckpointError(f"the checkpoint {path} does not hold a run (config, engine, state, history); {hint}")
+    seconds = data.setdefault("evaluation_seconds", 0.0)
+    if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) or not 0 <= seconds < float("inf"):
+        raise CheckpointError(f"the checkpoint {path}: evaluation_seconds must be a finite number >= 0, "
+                              f"got {seconds!r}; {hint}")
     try:
         data["state"] = state_classes()[data["engine"]].from_data(data["state"])
         fronts = data.get("fronts", [])

@@ -300,6 +300,14 @@ class RunSummary:
     message: str = ""
     budget: int | None = None  # the evaluations asked for (RunConfig.evaluations)
     best: dict | None = None  # hybrid and de: J, status, SQP iterations of the best design
+    evaluation_seconds: float | None = None  # wall time inside the problem's evaluations (None: not recorded)
+
+    @property
+    def evaluation_share(self) -> float | None:
+        """``evaluation_seconds / elapsed_seconds`` (the evaluator's share of the wall time), or None."""
+        if self.evaluation_seconds is None or not self.elapsed_seconds > 0:
+            return None
+        return self.evaluation_seconds / self.elapsed_seconds
 
     @property
     def warnings(self) -> list[str]:

@@ -231,7 +231,10 @@ def _check_run_info(path: Path, info: Any) -> dict:
     if timings is not None:
         for key in ("created", "last_started", "finished"):
             timings.get(key, "str", none=True)
-        timings.get("elapsed_seconds", "number", low=0)
+        elapsed = timings.get("elapsed_seconds", "number", low=0)
+        evaluating = timings.get("evaluation_seconds", "number", low=0)  # absent in runs before it was recorded
+        if elapsed is not None and evaluating is not None and evaluating > elapsed * (1 + 1e-9) + 1e-6:
+            timings.fail("evaluation_seconds", f"a number of seconds <= elapsed_seconds ({elapsed})", evaluating)
         timings.get("sessions", "int", low=1)
     files = f.sub("files")
     if files is not None:

@@ -20,8 +20,12 @@ Files in the run directory:
   versions (mechatron, numpy, numba, pymoo, python; ``host``: the CPU, its instruction sets and
   numba's target, :func:`~mechatron.experiments.host.host_info`), ``problem.describe()`` (variant,
   corrections, ``kernel``), ``kernel_changes`` (resumes that moved a run off a retired kernel:
-  :mod:`~mechatron.experiments.recorded`), the status (``"running"``, ``"interrupted"``, ``"failed"`` with ``"error"``,
-  ``"complete"``) and timings.
+  :mod:`~mechatron.experiments.recorded`), the status (``"running"``, ``"interrupted"``,
+  ``"failed"`` with ``"error"``, ``"complete"``) and ``timings``: ``created``, ``last_started``,
+  ``finished`` (UTC times), ``sessions``, ``elapsed_seconds`` (the run's wall time) and
+  ``evaluation_seconds`` (the wall time inside the problem's evaluations, :class:`_EvaluationClock`),
+  both summed over the sessions of a resumed run: their ratio is the evaluator's share, the rest is
+  the run's overhead.
   Written at the start (and at each resume) and last of all at the end: ``"complete"`` in
   ``run.json`` means every other file is final.
 - ``checkpoint.npz``: configuration, engine state (with its random generator) and the
@@ -202,7 +206,7 @@ def _initial_info(config: RunConfig, engine_cfg, problem) -> dict:
         "versions": _versions(),
         "mechatron_version": __version__,
         "timings": {"created": now, "last_started": now, "finished": None, "elapsed_seconds": 0.0,
-                    "sessions": 1},
+                    "evaluation_seconds": 0.0, "sessions": 1},
         "files": {},
         "summary": None,
     }
@@ -218,12 +222,58 @@ def _paths(out_dir: Path, parquet: bool, artifacts=()) -> dict:
     return paths
 
 
+def _recorded_seconds(info: dict, key: str) -> float | None:
+    """``info["timings"][key]`` (seconds, checked by :func:`read_run_info`), or None when not recorded
+    (a run.json written before the field existed)."""
+    timings = info.get("timings") if isinstance(info.get("timings"), dict) else {}
+    value = timings.get(key)
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
+
+
+class _EvaluationClock:
+    """Sums the wall time (s) spent inside a problem's evaluations.
+
+    :meth:`timing` wraps the problem instance's ``simulate`` (mechatron problems) and ``evaluate``
+    (any pymoo problem) for the duration of a run; nested calls (``evaluate`` calling ``simulate``)
+    count once. The wrappers only time: results are unchanged."""
+
+    def __init__(self, seconds: float = 0.0):
+        self.seconds, self._depth = float(seconds), 0
+
+    def _timed(self, method):
+        def timed(*args, **kwargs):
+            if self._depth:
+                return method(*args, **kwargs)
+            self._depth += 1
+            start = time.perf_counter()
+            try:
+                return method(*args, **kwargs)
+            finally:
+                self.seconds += time.perf_counter() - start
+                self._depth -= 1
+        return timed
+
+    @contextlib.contextmanager
+    def timing(self, problem):
+        names = [n for n in ("simulate", "evaluate") if callable(getattr(problem, n, None))
+                 and n not in vars(problem)]
+        for name in names:
+            setattr(problem, name, self._timed(getattr(problem, name)))
+        try:
+            yield self
+        finally:
+            for name in names:
+                with contextlib.suppress(AttributeError):
+                    delattr(problem, name)
+
+
 class _Driver:
     """The generation loop of one process on one run directory (the lock is held)."""
 
     def __init__(self, out_dir: Path, config: RunConfig, problem, engine_cfg, info: dict, state, history: list,
-                 elapsed: float, progress, fronts: list | None = None):
+                 elapsed: float, progress, fronts: list | None = None, evaluation_seconds: float = 0.0):
         self.out, self.config, self.problem, self.info = out_dir, config, problem, info
+        self.clock = _EvaluationClock(evaluation_seconds)
         self.engine = _engine(config, engine_cfg)
         self.state = state if state is not None else self.engine.start(problem, config.seed)
         self.fronts = list(fronts or [])  # (evaluations, archive F) snapshots, for indicator-vs-evaluations
@@ -251,7 +301,8 @@ class _Driver:
                                 f"checkpoint is intact: {free}, then `mechatron resume {self.out}`") from None
 
     def checkpoint(self) -> None:
-        self.write(CHECKPOINT, _checkpoint_bytes(self.config, self.state, self.history, self.elapsed(), self.fronts))
+        self.write(CHECKPOINT, _checkpoint_bytes(self.config, self.state, self.history, self.elapsed(), self.fronts,
+                                                 self.clock.seconds))
         self.saved_rows = len(self.history)
         if (self.out / LEGACY_CHECKPOINT).exists():  # superseded by the data checkpoint just written
             with contextlib.suppress(OSError):
@@ -281,6 +332,10 @@ class _Driver:
         self.write(RUN_JSON, info=self.info)
 
     def run(self) -> RunSummary:
+        with self.clock.timing(self.problem):
+            return self._run()
+
+    def _run(self) -> RunSummary:
         c, engine, state = self.config, self.engine, self.state
         last_time, since = time.perf_counter(), 0
         consistent = True  # state and history agree (between generations)
@@ -320,7 +375,7 @@ class _Driver:
                 self.info["status"] = "interrupted"
             else:
                 self.info.update(status="failed", error=f"{type(error).__name__}: {error}")
-            self.info["timings"]["elapsed_seconds"] = self.elapsed()
+            self.info["timings"].update(elapsed_seconds=self.elapsed(), evaluation_seconds=self.clock.seconds)
             self.write_info()
 
     def snapshot(self) -> None:
@@ -366,12 +421,12 @@ class _Driver:
                    "failed_evaluations": int(state.n_failed), "archive_size": len(front_X),
                    "elapsed_seconds": elapsed, **engine.summary(artifacts)}
         self.info.update(status="complete", summary=summary, files={k: p.name for k, p in paths.items()})
-        self.info["timings"].update(finished=_now(), elapsed_seconds=elapsed)
+        self.info["timings"].update(finished=_now(), elapsed_seconds=elapsed, evaluation_seconds=self.clock.seconds)
         self.write_info()  # last: "complete" means every file above is final
         return RunSummary(out_dir=out, status="complete", generations=summary["generations"],
                           evaluations=summary["evaluations"], archive_size=summary["archive_size"],
                           elapsed_seconds=elapsed, paths=paths, budget=self.config.evaluations,
-                          best=summary.get("best"))
+                          best=summary.get("best"), evaluation_seconds=self.clock.seconds)
 
 
 def _write_parquet(path: Path, header: list[str], columns: list[np.ndarray], write) -> bool:
@@ -463,6 +518,7 @@ def _completed_summary(out: Path, info: dict) -> RunSummary | None:
                       archive_size=int(summary.get("archive_size", 0)),
                       elapsed_seconds=float(summary.get("elapsed_seconds", 0.0)), paths=paths,
                       already_complete=True, message=f"the run in {out} is already complete; nothing to do",
+                      evaluation_seconds=_recorded_seconds(info, "evaluation_seconds"),
                       budget=(info.get("config") or {}).get("evaluations"), best=summary.get("best"))
 
 
@@ -525,7 +581,7 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
                 raise CheckpointError(f"the checkpoint {checkpoint} holds a {data['engine']!r} state, not the "
                                       f"{config.algorithm!r} run's; nothing was changed")
             state, history, elapsed = data["state"], data["history"], float(data.get("elapsed_seconds", 0.0))
-            fronts = data.get("fronts", [])
+            fronts, evaluating = data.get("fronts", []), float(data.get("evaluation_seconds", 0.0))
         elif info is not None:
             lost = restart_overwrites(out)
             if lost and not restart:  # it had checkpointed: starting over would overwrite its history
@@ -537,10 +593,9 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
                 config = RunConfig.from_dict(info["config"])
             except ValueError as error:
                 raise CheckpointError(f"{out / RUN_JSON} holds an invalid configuration: {error}") from None
-            timings = info.get("timings") if isinstance(info.get("timings"), dict) else {}
-            elapsed = 0.0 if restart else timings.get("elapsed_seconds", 0.0)
+            elapsed = 0.0 if restart else _recorded_seconds(info, "elapsed_seconds") or 0.0
+            evaluating = 0.0 if restart else _recorded_seconds(info, "evaluation_seconds") or 0.0
             state, history, fronts = None, [], []
-            elapsed = float(elapsed) if isinstance(elapsed, (int, float)) and not isinstance(elapsed, bool) else 0.0
             if restart:
                 problem_as_recorded(config, info, out, accept_kernel_change)  # before anything is removed
                 for name in lost:
@@ -558,7 +613,7 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
             info.update(status="running", engine_config=fresh["engine_config"], versions=fresh["versions"],
                         summary=None, files={})
             timings = info.setdefault("timings", {})
-            timings.update(last_started=_now(), finished=None, elapsed_seconds=elapsed,
+            timings.update(last_started=_now(), finished=None, elapsed_seconds=elapsed, evaluation_seconds=evaluating,
                            sessions=int(timings.get("sessions", 1)) + 1)
             if retired is not None:  # accepted: the run goes on on the current kernel, and says so
                 info["problem"] = fresh["problem"]
@@ -566,7 +621,8 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
                     "session": timings["sessions"], "old": retired.kernel, "new": retired.current,
                     "date": timings["last_started"], "mechatron": __version__}]
         _remove_stale_temporaries(out)
-        driver = _Driver(out, config, problem, engine_cfg, info, state, history, elapsed, progress, fronts)
+        driver = _Driver(out, config, problem, engine_cfg, info, state, history, elapsed, progress, fronts,
+                         evaluating)
         driver.write_info()
         if state is not None:
             driver.write_history()  # history.csv matches the checkpoint we continue from
