@@ -81,6 +81,14 @@ def main(
                                  help="Show the version and exit."),
 ) -> None:
     """Structure-control co-design of mechatronic systems."""
+    from mechatron.simulation import set_compile_notice
+
+    set_compile_notice(_compile_notice)
+
+
+def _compile_notice(message: str) -> None:
+    """A kernel compiles (first use): say so on stderr, as the call is silent for a while."""
+    err_console.print(message, style="dim", markup=False, highlight=False)
 
 
 def _check_plot(plot: Path | None) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Callable
 
 from mechatron.problems.base import CoDesignProblem, SimulationResult
+from mechatron.simulation import ClosedLoop, name_closed_loop
 
 _REGISTRY: dict[str, Callable[..., CoDesignProblem]] = {}
 
@@ -27,7 +28,11 @@ def get_problem(name: str, **options) -> CoDesignProblem:
     """The problem registered as ``name``, built with ``options`` (e.g. ``variant``, ``executor``)."""
     if name not in _REGISTRY:
         raise ValueError(f"unknown problem {name!r}; valid names: {', '.join(problem_names())}")
-    return _REGISTRY[name](**options)
+    problem = _REGISTRY[name](**options)
+    loop = getattr(problem, "closed_loop", None)
+    if isinstance(loop, ClosedLoop):
+        name_closed_loop(loop, name)  # its first compile is announced as "the <name> kernel"
+    return problem
 
 
 def _serial_parallel_3dof(**options):

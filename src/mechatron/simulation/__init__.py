@@ -53,6 +53,7 @@ from mechatron.simulation.loop import (COMPLETED, DIVERGED, DYNAMICS_FAILED, FAI
 from mechatron.simulation.cache import (CACHE_ENV, _disk_cached_kernel, _import_name,  # noqa: F401
                                         _kernel_module_source, _source_files, kernel_cache_dir)
 from mechatron.simulation.kernels import _KERNELS, _compiled_kernels, compile_closed_loop  # noqa: F401
-from mechatron.simulation.batch import _CALLED, _call_kernel, _check_thetas, simulate_batch  # noqa: F401
+from mechatron.simulation.batch import (COMPILE_LOG, _CALLED, _call_kernel, _check_thetas, name_closed_loop,  # noqa: F401
+                                        set_compile_notice, simulate_batch)
 from mechatron.simulation.reference import simulate_reference  # noqa: F401
 from mechatron.simulation.costs import tracking_and_effort_cost, tracking_and_effort_cost_lanes  # noqa: F401

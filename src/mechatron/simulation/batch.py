@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import logging
+from typing import Callable
+
 import numba
 import numpy as np
+from numba.core import caching, event
 
 from mechatron.simulation.loop import _HANDED_OFF, ClosedLoop, RawSimulation, SimulationSettings
 
@@ -31,11 +35,60 @@ def _check_thetas(thetas, settings: SimulationSettings, loop: ClosedLoop, initia
 
 _CALLED: set = set()  # (kernel id, argument types) already compiled in this process
 
+COMPILE_LOG = logging.getLogger("mechatron.simulation.compile")
+"""Where a kernel's compilation (a cache miss) is announced, at INFO, when no notice hook is set."""
 
-def _call_kernel(kernel, thetas, *args) -> None:
+_LOOP_NAMES: dict = {}  # ClosedLoop -> the name its compile notice uses (name_closed_loop)
+_notice: list = [None]  # the hook set by set_compile_notice
+
+
+def name_closed_loop(loop: ClosedLoop, name: str) -> None:
+    """Call ``loop``'s kernel ``name`` in its compile notice (e.g. the problem's registered name)."""
+    _LOOP_NAMES[loop] = str(name)
+
+
+def set_compile_notice(hook: Callable[[str], None] | None) -> Callable[[str], None] | None:
+    """Have ``hook(message)`` called (instead of :data:`COMPILE_LOG`) when a kernel is about to be
+    compiled rather than loaded from numba's cache; None: back to the log. Returns the previous hook.
+    The command line sets one that prints on stderr; the numerical core never prints itself."""
+    previous, _notice[0] = _notice[0], hook
+    return previous
+
+
+class _CompileNotice(event.Listener):
+    """Announces, once, the start of ``kernel``'s compilation (numba's ``numba:compile`` event fires
+    only on a cache miss: a kernel loaded from the disk cache stays silent)."""
+
+    def __init__(self, kernel, loop: ClosedLoop, what: str):
+        self.kernel, self.loop, self.what, self.done = kernel, loop, what, False
+
+    def on_start(self, event) -> None:
+        if self.done or event.data.get("dispatcher") is not self.kernel:
+            return
+        self.done = True
+        try:
+            name = _LOOP_NAMES.get(self.loop, "closed-loop")
+        except TypeError:  # a loop whose parts cannot be hashed
+            name = "closed-loop"
+        cached = not isinstance(getattr(self.kernel, "_cache", None), caching.NullCache)
+        message = (f"compiling the {name} {self.what} ... (first use, " +
+                   ("cached afterwards)" if cached else "not cached on disk: MECHATRON_CACHE_DIR is off)"))
+        hook = _notice[0]
+        if hook is None:
+            COMPILE_LOG.info(message)
+        else:
+            hook(message)
+
+    def on_end(self, event) -> None:
+        pass
+
+
+def _call_kernel(kernel, loop: ClosedLoop, thetas, *args, lanes: bool = False) -> None:
     """``kernel(thetas, *args)``; its first call per dtype compiles it (or loads it from the disk
-    cache), and numba's ``NumbaIRAssumptionWarning`` about our generated code is silenced there,
-    only around that compile (users' own numba code keeps its warnings)."""
+    cache): a compile is announced (:func:`set_compile_notice`; "the NAME kernel", "the NAME lane
+    kernel" or "the NAME complex-step kernel"), and numba's
+    ``NumbaIRAssumptionWarning`` about our generated code is silenced there, only around that
+    compile (users' own numba code keeps its warnings)."""
     key = (id(kernel),) + tuple((a.dtype.str, a.ndim, a.flags.c_contiguous) if isinstance(a, np.ndarray)
                                 else type(a) for a in (thetas,) + args)
     if key in _CALLED:
@@ -43,7 +96,8 @@ def _call_kernel(kernel, thetas, *args) -> None:
         return
     import warnings
 
-    with warnings.catch_warnings():
+    what = ("complex-step " if np.iscomplexobj(thetas) else "") + ("lane kernel" if lanes else "kernel")
+    with warnings.catch_warnings(), event.install_listener("numba:compile", _CompileNotice(kernel, loop, what)):
         warnings.filterwarnings("ignore", category=numba.core.errors.NumbaIRAssumptionWarning)
         kernel(thetas, *args)
     _CALLED.add(key)
@@ -83,8 +137,8 @@ def simulate_batch(loop: ClosedLoop, thetas, settings: SimulationSettings, recor
     if loop.lanes and not record and dtype == float and n > 0:
         # the lane kernel first; rows it hands off go on in the one-design kernel from where they left
         x0 = np.array(np.broadcast_to(x0, (n, loop.n_states)))  # a copy: handed-off states are written here
-        _call_kernel(lane_kernel, thetas, x0, *args, float(loop.lane_limit), out.costs, out.status, out.peak_input,
-                    out.input_excess, out.samples, out.peak_value, numba.get_num_threads())
+        _call_kernel(lane_kernel, loop, thetas, x0, *args, float(loop.lane_limit), out.costs, out.status, out.peak_input,
+                    out.input_excess, out.samples, out.peak_value, numba.get_num_threads(), lanes=True)
         rows = np.flatnonzero(out.status == _HANDED_OFF)
         start = out.samples[rows].copy()
         if rows.size == 0:
@@ -92,12 +146,12 @@ def simulate_batch(loop: ClosedLoop, thetas, settings: SimulationSettings, recor
         part = RawSimulation(status=out.status[rows], costs=out.costs[rows], peak_input=out.peak_input[rows],
                              input_excess=out.input_excess[rows], samples=out.samples[rows],
                              peak_value=out.peak_value[rows])
-        _call_kernel(kernel, thetas[rows], x0[rows], *args, False, part.costs, part.status, part.peak_input, part.input_excess,
+        _call_kernel(kernel, loop, thetas[rows], x0[rows], *args, False, part.costs, part.status, part.peak_input, part.input_excess,
                part.samples, part.peak_value, out.output, out.reference, out.input, out.state, start)
         for name in ("status", "costs", "peak_input", "input_excess", "samples", "peak_value"):
             getattr(out, name)[rows] = getattr(part, name)
         return _without_records(out, record)
-    _call_kernel(kernel, thetas, x0, *args, record, out.costs, out.status, out.peak_input,
+    _call_kernel(kernel, loop, thetas, x0, *args, record, out.costs, out.status, out.peak_input,
            out.input_excess, out.samples, out.peak_value, out.output, out.reference, out.input, out.state, start)
     return _without_records(out, record)
 
