@@ -7,17 +7,25 @@ import numpy as np
 BOUND_HANDLING = ("midpoint", "reinitialize", "reflect", "clip")
 
 
-def distinct_indices(rng: np.random.Generator, n: int, k: int, exclude=None) -> np.ndarray:
-    """``k`` distinct indices in ``range(n)`` for each row of ``exclude`` (rows, never drawn).
+def distinct_indices(rng: np.random.Generator, n: int, k: int, exclude=None, rows: int | None = None) -> np.ndarray:
+    """``k`` distinct indices in ``range(n)`` for each row of ``exclude`` (rows, never drawn; a
+    negative entry excludes nothing), or for each of ``rows`` rows that exclude nothing (the same
+    draws as ``exclude=np.full(rows, -1)``, without looking at them).
 
-    Returns (len(exclude), k) ints (or (1, k) when ``exclude`` is None).
+    Returns (len(exclude), k) ints (``rows`` rows; (1, k) when both are None).
     """
-    exclude = np.full(1, -1) if exclude is None else np.asarray(exclude)
-    if n - (exclude >= 0).any() < k:
+    if rows is not None:
+        some, exclude = False, None
+    else:
+        exclude = np.full(1, -1) if exclude is None else np.asarray(exclude)
+        excluded = exclude >= 0
+        some, rows = bool(excluded.any()), len(exclude)
+    if n - some < k:
         raise ValueError(f"need at least {k + 1} members to draw {k} distinct partners, got {n}")
-    keys = rng.random((len(exclude), n))
-    rows = np.flatnonzero(exclude >= 0)
-    keys[rows, exclude[rows]] = np.inf  # never drawn
+    keys = rng.random((rows, n))
+    if some:  # (skipped when no row excludes one: the fancy assignment costs more than the draw)
+        which = np.flatnonzero(excluded)
+        keys[which, exclude[which]] = np.inf  # never drawn
     return np.argsort(keys, axis=1)[:, :k]
 
 

@@ -236,26 +236,29 @@ class MOEEDEngine:
         per_cell = np.full(n_oe, c.second_pop_size // n_oe)
         extra = rng.choice(n_oe, size=c.second_pop_size - per_cell.sum(), replace=False)
         per_cell[extra] += 1
-        base_idx, r2_rows, r3_rows = [], [], []
+        base_idx, r2_idx, r3_idx = [], [], []
         pool = A.X if len(A) >= 3 else state.X
-        for cell, count, k in zip(occupied, counts, per_cell):
+        source, offset = (A.X, 0) if pool is A.X else (np.concatenate([A.X, pool]), len(A))  # pool's rows after A's
+        by_cell = np.argsort(cells, kind="stable")  # rows grouped by cell (ascending, as occupied), ascending within
+        for cell, count, k, end in zip(occupied, counts, per_cell, np.cumsum(counts)):
             if k == 0:
                 continue
-            members = np.flatnonzero(cells == cell)
+            members = by_cell[end - count:end]  # np.flatnonzero(cells == cell), without a pass over the archive
             if count >= 3:
-                pick = members[distinct_indices(rng, count, 3, exclude=np.full(k, -1))]
+                pick = members[distinct_indices(rng, count, 3, rows=k)]
                 base_idx.append(pick[:, 0])
-                r2_rows.append(A.X[pick[:, 1]])
-                r3_rows.append(A.X[pick[:, 2]])
+                r2_idx.append(pick[:, 1])
+                r3_idx.append(pick[:, 2])
             else:
                 b = members[rng.integers(0, count, k)]
-                others = distinct_indices(rng, len(pool), 2, exclude=b if pool is A.X else np.full(k, -1))
+                others = distinct_indices(rng, len(pool), 2, exclude=b) if pool is A.X else \
+                    distinct_indices(rng, len(pool), 2, rows=k)
                 base_idx.append(b)
-                r2_rows.append(pool[others[:, 0]])
-                r3_rows.append(pool[others[:, 1]])
+                r2_idx.append(others[:, 0] + offset)
+                r3_idx.append(others[:, 1] + offset)
         base_idx = np.concatenate(base_idx)
         state.pending = Pending("phase2", base=base_idx, base_F=A.F[base_idx])
-        return A.X[base_idx], np.concatenate(r2_rows), np.concatenate(r3_rows)
+        return A.X[base_idx], source[np.concatenate(r2_idx)], source[np.concatenate(r3_idx)]  # one gather each
 
     def tell(self, state: EngineState, X: np.ndarray, evaluation: Evaluation) -> None:
         """Selection and archive update for the designs from the last :meth:`ask`."""
