@@ -56,6 +56,16 @@ class DataError(ValueError):
 
 
 # -- trees <-> JSON + arrays -------------------------------------------------------------------
+_PLAIN_TYPES = frozenset((str, int, bool, type(None)))
+
+
+def _plain(value) -> bool:
+    """A value :func:`encode` returns as it is: None, bool, str, int or a finite float, of exactly
+    those types (a numpy scalar is a subclass of some: it goes into the arrays)."""
+    kind = type(value)
+    return kind in _PLAIN_TYPES or (kind is float and math.isfinite(value))
+
+
 def encode(value, arrays: dict, where: str = "state"):
     """``value`` as a JSON value; arrays (and numpy scalars, as 0-d arrays) go into ``arrays``
     (name -> array) and are referenced by name. TypeError for anything that is not data."""
@@ -85,6 +95,8 @@ def encode(value, arrays: dict, where: str = "state"):
         return {"$tuple": [encode(v, arrays, f"{where}[{k}]") for k, v in enumerate(value)]}
     if isinstance(value, dict):
         if all(isinstance(k, str) and not k.startswith("$") for k in value):
+            if all(_plain(v) for v in value.values()):  # a flat record (a history row): its own JSON, as below
+                return dict(value)
             return {k: encode(v, arrays, f"{where}.{k}") for k, v in value.items()}
         return {"$dict": [[encode(k, arrays, where), encode(v, arrays, f"{where}.{k}")] for k, v in value.items()]}
     raise TypeError(f"{where}: {type(value).__name__} is not data (numbers, strings, lists, dicts, arrays)")

@@ -25,6 +25,11 @@ from mechatron.experiments.recorded import kernel_change, kernel_note, problem_a
 
 # -- low-level file helpers ------------------------------------------------------------
 def _cell(value) -> str:
+    kind = type(value)  # the common exact types first (a history has thousands of cells), as below
+    if kind is float:
+        return repr(value)
+    if kind is int:
+        return str(value)
     if value is None:
         return ""
     if isinstance(value, (bool, np.bool_)):
