@@ -57,7 +57,8 @@ def test_phase2_parents_equal_the_reference_bit_for_bit(n_archive):
         want = _reference_parents(engine, ref_state)
         for a, b in zip(got, want[:3]):
             assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b)
-        assert np.array_equal(state.pending["base"], want[3])
+        pending = state.pending  # a dict, or a typed record
+        assert np.array_equal(pending["base"] if isinstance(pending, dict) else pending.base, want[3])
         assert state.rng.bit_generator.state == ref_state.rng.bit_generator.state  # the same draws
 
 
