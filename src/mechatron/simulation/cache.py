@@ -96,7 +96,7 @@ def _kernel_module_source(loop: ClosedLoop, template) -> tuple[str, str] | None:
                f"n_lanes, n_theta = {max(loop.lanes, 1)}, {loop.n_parameters}",
                f"at = LaneLayout{tuple(lane_layout(loop)[0])}",
                "(L_XX, L_KS, L_DX, L_U0, L_ACC, L_PEAK, L_PEAK_U, L_EXCESS, L_REF_OK, L_TIME, L_FIRST_CODE, L_HANDED, "
-               f"L_STAGE_CODE, L_STAGE_LEFT, L_ROW, L_STEP, L_CODE, L_ROWS) = {lane_layout(loop)[1]}",
+               f"L_STAGE_CODE, L_STAGE_LEFT, L_ROW, L_STEP, L_CODE, L_COMMIT, L_ROWS) = {lane_layout(loop)[1]}",
                f"fastmath = {sorted(loop.fastmath) or False}".replace("[", "{").replace("]", "}"),
                f"final_cost = {bool(loop.final_sample_cost)}", "", ""]
     source = "\n".join(header) + body

@@ -51,7 +51,7 @@ def _compiled_kernels(loop: ClosedLoop):
     lane_output, lane_control, lane_dynamics, lane_cost = lane.output, lane.control, lane.dynamics, lane.running_cost
     n_lanes, n_theta = max(loop.lanes, 1), loop.n_parameters
     at, (L_XX, L_KS, L_DX, L_U0, L_ACC, L_PEAK, L_PEAK_U, L_EXCESS, L_REF_OK, L_TIME, L_FIRST_CODE, L_HANDED,
-         L_STAGE_CODE, L_STAGE_LEFT, L_ROW, L_STEP, L_CODE, L_ROWS) = lane_layout(loop)
+         L_STAGE_CODE, L_STAGE_LEFT, L_ROW, L_STEP, L_CODE, L_COMMIT, L_ROWS) = lane_layout(loop)
     time_only, nw = bool(loop.reference_is_time_only), loop.work_size
     fastmath = set(loop.fastmath) or False
     final_cost = bool(loop.final_sample_cost)
@@ -280,9 +280,11 @@ def _compiled_kernels(loop: ClosedLoop):
             for j in range(nu):
                 S[(L_U0 + j) * n_lanes + l] = S[(at.u + j) * n_lanes + l]
             lane_cost(S, at, S[(L_TIME) * n_lanes + l], l)
-        elif S[(L_STAGE_CODE) * n_lanes + l] == COMPLETED:  # a stage's failure ends the step there
-            S[(L_STAGE_LEFT) * n_lanes + l] = S[(L_STAGE_LEFT) * n_lanes + l] if inside else 1.0
-            S[(L_STAGE_CODE) * n_lanes + l] = code
+        else:  # a stage's failure ends the step there (read first, stored always: no masked stores)
+            stage_code, stage_left = S[(L_STAGE_CODE) * n_lanes + l], S[(L_STAGE_LEFT) * n_lanes + l]
+            going = stage_code == COMPLETED
+            S[(L_STAGE_LEFT) * n_lanes + l] = (stage_left if inside else 1.0) if going else stage_left
+            S[(L_STAGE_CODE) * n_lanes + l] = code if going else stage_code
         if not use_rk4:
             for k in range(nx):
                 S[(at.x + k) * n_lanes + l] = S[(L_XX + k) * n_lanes + l] + dt * S[(L_DX + k) * n_lanes + l]
@@ -300,21 +302,37 @@ def _compiled_kernels(loop: ClosedLoop):
         # the sample's state xx; its torques and running cost kept), k summed into ks, the next
         # stage's state (after the last: the next sample's) into x. A function of its own, compiled
         # (and vectorised over the lanes) apart from lane_chunk's bookkeeping.
-        weight = 1.0 if stage == 0 or stage == 3 else 2.0
-        h = dt if stage == 2 else 0.5 * dt
-        for l in range(n_lanes):
-            lane_stage(S, l, stage, use_rk4, dt, h, weight, limit)
+        # one loop per (integrator, stage), each with them as constants: a loop testing them per
+        # lane would be vectorised with masked loads and stores (slow on AVX2), not unswitched
+        if not use_rk4:
+            for l in range(n_lanes):
+                lane_stage(S, l, 0, False, dt, 0.5 * dt, 1.0, limit)
+        elif stage == 0:
+            for l in range(n_lanes):
+                lane_stage(S, l, 0, True, dt, 0.5 * dt, 1.0, limit)
+        elif stage == 1:
+            for l in range(n_lanes):
+                lane_stage(S, l, 1, True, dt, 0.5 * dt, 2.0, limit)
+        elif stage == 2:
+            for l in range(n_lanes):
+                lane_stage(S, l, 2, True, dt, dt, 2.0, limit)
+        else:
+            for l in range(n_lanes):
+                lane_stage(S, l, 3, True, dt, 0.5 * dt, 1.0, limit)
 
     @numba.njit(fastmath=fastmath, error_model="numpy")
     def lane_commit(S, dt, n_steps, u_max, tol):
         # every lane's sample after its stages, in the one-design kernel's order of checks (peaks,
         # samples, cost, stage failures, the next state), or handed off with nothing committed;
-        # without branches, so that it vectorises. Returns how many lanes ended.
+        # without branches, so that it vectorises. Returns how many lanes ended. A value kept or replaced
+        # (state, peaks, sample, code) goes to the commit rows first, then is copied back: stored in place,
+        # the kept case would be a no-op store that LLVM drops, leaving a masked store (slow on AVX2).
         ended = 0
         for l in range(n_lanes):
             live = S[L_ROW * n_lanes + l] >= 0.0
             i = S[L_STEP * n_lanes + l]
             code = S[L_FIRST_CODE * n_lanes + l]
+            idle_code = S[L_CODE * n_lanes + l]
             last = i == n_steps
             cost_ok = True
             for c in range(nc):
@@ -325,9 +343,10 @@ def _compiled_kernels(loop: ClosedLoop):
             for j in range(nu):
                 v = S[(L_U0 + j) * n_lanes + l]
                 a = abs(v)
-                higher = ok & (a > S[(L_PEAK + j) * n_lanes + l])
-                S[(L_PEAK + j) * n_lanes + l] = a if higher else S[(L_PEAK + j) * n_lanes + l]
-                S[(L_PEAK_U + j) * n_lanes + l] = v if higher else S[(L_PEAK_U + j) * n_lanes + l]
+                peak_j, peak_u_j = S[(L_PEAK + j) * n_lanes + l], S[(L_PEAK_U + j) * n_lanes + l]
+                higher = ok & (a > peak_j)
+                S[(L_COMMIT + nx + j) * n_lanes + l] = a if higher else peak_j
+                S[(L_COMMIT + nx + nu + j) * n_lanes + l] = v if higher else peak_u_j
                 over = ok & (a > u_max[j])
                 S[(L_EXCESS + j) * n_lanes + l] += (a - u_max[j]) / u_max[j] if over else 0.0
             going = ok & (not last)
@@ -338,15 +357,22 @@ def _compiled_kernels(loop: ClosedLoop):
             move = going & (later == COMPLETED)
             diverged = False
             for k in range(nx):
-                x = S[(at.x + k) * n_lanes + l]
-                S[(L_XX + k) * n_lanes + l] = x if move else S[(L_XX + k) * n_lanes + l]
+                x, xx = S[(at.x + k) * n_lanes + l], S[(L_XX + k) * n_lanes + l]
+                S[(L_COMMIT + k) * n_lanes + l] = x if move else xx
                 diverged = diverged | (not (abs(x) < tol))
             later = DIVERGED if (move & diverged) else later
             code = (COMPLETED if last else later) if ok else code
             code = _HANDED_OFF if handed else code
-            S[L_STEP * n_lanes + l] = i + 1.0 if ok else i
-            S[L_CODE * n_lanes + l] = code if live else S[L_CODE * n_lanes + l]
+            S[(L_COMMIT + nx + 2 * nu) * n_lanes + l] = i + 1.0 if ok else i
+            S[(L_COMMIT + nx + 2 * nu + 1) * n_lanes + l] = code if live else idle_code
             ended += 1 if live & ((code != COMPLETED) | (ok & last)) else 0
+        for l in range(n_lanes):
+            for k in range(nx):
+                S[(L_XX + k) * n_lanes + l] = S[(L_COMMIT + k) * n_lanes + l]
+            for j in range(2 * nu):  # peak, then peak_u
+                S[(L_PEAK + j) * n_lanes + l] = S[(L_COMMIT + nx + j) * n_lanes + l]
+            for k in range(2):  # step, then code
+                S[(L_STEP + k) * n_lanes + l] = S[(L_COMMIT + nx + 2 * nu + k) * n_lanes + l]
         return ended
 
     @numba.njit(fastmath=fastmath, error_model="numpy")

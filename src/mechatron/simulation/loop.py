@@ -206,13 +206,13 @@ class RawSimulation:
 def lane_layout(loop: ClosedLoop) -> tuple[LaneLayout, tuple]:
     """The :class:`LaneLayout` of ``loop``'s lane buffer and the kernel's own rows after it
     (xx, ks, dx, u0, acc, peak, peak_u, excess, ref_ok, time, first_code, handed, stage_code,
-    stage_left, and the lane's design row, sample and outcome code), with the number of rows last."""
+    stage_left, and the lane's design row, sample and outcome code, commit), with the number of rows last."""
     nq, ny, nu, nc = loop.n_joints, loop.n_outputs, loop.n_inputs, loop.n_costs
     nx = 2 * nq + ny
     sizes = dict(theta=loop.n_parameters, work=loop.work_size, x=nx, q=nq, dq=nq, ie=ny, r=ny, dr=ny, y=ny, dy=ny,
                  Jy=ny * nq, e=ny, de=ny, u=nu, ddq=nq, cost=nc,
                  xx=nx, ks=nx, dx=nx, u0=nu, acc=nc, peak=nu, peak_u=nu, excess=nu, ref_ok=1, time=1,
-                 first_code=1, handed=1, stage_code=1, stage_left=1, row=1, step=1, code=1)
+                 first_code=1, handed=1, stage_code=1, stage_left=1, row=1, step=1, code=1, commit=nx + 2 * nu + 2)
     starts = np.concatenate([[0], np.cumsum(list(sizes.values()))]).tolist()
     row = dict(zip(sizes, starts))
     at = LaneLayout(*(row[name] for name in LaneLayout._fields[:16]), max(loop.lanes, 1), loop.n_parameters,
