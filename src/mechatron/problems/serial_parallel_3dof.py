@@ -22,6 +22,7 @@ import numpy as np
 
 from mechatron.controllers import operational_space_pid, operational_space_pid_lanes, pid_gain_names
 from mechatron.geometry import ALUMINIUM_DENSITY, LinkShape, inertial_parameters
+from mechatron.lane_width import lane_choice
 from mechatron.plants import serial_parallel_3dof as plant
 from mechatron.problems.base import CoDesignProblem
 from mechatron.problems.kernels import CURRENT_KERNELS, check_kernel
@@ -97,8 +98,13 @@ def _fields(X: np.ndarray) -> dict[str, np.ndarray]:
 PROBLEM = "serial-parallel-3dof"
 """The registered name (:mod:`mechatron.problems.kernels` keys its kernels by it)."""
 
-LANES = 16
-"""Designs the loop steps together per thread (16: four AVX2 registers of doubles)."""
+LANE_CHOICE = lane_choice()
+"""The instruction set numba compiles for here, its doubles per vector register and the lane count
+taken from them (:func:`mechatron.lane_width.lane_choice`)."""
+
+LANES = LANE_CHOICE.lanes
+"""Designs the loop steps together per thread: four vector registers of doubles (16 on AVX2, 32
+on AVX-512, 8 on SSE2). Results do not depend on it (every count gives the one-design kernel's)."""
 
 CLOSED_LOOP = ClosedLoop(
     reference=hypocycloid_reference,
@@ -121,7 +127,7 @@ CLOSED_LOOP = ClosedLoop(
 )
 """The loop (kernel v3): the reference tabulated per batch, per-design constants once
 (:func:`~mechatron.plants.serial_parallel_3dof.prepare_kernel`), six sin/cos per state, 16 designs
-at a time in vector registers (the lane kernel); a design whose state leaves |x| < 1e5 goes on in
+at a time (:data:`LANES`) in vector registers (the lane kernel); a design whose state leaves |x| < 1e5 goes on in
 the one-design kernel. Strict IEEE arithmetic, so that both kernels give every design the same
 result bit for bit (and no design's result depends on its neighbours in the batch or on the thread
 count)."""
