@@ -13,8 +13,9 @@ import numba
 import numpy as np
 import pytest
 
+from mechatron.lane_width import lanes_for, vector_isa
 from mechatron.plants import serial_parallel_3dof as plant
-from mechatron.problems.serial_parallel_3dof import CLOSED_LOOP, LANES
+from mechatron.problems.serial_parallel_3dof import CLOSED_LOOP, LANE_CHOICE, LANES
 from mechatron.simulation import (_HANDED_OFF, COMPLETED, DIVERGED, INVALID_DESIGN, MAX_LANES, ClosedLoop,
                                   _compiled_kernels, lane_layout, simulate_batch)
 
@@ -132,3 +133,48 @@ def test_sincos_lane_equals_sincos():
     a = np.array([plant.sincos(v) for v in x])
     b = np.array([plant.sincos_lane(v) for v in x])
     np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("features", ["+sse2,-avx,-avx2", "+avx,+avx2,+fma,-avx512f", "+avx2,+fma,+avx512f"])
+def test_the_lane_count_of_each_instruction_set_gives_the_one_design_results(problem, tm_design, features):
+    """The lane count chosen for an SSE2 (8), AVX2 (16) and AVX-512 (32) target: a valid loop whose
+    every design equals the one-design kernel's bit for bit (Euler and RK4, handed-off rows included),
+    so a run resumes the same on any host."""
+    lanes = lanes_for(features)
+    assert lanes in (8, 16, 32) and lanes % vector_isa(features)[1] == 0
+    loop = dataclasses.replace(CLOSED_LOOP, lanes=lanes)
+    thetas = _mixed(problem, tm_design, n=max(45, 2 * lanes + 13))
+    for integrator in ("euler", "rk4"):
+        settings = dataclasses.replace(problem.settings, integrator=integrator, final_time=2.0)
+        _assert_same(simulate_batch(loop, thetas, settings), simulate_batch(ONE_DESIGN, thetas, settings))
+    assert (_lane_statuses(loop, thetas, settings) == _HANDED_OFF).any()
+
+
+def test_the_lane_loops_store_without_masks():
+    """The loops over the lanes (each stage's, with the integrator and the stage as constants, and the
+    commit's, through scratch rows) store with plain vector moves: a per-lane test of the stage, or a
+    value kept in place, was vectorised into masked stores (``vmaskmovpd`` to memory, microcoded and
+    slow on AVX2 hosts; the stage loop had 118 masked moves, the commit 29)."""
+    import re
+    import sys
+    import types
+
+    from mechatron.simulation import _kernel_module_source
+
+    source = _kernel_module_source(CLOSED_LOOP, _compiled_kernels)[1]
+    source = source.replace("cache=True, ", "")  # compiled here, inspectable
+    module = types.ModuleType("mechatron_kernel_asm_probe")
+    sys.modules[module.__name__] = module
+    try:
+        exec(compile(source, module.__name__, "exec"), module.__dict__)
+        S = np.zeros(lane_layout(CLOSED_LOOP)[1][-1] * CLOSED_LOOP.lanes)
+        module.lane_stages(S, 0, False, 0.005, 1e5)
+        module.lane_commit(S, 0.005, 400, np.ones(3), 1e100)
+        asm = {name: getattr(module, name).inspect_asm(getattr(module, name).signatures[0])
+               for name in ("lane_stages", "lane_commit")}
+    finally:
+        del sys.modules[module.__name__]
+    vector = re.findall(r"\bv(?:mul|add|sub)pd\s+%[yz]mm", asm["lane_stages"])
+    assert len(vector) > 1000 or LANE_CHOICE.isa == "sse2"  # vectorised over the lanes (about 3,000 here)
+    for name, text in asm.items():
+        assert re.findall(r"\bvmaskmovp[sd]\s+%[xyz]mm\d+, %[xyz]mm\d+, [^%\s]", text) == [], name
