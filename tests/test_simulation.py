@@ -211,13 +211,21 @@ def test_settings_validation():
 
 def test_final_sample_cost(problem, tm_design):
     """``final_sample_cost`` adds the running cost at t_n (n + 1 samples, a loop "for k = 0 to n")
-    and changes nothing else; the lane kernel does not take it (a clear error, nothing built)."""
-    with pytest.raises(ValueError, match="final_sample_cost needs lanes=0"):
-        dataclasses.replace(CLOSED_LOOP, final_sample_cost=True)
+    and changes nothing else; the lane kernel sums it as the one-design kernel does, bit for bit."""
     with pytest.raises(ValueError, match="final_sample_cost must be True or False"):
         dataclasses.replace(CLEAR_LOOP, final_sample_cost=1)
     settings = dataclasses.replace(problem.settings, final_time=0.05)
     theta = _theta(tm_design)[0]
+    lanes = dataclasses.replace(CLOSED_LOOP, final_sample_cost=True)
+    thetas = np.repeat(_theta(tm_design), 21, axis=0)
+    thetas[:, plant.GAINS] *= np.random.default_rng(2).uniform(0.5, 40.0, (21, 9))  # some diverge
+    longer = dataclasses.replace(settings, final_time=1.0)
+    summed = simulate_batch(lanes, thetas, longer)
+    one = simulate_batch(dataclasses.replace(lanes, lanes=0), thetas, longer)
+    for name in ("status", "samples", "costs", "peak_input", "input_excess", "peak_value"):
+        np.testing.assert_array_equal(getattr(summed, name), getattr(one, name), err_msg=name)
+    assert DIVERGED in summed.status and COMPLETED in summed.status
+    assert not np.array_equal(summed.costs, simulate_batch(CLOSED_LOOP, thetas, longer).costs)
     left = simulate_reference(CLEAR_LOOP, theta, settings)
     closed = simulate_reference(dataclasses.replace(CLEAR_LOOP, final_sample_cost=True), theta, settings)
     assert left["status"] == closed["status"] == COMPLETED and left["samples"] == closed["samples"] == 11

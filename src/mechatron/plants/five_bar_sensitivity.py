@@ -1,7 +1,7 @@
 """Forward sensitivities of the five-bar closed loop in real arithmetic (exact gradients).
 
 One run per design carries, next to the state ``x`` (6,) of the v2 loop
-(:data:`mechatron.problems.five_bar.CLOSED_LOOP_V2`: the reference and inverse kinematics, the
+(:data:`mechatron.problems.five_bar.CLOSED_LOOP`: the reference and inverse kinematics, the
 joint PID through the dead zone, the reduced dynamics, the running cost), its tangents
 ``dx / dp`` (6, 27) with respect to the 27 loop parameters ``p`` the loop
 reads from the work vector of :func:`mechatron.plants.five_bar.prepare_kernel`:

@@ -40,11 +40,14 @@ import numpy as np
 
 from mechatron.controllers import joint_pid_dead_zone, pid_gain_names
 from mechatron.geometry import ALUMINIUM_DENSITY, LinkShape, five_bar_lumped_masses, inertial_parameters
+from mechatron.lane_width import lane_choice
 from mechatron.plants import five_bar as plant
+from mechatron.plants import five_bar_lanes as lane_plant
 from mechatron.problems.base import CoDesignProblem, SimulationResult
 from mechatron.problems.kernels import CURRENT_KERNELS, check_kernel
 from mechatron.references import planar_path
-from mechatron.simulation import COMPLETED, DYNAMICS_FAILED, FAILURE_NAMES, ClosedLoop, SimulationSettings
+from mechatron.simulation import (COMPLETED, DYNAMICS_FAILED, FAILURE_NAMES, ClosedLoop, LaneParts,
+                                  SimulationSettings)
 
 SHAPE_FIELDS = ("b", "c", "d", "e", "f", "g", "h", "i", "j", "k")
 N_LINKS = 4
@@ -114,6 +117,22 @@ CLOSED_LOOP = ClosedLoop(
 )
 """The loop (kernel v2): per-design constants once, one sincos per actuated angle per state, the pose
 shared by the dynamics and the cost, every part inlined."""
+
+LANES = lane_choice().lanes
+"""Designs the lane kernel steps together per thread: the 3-DOF's count for the instruction set
+numba compiles for (:func:`mechatron.lane_width.lane_choice`: SSE2 8, AVX2 16, AVX-512 32)."""
+
+CLOSED_LOOP_LANES = dataclasses.replace(
+    CLOSED_LOOP, prepare=lane_plant.prepare_lanes, n_work=lane_plant.N_WORK, lanes=LANES,
+    lane_limit=lane_plant.LANE_LIMIT,
+    lane_parts=LaneParts(output=lane_plant.output_lanes, control=lane_plant.joint_pid_dead_zone_lanes,
+                         dynamics=lane_plant.dynamics_lanes, running_cost=lane_plant.cost_lanes,
+                         reference=lane_plant.reference_lanes))
+"""The loop with its lane kernel (:mod:`mechatron.plants.five_bar_lanes`, :data:`LANES` designs
+at a time; a design whose state leaves |x| < 1e5 goes on in the one-design kernel). Not the
+default: on an AVX2 + FMA host its J3 integral and input excess differ from :data:`CLOSED_LOOP`'s
+by up to 1 ulp in some designs (statuses, samples and peaks equal), so runs recorded on the
+one-design kernel would not resume bit for bit (``tests/test_five_bar_lanes.py``)."""
 
 DEFAULT_KERNEL = CURRENT_KERNELS[PROBLEM]
 KERNELS = {DEFAULT_KERNEL: CLOSED_LOOP}

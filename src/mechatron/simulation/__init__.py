@@ -49,7 +49,8 @@ instructions; a lane whose design ends takes the next one. A design whose state 
 from mechatron.simulation.loop import (COMPLETED, DIVERGED, DYNAMICS_FAILED, FAILURE_NAMES,  # noqa: F401
                                        INTEGRATORS, INVALID_DESIGN, MAX_LANES, NONPHYSICAL, OUTPUT_FAILED,
                                        REFERENCE_FAILED, _HANDED_OFF, ClosedLoop, LaneLayout, LaneParts,
-                                       RawSimulation, SimulationSettings, copy_parameters, lane_layout)
+                                       RawSimulation, SimulationSettings, copy_parameters, lane_layout,
+                                       no_lane_reference, relative_excess)
 from mechatron.simulation.cache import (CACHE_ENV, _disk_cached_kernel, _import_name,  # noqa: F401
                                         _kernel_module_source, _source_files, kernel_cache_dir)
 from mechatron.simulation.kernels import _KERNELS, _compiled_kernels, compile_closed_loop  # noqa: F401

@@ -10,7 +10,8 @@ import numpy as np
 from mechatron.simulation.cache import _disk_cached_kernel
 from mechatron.simulation.loop import (COMPLETED, DIVERGED, DYNAMICS_FAILED, INVALID_DESIGN,  # noqa: F401
                                        OUTPUT_FAILED, REFERENCE_FAILED, _HANDED_OFF, ClosedLoop,
-                                       LaneParts, copy_parameters, lane_layout)
+                                       LaneParts, copy_parameters, lane_layout, no_lane_reference,
+                                       relative_excess)
 
 
 _KERNELS: dict = {}
@@ -49,6 +50,8 @@ def _compiled_kernels(loop: ClosedLoop):
     prepare = loop.prepare if loop.prepare is not None else copy_parameters
     lane = loop.lane_parts if loop.lane_parts is not None else LaneParts(output, control, dynamics, running_cost)
     lane_output, lane_control, lane_dynamics, lane_cost = lane.output, lane.control, lane.dynamics, lane.running_cost
+    lane_ref = lane.reference is not None  # the lanes evaluate the reference (else: the batch's table)
+    lane_reference = lane.reference if lane_ref else no_lane_reference
     n_lanes, n_theta = max(loop.lanes, 1), loop.n_parameters
     at, (L_XX, L_KS, L_DX, L_U0, L_ACC, L_PEAK, L_PEAK_U, L_EXCESS, L_REF_OK, L_TIME, L_FIRST_CODE, L_HANDED,
          L_STAGE_CODE, L_STAGE_LEFT, L_ROW, L_STEP, L_CODE, L_COMMIT, L_ROWS) = lane_layout(loop)
@@ -279,7 +282,6 @@ def _compiled_kernels(loop: ClosedLoop):
             S[(L_STAGE_LEFT) * n_lanes + l] = 0.0
             for j in range(nu):
                 S[(L_U0 + j) * n_lanes + l] = S[(at.u + j) * n_lanes + l]
-            lane_cost(S, at, S[(L_TIME) * n_lanes + l], l)
         else:  # a stage's failure ends the step there (read first, stored always: no masked stores)
             stage_code, stage_left = S[(L_STAGE_CODE) * n_lanes + l], S[(L_STAGE_LEFT) * n_lanes + l]
             going = stage_code == COMPLETED
@@ -319,6 +321,9 @@ def _compiled_kernels(loop: ClosedLoop):
         else:
             for l in range(n_lanes):
                 lane_stage(S, l, 3, True, dt, 0.5 * dt, 1.0, limit)
+        if stage == 0:  # the running cost at the sample, in a loop of its own: it reads the pose the
+            for l in range(n_lanes):  # dynamics left from memory, as the one-design kernel does
+                lane_cost(S, at, S[(L_TIME) * n_lanes + l], l)
 
     @numba.njit(fastmath=fastmath, error_model="numpy")
     def lane_commit(S, dt, n_steps, u_max, tol):
@@ -348,10 +353,11 @@ def _compiled_kernels(loop: ClosedLoop):
                 S[(L_COMMIT + nx + j) * n_lanes + l] = a if higher else peak_j
                 S[(L_COMMIT + nx + nu + j) * n_lanes + l] = v if higher else peak_u_j
                 over = ok & (a > u_max[j])
-                S[(L_EXCESS + j) * n_lanes + l] += (a - u_max[j]) / u_max[j] if over else 0.0
+                S[(L_EXCESS + j) * n_lanes + l] += relative_excess(a, u_max[j]) if over else 0.0
             going = ok & (not last)
+            adding = going | (ok & last & final_cost)  # final_cost: a compile-time constant
             for c in range(nc):
-                S[(L_ACC + c) * n_lanes + l] += S[(at.cost + c) * n_lanes + l] * dt if going else 0.0
+                S[(L_ACC + c) * n_lanes + l] += S[(at.cost + c) * n_lanes + l] * dt if adding else 0.0
             stage_code = S[L_STAGE_CODE * n_lanes + l]
             later = DIVERGED if not cost_ok else stage_code
             move = going & (later == COMPLETED)
@@ -361,7 +367,7 @@ def _compiled_kernels(loop: ClosedLoop):
                 S[(L_COMMIT + k) * n_lanes + l] = x if move else xx
                 diverged = diverged | (not (abs(x) < tol))
             later = DIVERGED if (move & diverged) else later
-            code = (COMPLETED if last else later) if ok else code
+            code = ((DIVERGED if (final_cost and not cost_ok) else COMPLETED) if last else later) if ok else code
             code = _HANDED_OFF if handed else code
             S[(L_COMMIT + nx + 2 * nu) * n_lanes + l] = i + 1.0 if ok else i
             S[(L_COMMIT + nx + 2 * nu + 1) * n_lanes + l] = code if live else idle_code
@@ -446,11 +452,18 @@ def _compiled_kernels(loop: ClosedLoop):
                 row_offset = (stage + 1) // 2  # RK4 stages at t_i, t_i + dt/2 (twice), t_i + dt
                 for l in range(n_lanes):  # each lane's reference row (a gather, not vectorised)
                     step = int(S[L_STEP * n_lanes + l])
-                    row = min(sub * step + row_offset, sub * n_steps)
-                    for k in range(ny):
-                        S[(at.r + k) * n_lanes + l] = tab_r[row, k]
-                        S[(at.dr + k) * n_lanes + l] = tab_dr[row, k]
-                    S[L_REF_OK * n_lanes + l] = 1.0 if tab_ok[row] else 0.0
+                    if lane_ref:  # evaluated by the lane part at the one-design kernel's stage times
+                        t = step * dt
+                        ok = True
+                        if S[L_ROW * n_lanes + l] >= 0.0 and (stage == 0 or step < n_steps):
+                            ok = lane_reference(S, at, t if stage == 0 else t + (dt if stage == 3 else 0.5 * dt), l)
+                        S[L_REF_OK * n_lanes + l] = 1.0 if ok else 0.0
+                    else:
+                        row = min(sub * step + row_offset, sub * n_steps)
+                        for k in range(ny):
+                            S[(at.r + k) * n_lanes + l] = tab_r[row, k]
+                            S[(at.dr + k) * n_lanes + l] = tab_dr[row, k]
+                        S[L_REF_OK * n_lanes + l] = 1.0 if tab_ok[row] else 0.0
                     S[L_TIME * n_lanes + l] = step * dt
                 lane_stages(S, stage, use_rk4, dt, limit)
             ended = lane_commit(S, dt, n_steps, u_max, tol)

@@ -53,12 +53,21 @@ class LaneParts:
     work, q, dq, u: ddq), ``running_cost(S, at, t, l)`` (into cost). Written with loops over the
     layout's constant dimensions and without branches that call functions (a ``sin`` behind an
     ``if``), the compiler steps the lanes with vector instructions.
+
+    ``reference(S, at, t, l) -> bool`` (optional): the reference of lane ``l`` at time ``t`` into r,
+    dr, for a loop whose reference reads ``theta`` (not time-only); False where it fails (the
+    loop's reference failing there). The kernel calls it lane by lane, ``l = 0, 1, ...`` in order,
+    at each stage's time (``i dt``, ``i dt + dt / 2``, ``i dt + dt``, as the one-design kernel),
+    for the live lanes only, so it may keep values in the lane's work vector and reuse what lane
+    ``l - 1`` computed at the same stage. Without it the loop's reference must be time-only (the
+    kernel reads the batch's table).
     """
 
     output: Callable
     control: Callable
     dynamics: Callable
     running_cost: Callable
+    reference: Callable | None = None
 
 
 @dataclass(frozen=True)
@@ -74,7 +83,8 @@ class ClosedLoop:
     IEEE); ``nnan`` and ``ninf`` are refused, as they would hide NaN and inf from the checks,
     and ``reassoc``, which can fold an overflowing product into a finite one.
     ``lanes``: step that many designs together per thread, through ``lane_parts`` (0: one design
-    at a time); needs a time-only reference and a ``prepare`` part. The lane parts need only be
+    at a time); needs a ``prepare`` part, and a time-only reference or a lane reference
+    (:attr:`LaneParts.reference`). The lane parts need only be
     exact while every state component is below ``lane_limit`` in magnitude: a row whose state (or
     an RK4 stage state) leaves it continues from there in the one-design kernel, with the scalar
     parts. Recording and complex-step runs always take the one-design kernel. The lane parts must
@@ -82,7 +92,7 @@ class ClosedLoop:
     its lane twin too (or ``lanes=0``).
     ``final_sample_cost``: add the running cost at the last sample ``t_n`` too (the cost integrals
     then sum ``n + 1`` samples, ``t_0 .. t_n``; default False: ``n`` samples, ``t_0 .. t_{n-1}``,
-    the left Riemann sum). One-design kernel only (``lanes`` must be 0).
+    the left Riemann sum).
     """
 
     reference: Callable
@@ -117,15 +127,14 @@ class ClosedLoop:
             raise ValueError(f"n_work must be an integer >= 1 with a prepare part, got {self.n_work!r}")
         if not (isinstance(self.lanes, int) and 0 <= self.lanes <= MAX_LANES):
             raise ValueError(f"lanes must be an integer in [0, {MAX_LANES}] (0: one design at a time), got {self.lanes!r}")
-        if self.lanes and (self.lane_parts is None or not self.reference_is_time_only or self.prepare is None):
+        if self.lanes and (self.lane_parts is None or self.prepare is None or not (
+                self.reference_is_time_only or self.lane_parts.reference is not None)):
             raise ValueError("lanes > 0 needs lane_parts, a time-only reference (reference_is_time_only=True) "
-                             "and a prepare part")
+                             "or a lane reference (LaneParts.reference), and a prepare part")
         if not self.lane_limit > 0:
             raise ValueError(f"lane_limit must be > 0, got {self.lane_limit!r}")
         if not isinstance(self.final_sample_cost, bool):
             raise ValueError(f"final_sample_cost must be True or False, got {self.final_sample_cost!r}")
-        if self.final_sample_cost and self.lanes:
-            raise ValueError("final_sample_cost needs lanes=0 (the lane kernel sums the left Riemann sum only)")
 
     @property
     def work_size(self) -> int:
@@ -226,3 +235,17 @@ def copy_parameters(theta, work):
     """The default ``prepare``: ``work = theta`` (n_parameters,)."""
     for p in range(theta.size):
         work[p] = theta[p]
+
+
+@numba.njit(cache=True)
+def relative_excess(a, limit):
+    """``(a - limit) / limit``, a true division whatever the caller's float flags (not inlined by
+    numba, so that the lane kernel's ``arcp`` cannot turn it into a hoisted reciprocal: the
+    one-design kernel divides)."""
+    return (a - limit) / limit
+
+
+@numba.njit(cache=True, inline="always")
+def no_lane_reference(S, at, t, l):
+    """Stands in for :attr:`LaneParts.reference` where a loop has none (never called)."""
+    return False
