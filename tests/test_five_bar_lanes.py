@@ -5,9 +5,10 @@ together per thread, :mod:`mechatron.plants.five_bar_lanes`) against the v2 one-
 To replace the default, every design's result must be equal bit for bit (runs recorded with v2
 must resume the same): full-length, diverging, singular, unreachable and invalid designs, whatever
 its neighbours in the batch, and whether it was handed off to the one-design kernel part way (a
-state leaving ``lane_limit``). Statuses, samples and peaks are held to that; the cost integrals
-are not yet (J3 differs by up to 1 ulp in some designs on an AVX2 + FMA host: the strict test is
-marked xfail with the figures), so they are held within 1e-15 relative here. Full-length designs
+state leaving ``lane_limit``). Statuses, samples and peaks are held to that; the sums are not yet
+(on an AVX2 + FMA host the input excess differs by 1 ulp in some designs, the lanes multiplying by
+a hoisted reciprocal where the one-design kernel divides, and J3's integral did once: the strict
+test is marked xfail with the figures), so they are held within 1e-15 relative here. Full-length designs
 also agree with the clear reduced model (plain Python, numpy matrices) within 1e-10 relative.
 """
 
@@ -63,11 +64,15 @@ def thetas(problem):
     return np.ascontiguousarray(theta[rng.permutation(len(theta))])
 
 
-def _assert_same(a, b, costs_rtol=1e-15):
-    """Every field bit for bit, the cost integrals within ``costs_rtol`` (0: bit for bit too)."""
+SUMS = ("costs", "input_excess")  # not yet bit for bit (1 ulp): see the module docstring
+
+
+def _assert_same(a, b, sums_rtol=1e-15):
+    """Every field bit for bit, the sums (cost integrals, input excess) within ``sums_rtol`` (0: bit
+    for bit too)."""
     for name in FIELDS:
-        if name == "costs" and costs_rtol:
-            np.testing.assert_allclose(a.costs, b.costs, rtol=costs_rtol, atol=0, err_msg=name)
+        if name in SUMS and sums_rtol:
+            np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=sums_rtol, atol=0, err_msg=name)
         else:
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
 
@@ -117,14 +122,14 @@ def test_rows_handed_off_early_agree_too(problem, thetas, integrator):
     _assert_same(simulate_batch(early, thetas, settings), simulate_batch(CLOSED_LOOP, thetas, settings))
 
 
-@pytest.mark.xfail(reason="not yet bit for bit: J3's integral differs by up to 1 ulp (2.7e-16 relative) in 12 of "
-                   "52 designs (RK4, paper index samples, AVX2 + FMA host, 2026-12-22); so the lanes are not "
+@pytest.mark.xfail(reason="not yet bit for bit (AVX2 + FMA host, 2026-12-22): input_excess 1 ulp off (1.8e-16 "
+                   "relative) in 9 of 52 designs (RK4), J3's integral once in 12 (2.7e-16); so the lanes are not "
                    "the problem's default", strict=False)
 def test_lane_costs_equal_the_one_design_kernel_bit_for_bit(problem, thetas):
     settings = dataclasses.replace(problem.settings, integrator="rk4")
     lanes = dataclasses.replace(CLOSED_LOOP_LANES, final_sample_cost=True)
     one = dataclasses.replace(CLOSED_LOOP, final_sample_cost=True)
-    _assert_same(simulate_batch(lanes, thetas, settings), simulate_batch(one, thetas, settings), costs_rtol=0)
+    _assert_same(simulate_batch(lanes, thetas, settings), simulate_batch(one, thetas, settings), sums_rtol=0)
 
 
 def test_the_problem_keeps_the_one_design_kernel(problem):
