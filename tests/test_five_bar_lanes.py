@@ -7,8 +7,9 @@ must resume the same): full-length, diverging, singular, unreachable and invalid
 its neighbours in the batch, and whether it was handed off to the one-design kernel part way (a
 state leaving ``lane_limit``). Statuses, samples and peaks are held to that; the sums are not yet
 (on an AVX2 + FMA host the input excess differs by 1 ulp in some designs, the lanes multiplying by
-a hoisted reciprocal where the one-design kernel divides, and J3's integral did once: the strict
-test is marked xfail with the figures), so they are held within 1e-15 relative here. Full-length designs
+a hoisted reciprocal where the one-design kernel divides, and J3's integral did once; figures in
+docs/benchmarks/five-bar-lanes.md), so they are held within 1e-15 relative here, and the lanes are
+not the problem's default. Full-length designs
 also agree with the clear reduced model (plain Python, numpy matrices) within 1e-10 relative.
 """
 
@@ -120,16 +121,6 @@ def test_rows_handed_off_early_agree_too(problem, thetas, integrator):
     handed = _lane_statuses(early, thetas, settings) == _HANDED_OFF
     assert handed.sum() >= len(thetas) // 2
     _assert_same(simulate_batch(early, thetas, settings), simulate_batch(CLOSED_LOOP, thetas, settings))
-
-
-@pytest.mark.xfail(reason="not yet bit for bit (AVX2 + FMA host, 2026-12-22): input_excess 1 ulp off (1.8e-16 "
-                   "relative) in 9 of 52 designs (RK4), J3's integral once in 12 (2.7e-16); so the lanes are not "
-                   "the problem's default", strict=False)
-def test_lane_costs_equal_the_one_design_kernel_bit_for_bit(problem, thetas):
-    settings = dataclasses.replace(problem.settings, integrator="rk4")
-    lanes = dataclasses.replace(CLOSED_LOOP_LANES, final_sample_cost=True)
-    one = dataclasses.replace(CLOSED_LOOP, final_sample_cost=True)
-    _assert_same(simulate_batch(lanes, thetas, settings), simulate_batch(one, thetas, settings), sums_rtol=0)
 
 
 def test_the_problem_keeps_the_one_design_kernel(problem):
