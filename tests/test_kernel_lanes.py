@@ -161,8 +161,9 @@ def test_the_lane_loops_store_without_masks():
 
     from mechatron.simulation import _kernel_module_source
 
-    source = _kernel_module_source(CLOSED_LOOP, _compiled_kernels)[1]
-    source = source.replace("cache=True, ", "")  # compiled here, inspectable
+    source = _kernel_module_source(CLOSED_LOOP)[1]
+    assert source.count("\ncache = True\n") == 1
+    source = source.replace("\ncache = True\n", "\ncache = False\n")  # compiled here, inspectable
     module = types.ModuleType("mechatron_kernel_asm_probe")
     sys.modules[module.__name__] = module
     try:

@@ -1,6 +1,6 @@
-"""The kernel cache on disk: the kernels' source (the body of
-:func:`mechatron.simulation.kernels._compiled_kernels`) written out as a module with the parts
-imported by name, so that numba's ``cache=True`` serves the next process."""
+"""The kernels' template rendered: on disk as a module with the parts imported by name (so that
+numba's ``cache=True`` serves the next process), or run in a namespace holding the parts
+(:mod:`mechatron.simulation.kernel_template`)."""
 
 from __future__ import annotations
 
@@ -9,19 +9,16 @@ import importlib.util
 import inspect
 import os
 import sys
-import textwrap
 from pathlib import Path
 
 import numba
+import numpy as np
 
 from mechatron.simulation.loop import ClosedLoop, LaneParts, copy_parameters, lane_layout, no_lane_reference
 
 
 CACHE_ENV = "MECHATRON_CACHE_DIR"
 """Environment variable naming the kernel cache directory (``none``: no disk cache)."""
-
-_KERNEL_BEGIN = '    @numba.njit(inline="always", fastmath=fastmath)\n    def fetch_reference('
-_KERNEL_END = "    _KERNELS[key] = kernel, lane_kernel\n    return _KERNELS[key]\n"
 
 
 def kernel_cache_dir() -> Path | None:
@@ -66,57 +63,95 @@ def _source_files(parts) -> list[str]:
     return sorted(files)
 
 
-def _kernel_module_source(loop: ClosedLoop, template) -> tuple[str, str] | None:
-    """``(digest, source)`` of the generated kernel module of ``loop``, or None if a part cannot be
-    imported by name. ``template`` is the closure whose body is the kernels' source
-    (:func:`mechatron.simulation.kernels._compiled_kernels`). The digest covers the kernel's source, the files of the parts (and of what
-    they call), the dimensions and the numba version."""
-    roles = ("reference", "output", "control", "dynamics", "running_cost", "prepare")
-    parts = {role: getattr(loop, role) for role in roles}
-    parts["prepare"] = parts["prepare"] if parts["prepare"] is not None else copy_parameters
+TEMPLATE = Path(__file__).with_name("kernel_template.py")
+"""The kernels' template (:mod:`mechatron.simulation.kernel_template`)."""
+
+_PART_ROLES = ("reference", "output", "control", "dynamics", "running_cost", "prepare", "lane_output",
+               "lane_control", "lane_dynamics", "lane_cost", "lane_reference")
+
+
+def kernel_parts(loop: ClosedLoop) -> dict:
+    """The numba functions the template calls, by role (:data:`_PART_ROLES`): the loop's parts, its
+    lane parts (the one-design parts where it has none), the defaults for ``prepare`` and the lane
+    reference."""
     lane = loop.lane_parts or LaneParts(loop.output, loop.control, loop.dynamics, loop.running_cost)
-    parts.update(lane_output=lane.output, lane_control=lane.control, lane_dynamics=lane.dynamics,
-                 lane_cost=lane.running_cost,
-                 lane_reference=lane.reference if lane.reference is not None else no_lane_reference)
+    return {"reference": loop.reference, "output": loop.output, "control": loop.control,
+            "dynamics": loop.dynamics, "running_cost": loop.running_cost,
+            "prepare": loop.prepare if loop.prepare is not None else copy_parameters,
+            "lane_output": lane.output, "lane_control": lane.control, "lane_dynamics": lane.dynamics,
+            "lane_cost": lane.running_cost,
+            "lane_reference": lane.reference if lane.reference is not None else no_lane_reference}
+
+
+def kernel_constants(loop: ClosedLoop) -> dict:
+    """The dimensions, flags and lane layout the template reads, as plain values (``at``: a
+    :class:`~mechatron.simulation.loop.LaneLayout`)."""
+    at, rows = lane_layout(loop)
+    nq, ny = loop.n_joints, loop.n_outputs
+    constants = {"nq": nq, "ny": ny, "nu": loop.n_inputs, "nc": loop.n_costs, "nx": 2 * nq + ny,
+                 "time_only": bool(loop.reference_is_time_only), "nw": loop.work_size,
+                 "n_lanes": max(loop.lanes, 1), "n_theta": loop.n_parameters, "at": at,
+                 "fastmath": set(loop.fastmath) or False, "final_cost": bool(loop.final_sample_cost),
+                 "lane_ref": loop.lane_parts is not None and loop.lane_parts.reference is not None}
+    constants.update(zip(_LANE_ROWS, rows))
+    return constants
+
+
+_LANE_ROWS = ("L_XX", "L_KS", "L_DX", "L_U0", "L_ACC", "L_PEAK", "L_PEAK_U", "L_EXCESS", "L_REF_OK", "L_TIME",
+              "L_FIRST_CODE", "L_HANDED", "L_STAGE_CODE", "L_STAGE_LEFT", "L_ROW", "L_STEP", "L_CODE", "L_COMMIT",
+              "L_ROWS")
+_COMMON = "COMPLETED, DIVERGED, DYNAMICS_FAILED, INVALID_DESIGN, OUTPUT_FAILED, REFERENCE_FAILED, _HANDED_OFF"
+
+
+def exec_kernel_template(loop: ClosedLoop):
+    """``(kernel, lane_kernel)`` of ``loop`` from the template run in a namespace holding its parts
+    (compiled in this process only: ``cache = False``)."""
+    from mechatron.simulation import loop as loop_module
+
+    namespace = {"__name__": "mechatron_kernel_template_run", "numba": numba, "np": np, "cache": False,
+                 "LaneLayout": loop_module.LaneLayout, "relative_excess": loop_module.relative_excess,
+                 **{name.strip(): getattr(loop_module, name.strip()) for name in _COMMON.split(",")},
+                 **kernel_parts(loop), **kernel_constants(loop)}
+    exec(compile(TEMPLATE.read_text(), str(TEMPLATE), "exec"), namespace)
+    return namespace["kernel"], namespace["lane_kernel"]
+
+
+def _literal(value) -> str:
+    if isinstance(value, set):
+        return "{" + ", ".join(repr(v) for v in sorted(value)) + "}"
+    return repr(value)
+
+
+def _kernel_module_source(loop: ClosedLoop) -> tuple[str, str] | None:
+    """``(digest, source)`` of the kernel module of ``loop`` rendered from the template (a header
+    importing the parts by name and setting the constants, then the template), or None if a part
+    cannot be imported by name. The digest covers the source, the template, the files of the parts
+    (and of what they call), the dimensions and the numba version."""
+    parts = kernel_parts(loop)
     names = {role: _import_name(part) for role, part in parts.items()}
     if any(v is None for v in names.values()):
         return None
-    text = inspect.getsource(template)
-    body = text[text.index(_KERNEL_BEGIN): text.index(_KERNEL_END)]
-    body = textwrap.dedent(body).replace('@numba.njit(inline="always"', '@numba.njit(cache=True, inline="always"')
-    body = body.replace("@numba.njit(parallel=True", "@numba.njit(cache=True, parallel=True")
-    body = body.replace("@numba.njit(fastmath=", "@numba.njit(cache=True, fastmath=")
-    header = ["# Generated by mechatron.simulation.compile_closed_loop; numba caches it (cache=True).",
-              "import numba", "import numpy as np", "",
-              "from mechatron.simulation import (COMPLETED, DIVERGED, DYNAMICS_FAILED, INVALID_DESIGN, "
-              "OUTPUT_FAILED, REFERENCE_FAILED, _HANDED_OFF, LaneLayout, relative_excess)"]
+    header = ["# Generated by mechatron.simulation.cache from mechatron/simulation/kernel_template.py;",
+              "# numba caches it on disk (cache = True).", "import numba", "import numpy as np", "",
+              f"from mechatron.simulation import ({_COMMON}, LaneLayout, relative_excess)"]
     header += [f"from {module} import {name} as {role}" for role, (module, name) in names.items()]
-    nq, ny, nu, nc = loop.n_joints, loop.n_outputs, loop.n_inputs, loop.n_costs
-    header += ["", f"nq, ny, nu, nc, nx = {nq}, {ny}, {nu}, {nc}, {2 * nq + ny}",
-               f"time_only, nw = {bool(loop.reference_is_time_only)}, {loop.work_size}",
-               f"n_lanes, n_theta = {max(loop.lanes, 1)}, {loop.n_parameters}",
-               f"at = LaneLayout{tuple(lane_layout(loop)[0])}",
-               "(L_XX, L_KS, L_DX, L_U0, L_ACC, L_PEAK, L_PEAK_U, L_EXCESS, L_REF_OK, L_TIME, L_FIRST_CODE, L_HANDED, "
-               f"L_STAGE_CODE, L_STAGE_LEFT, L_ROW, L_STEP, L_CODE, L_COMMIT, L_ROWS) = {lane_layout(loop)[1]}",
-               f"fastmath = {sorted(loop.fastmath) or False}".replace("[", "{").replace("]", "}"),
-               f"final_cost = {bool(loop.final_sample_cost)}",
-               f"lane_ref = {loop.lane_parts is not None and loop.lane_parts.reference is not None}", "", ""]
-    source = "\n".join(header) + body
+    header += ["", "cache = True"]
+    header += [f"{name} = {_literal(value)}" for name, value in kernel_constants(loop).items()]
+    source = "\n".join(header) + "\n\n" + TEMPLATE.read_text()
     digest = hashlib.sha256()
-    own = [os.path.abspath(f) for f in (__file__, inspect.getsourcefile(template), inspect.getsourcefile(lane_layout))]
+    own = [os.path.abspath(f) for f in (__file__, TEMPLATE, inspect.getsourcefile(lane_layout))]
     for path in own + _source_files(list(parts.values())):
         digest.update(path.encode() + b"\0" + Path(path).read_bytes() + b"\0")
     digest.update(f"{numba.__version__}\0{source}".encode())
     return digest.hexdigest()[:20], source
 
 
-def _disk_cached_kernel(loop: ClosedLoop, template):
-    """The kernel compiled from a generated module under :func:`kernel_cache_dir` (so numba's
+def _disk_cached_kernel(loop: ClosedLoop):
+    """The kernels compiled from the module rendered under :func:`kernel_cache_dir` (so numba's
     cache on disk serves the next process), or None where that cannot be (no cache directory,
-    parts not importable by name, an unwritable directory). ``template``: see
-    :func:`_kernel_module_source`."""
+    parts not importable by name, an unwritable directory)."""
     directory = kernel_cache_dir()
-    generated = _kernel_module_source(loop, template) if directory is not None else None
+    generated = _kernel_module_source(loop) if directory is not None else None
     if generated is None:
         return None
     digest, source = generated
