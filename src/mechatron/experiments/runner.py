@@ -23,7 +23,7 @@ Files in the run directory:
   :mod:`~mechatron.experiments.recorded`), the status (``"running"``, ``"interrupted"``,
   ``"failed"`` with ``"error"``, ``"complete"``) and ``timings``: ``created``, ``last_started``,
   ``finished`` (UTC times), ``sessions``, ``elapsed_seconds`` (the run's wall time) and
-  ``evaluation_seconds`` (the wall time inside the problem's evaluations, :class:`_EvaluationClock`),
+  ``evaluation_seconds`` (the wall time inside the problem's evaluations, :class:`EvaluationClock`),
   both summed over the sessions of a resumed run: their ratio is the evaluator's share, the rest is
   the run's overhead.
   Written at the start (and at each resume) and last of all at the end: ``"complete"`` in
@@ -120,6 +120,7 @@ from mechatron.experiments.lock import _RunLock, _refuse_if_locked
 from mechatron.experiments.recorded import (KERNEL_CHANGES, RECORDED_BEFORE, KernelRetiredError,  # noqa: F401
                                             kernel_change, problem_as_recorded)
 from mechatron.experiments.checkpoints import _checkpoint_bytes, load_checkpoint, load_live_front
+from mechatron.experiments.timings import EvaluationClock, recorded_seconds
 from mechatron.experiments.runfiles import _csv_bytes, _describe, _existing_run_files, _names, _now, _pareto_table, _remove_stale_temporaries, check_output_file, design_from_pareto, load_front, read_best, read_fronts, read_history, read_pareto, read_run_info, run_design
 
 # The names the runner's parts define, re-exported: ``mechatron.experiments.runner`` stays the one
@@ -222,58 +223,13 @@ def _paths(out_dir: Path, parquet: bool, artifacts=()) -> dict:
     return paths
 
 
-def _recorded_seconds(info: dict, key: str) -> float | None:
-    """``info["timings"][key]`` (seconds, checked by :func:`read_run_info`), or None when not recorded
-    (a run.json written before the field existed)."""
-    timings = info.get("timings") if isinstance(info.get("timings"), dict) else {}
-    value = timings.get(key)
-    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
-
-
-class _EvaluationClock:
-    """Sums the wall time (s) spent inside a problem's evaluations.
-
-    :meth:`timing` wraps the problem instance's ``simulate`` (mechatron problems) and ``evaluate``
-    (any pymoo problem) for the duration of a run; nested calls (``evaluate`` calling ``simulate``)
-    count once. The wrappers only time: results are unchanged."""
-
-    def __init__(self, seconds: float = 0.0):
-        self.seconds, self._depth = float(seconds), 0
-
-    def _timed(self, method):
-        def timed(*args, **kwargs):
-            if self._depth:
-                return method(*args, **kwargs)
-            self._depth += 1
-            start = time.perf_counter()
-            try:
-                return method(*args, **kwargs)
-            finally:
-                self.seconds += time.perf_counter() - start
-                self._depth -= 1
-        return timed
-
-    @contextlib.contextmanager
-    def timing(self, problem):
-        names = [n for n in ("simulate", "evaluate") if callable(getattr(problem, n, None))
-                 and n not in vars(problem)]
-        for name in names:
-            setattr(problem, name, self._timed(getattr(problem, name)))
-        try:
-            yield self
-        finally:
-            for name in names:
-                with contextlib.suppress(AttributeError):
-                    delattr(problem, name)
-
-
 class _Driver:
     """The generation loop of one process on one run directory (the lock is held)."""
 
     def __init__(self, out_dir: Path, config: RunConfig, problem, engine_cfg, info: dict, state, history: list,
                  elapsed: float, progress, fronts: list | None = None, evaluation_seconds: float = 0.0):
         self.out, self.config, self.problem, self.info = out_dir, config, problem, info
-        self.clock = _EvaluationClock(evaluation_seconds)
+        self.clock = EvaluationClock(evaluation_seconds)
         self.engine = _engine(config, engine_cfg)
         self.state = state if state is not None else self.engine.start(problem, config.seed)
         self.fronts = list(fronts or [])  # (evaluations, archive F) snapshots, for indicator-vs-evaluations
@@ -518,7 +474,7 @@ def _completed_summary(out: Path, info: dict) -> RunSummary | None:
                       archive_size=int(summary.get("archive_size", 0)),
                       elapsed_seconds=float(summary.get("elapsed_seconds", 0.0)), paths=paths,
                       already_complete=True, message=f"the run in {out} is already complete; nothing to do",
-                      evaluation_seconds=_recorded_seconds(info, "evaluation_seconds"),
+                      evaluation_seconds=recorded_seconds(info, "evaluation_seconds"),
                       budget=(info.get("config") or {}).get("evaluations"), best=summary.get("best"))
 
 
@@ -593,8 +549,8 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
                 config = RunConfig.from_dict(info["config"])
             except ValueError as error:
                 raise CheckpointError(f"{out / RUN_JSON} holds an invalid configuration: {error}") from None
-            elapsed = 0.0 if restart else _recorded_seconds(info, "elapsed_seconds") or 0.0
-            evaluating = 0.0 if restart else _recorded_seconds(info, "evaluation_seconds") or 0.0
+            elapsed = 0.0 if restart else recorded_seconds(info, "elapsed_seconds") or 0.0
+            evaluating = 0.0 if restart else recorded_seconds(info, "evaluation_seconds") or 0.0
             state, history, fronts = None, [], []
             if restart:
                 problem_as_recorded(config, info, out, accept_kernel_change)  # before anything is removed
