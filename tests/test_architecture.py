@@ -11,7 +11,7 @@ SRC = Path(__file__).parents[1] / "src"
 PACKAGE = SRC / "mechatron"
 
 FLOORS = [  # bottom to top: a room imports from its own floor or the floors below it, never above
-    {"mechatron", "atomic", "geometry", "metrics", "references", "statedata"},
+    {"mechatron", "atomic", "geometry", "layout", "metrics", "references", "statedata"},
     {"simulation", "lane_width"},
     {"controllers", "modeling", "plants"},
     {"executors"},
@@ -24,7 +24,7 @@ FLOORS = [  # bottom to top: a room imports from its own floor or the floors bel
     {"explore"},
     {"cli"},
 ]
-NUMERICAL_CORE = {"atomic", "geometry", "metrics", "references", "statedata", "simulation", "lane_width", "controllers",
+NUMERICAL_CORE = {"atomic", "geometry", "layout", "metrics", "references", "statedata", "simulation", "lane_width", "controllers",
                   "modeling", "plants", "executors", "problems", "robust", "algorithms"}
 NEVER_FROM_THE_CORE = {"plotting", "explore", "cli"}
 MAX_LINES = 600

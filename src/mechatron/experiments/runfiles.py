@@ -73,7 +73,11 @@ _names = column_names  # problem.<attr> as n strings, else prefix1 .. prefixn
 def _describe(problem, config: RunConfig) -> dict:
     describe = getattr(problem, "describe", None)
     if callable(describe):
-        return json.loads(json.dumps(describe(), default=float))
+        described = json.loads(json.dumps(describe(), default=float))
+        layout = getattr(problem, "theta_layout", None)
+        if layout is not None and isinstance(described, dict):
+            described.setdefault("theta_layout", layout.to_dict())  # the names of the kernels' theta
+        return described
     return {"problem": config.problem, "class": type(problem).__name__, "n_var": int(problem.n_var),
             "n_obj": int(problem.n_obj), "n_ieq_constr": int(getattr(problem, "n_ieq_constr", 0)),
             "n_eq_constr": int(getattr(problem, "n_eq_constr", 0)), "options": config.problem_options}

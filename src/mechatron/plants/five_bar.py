@@ -47,6 +47,7 @@ import numpy as np
 from numba import types
 from numba.extending import overload
 
+from mechatron.layout import ParameterLayout
 from mechatron.references import planar_path
 
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
@@ -59,18 +60,22 @@ SINGULARITY_TOLERANCE = 1e-3
 """Default: a pose with ``|sin(q1 - q2 + q3 - q4)| < 1e-3`` is singular (the passive
 Jacobian ``Phi_p`` has ``det = a3 a4 sin(...)``; at 1e-3 its condition number is ~1e3)."""
 
-# theta layout
-LENGTH = slice(0, 5)
-MASS = slice(5, 9)
-COM_DISTANCE = slice(9, 13)
-COS_COM_ANGLE = slice(13, 17)
-SIN_COM_ANGLE = slice(17, 21)
-INERTIA = slice(21, 25)
-G_INDEX, ASSEMBLY_INDEX, TOL_INDEX = 25, 26, 27
-TASK = slice(28, 36)  # kind, cx, cy, radius, omega, phase, ik sign 1, ik sign 2
-ACTUATOR = slice(36, 41)  # dead-zone mode, b_r, b_l, m_r, m_l
-GAINS = slice(41, 47)
-N_THETA = 47
+THETA = ParameterLayout("five-bar", (
+    ("length", 5), ("mass", 4), ("com_distance", 4), ("cos_com_angle", 4), ("sin_com_angle", 4), ("inertia", 4),
+    ("gravity", 1), ("assembly", 1), ("singularity_tolerance", 1), ("task", 8), ("actuator", 5), ("gains", 6)))
+"""The flat per-design parameter vector ``theta`` the kernels read (SI units): a1..a5, then links
+1..4 per block (masses, centre-of-mass distances, cos and sin of their angles, inertias); g, the
+assembly sign, the singularity tolerance; the task (kind, cx, cy, radius, omega, phase, ik sign 1,
+ik sign 2); the actuator (dead-zone mode, b_r, b_l, m_r, m_l); the PID gains."""
+
+LENGTH, MASS, COM_DISTANCE, COS_COM_ANGLE, SIN_COM_ANGLE, INERTIA = (
+    THETA.slice(n) for n in ("length", "mass", "com_distance", "cos_com_angle", "sin_com_angle", "inertia"))
+TASK, ACTUATOR, GAINS = THETA.slice("task"), THETA.slice("actuator"), THETA.slice("gains")
+G_INDEX, ASSEMBLY_INDEX, TOL_INDEX = (THETA.start(n) for n in ("gravity", "assembly", "singularity_tolerance"))
+I_LENGTH, I_MASS, I_COM_DISTANCE, I_COS_COM_ANGLE, I_SIN_COM_ANGLE, I_INERTIA = (
+    THETA.start(n) for n in ("length", "mass", "com_distance", "cos_com_angle", "sin_com_angle", "inertia"))
+"""Where each block starts in ``theta`` (ints: numba reads them as constants)."""
+N_THETA = THETA.size
 # the dead zone and its inverse share b_r, b_l, m_r, m_l (eq. 28: an exact inverse)
 DEAD_ZONE_MODES = {"none": 0, "uncompensated": 1, "compensated": 2}
 PATHS = {"circle": 0, "lemniscate": 1}
@@ -127,7 +132,8 @@ def configuration(theta, q1, q2):
     assembly sign ``theta[ASSEMBLY_INDEX]`` (+1: the end effector left of ``A -> B``) picks
     the circle intersection.
     """
-    a1, a2, a3, a4, a5 = theta[0], theta[1], theta[2], theta[3], theta[4]
+    a1, a2, a3, a4, a5 = (theta[I_LENGTH], theta[I_LENGTH + 1], theta[I_LENGTH + 2],
+                          theta[I_LENGTH + 3], theta[I_LENGTH + 4])
     c1, s1, c2, s2 = np.cos(q1), np.sin(q1), np.cos(q2), np.sin(q2)
     ax, ay = a1 * c1, a1 * s1
     bx, by = a5 + a2 * c2, a2 * s2
@@ -161,7 +167,7 @@ def passive_jacobian(theta, c1, s1, c2, s2, c13, s13, c24, s24):
     Phi's columns (x row, y row): q1 ``(-a1 s1 - a3 s13, a1 c1 + a3 c13)``, q2 ``(a2 s2 + a4 s24,
     -a2 c2 - a4 c24)``, q3 ``(-a3 s13, a3 c13)``, q4 ``(a4 s24, -a4 c24)``.
     """
-    a1, a2, a3, a4 = theta[0], theta[1], theta[2], theta[3]
+    a1, a2, a3, a4 = theta[I_LENGTH], theta[I_LENGTH + 1], theta[I_LENGTH + 2], theta[I_LENGTH + 3]
     p11, p12 = -a3 * s13, a4 * s24
     p21, p22 = a3 * c13, -a4 * c24
     det = p11 * p22 - p12 * p21  # = a3 a4 S
@@ -175,7 +181,7 @@ def passive_jacobian(theta, c1, s1, c2, s2, c13, s13, c24, s24):
 @numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def cartesian_jacobian(theta, c1, s1, c13, s13, r30, r31):
     """End-effector Jacobian d(x, y)/d(q1, q2) through links 1-3 (eq. 17): ``(J00, J01, J10, J11)``."""
-    a1, a3 = theta[0], theta[2]
+    a1, a3 = theta[I_LENGTH], theta[I_LENGTH + 2]
     w1 = 1.0 + r30
     return -a1 * s1 - a3 * s13 * w1, -a3 * s13 * r31, a1 * c1 + a3 * c13 * w1, a3 * c13 * r31
 
@@ -188,7 +194,8 @@ def inverse_kinematics_kernel(theta, x, y, vx, vy, r, dr):
     ``q2 = atan2(y, x - a5) + s2 acos((r2^2 + a2^2 - a4^2) / (2 a2 r2))``, with the signs
     ``s1, s2`` = ``theta[TASK][6:8]``. False where the point is out of reach.
     """
-    a1, a2, a3, a4, a5 = theta[0], theta[1], theta[2], theta[3], theta[4]
+    a1, a2, a3, a4, a5 = (theta[I_LENGTH], theta[I_LENGTH + 1], theta[I_LENGTH + 2],
+                          theta[I_LENGTH + 3], theta[I_LENGTH + 4])
     for k in range(2):
         if k == 0:
             dx, dy, a, b, sign = x, y, a1, a3, theta[TASK.start + 6]
@@ -220,12 +227,15 @@ def dynamics_kernel(theta, q, dq, u, ddq):
     ok, c1, s1, c2, s2, c13, s13, c24, s24, c3, s3, c4, s4, S, px, py = configuration(theta, q[0], q[1])
     if not ok or not abs(S.real) >= theta[TOL_INDEX].real:
         return False
-    a1, a2, a3, a4 = theta[0], theta[1], theta[2], theta[3]
-    m1, m2, m3, m4 = theta[5], theta[6], theta[7], theta[8]
-    l1, l2, l3, l4 = theta[9], theta[10], theta[11], theta[12]
-    cg1, cg2, cg3, cg4 = theta[13], theta[14], theta[15], theta[16]
-    sg1, sg2, sg3, sg4 = theta[17], theta[18], theta[19], theta[20]
-    i1, i2, i3, i4 = theta[21], theta[22], theta[23], theta[24]
+    a1, a2, a3, a4 = theta[I_LENGTH], theta[I_LENGTH + 1], theta[I_LENGTH + 2], theta[I_LENGTH + 3]
+    m1, m2, m3, m4 = theta[I_MASS], theta[I_MASS + 1], theta[I_MASS + 2], theta[I_MASS + 3]
+    l1, l2, l3, l4 = (theta[I_COM_DISTANCE], theta[I_COM_DISTANCE + 1],
+                      theta[I_COM_DISTANCE + 2], theta[I_COM_DISTANCE + 3])
+    cg1, cg2, cg3, cg4 = (theta[I_COS_COM_ANGLE], theta[I_COS_COM_ANGLE + 1],
+                          theta[I_COS_COM_ANGLE + 2], theta[I_COS_COM_ANGLE + 3])
+    sg1, sg2, sg3, sg4 = (theta[I_SIN_COM_ANGLE], theta[I_SIN_COM_ANGLE + 1],
+                          theta[I_SIN_COM_ANGLE + 2], theta[I_SIN_COM_ANGLE + 3])
+    i1, i2, i3, i4 = theta[I_INERTIA], theta[I_INERTIA + 1], theta[I_INERTIA + 2], theta[I_INERTIA + 3]
     g = theta[G_INDEX]
     r30, r31, r40, r41 = passive_jacobian(theta, c1, s1, c2, s2, c13, s13, c24, s24)
     dq1, dq2 = dq[0], dq[1]
@@ -346,7 +356,8 @@ def closed_chain(theta, c1, s1, c2, s2):
     use, under :data:`FASTMATH`), kept apart from it so that the loop's results do not move when
     the one-state code is restructured (``tests/test_regression_five_bar.py``).
     """
-    a1, a2, a3, a4, a5 = theta[0], theta[1], theta[2], theta[3], theta[4]
+    a1, a2, a3, a4, a5 = (theta[I_LENGTH], theta[I_LENGTH + 1], theta[I_LENGTH + 2],
+                          theta[I_LENGTH + 3], theta[I_LENGTH + 4])
     ax, ay = a1 * c1, a1 * s1
     bx, by = a5 + a2 * c2, a2 * s2
     dx, dy = bx - ax, by - ay
@@ -378,12 +389,15 @@ def prepare_kernel(theta, work):
     angles folded in by angle addition (``m3 a1 l3 cos(q3 + gamma3) = A3C c3 - A3S s3``, ...)."""
     for p in range(N_THETA):
         work[p] = theta[p]
-    a1, a2 = theta[0], theta[1]
-    m1, m2, m3, m4 = theta[5], theta[6], theta[7], theta[8]
-    l1, l2, l3, l4 = theta[9], theta[10], theta[11], theta[12]
-    cg1, cg2, cg3, cg4 = theta[13], theta[14], theta[15], theta[16]
-    sg1, sg2, sg3, sg4 = theta[17], theta[18], theta[19], theta[20]
-    i1, i2, i3, i4 = theta[21], theta[22], theta[23], theta[24]
+    a1, a2 = theta[I_LENGTH], theta[I_LENGTH + 1]
+    m1, m2, m3, m4 = theta[I_MASS], theta[I_MASS + 1], theta[I_MASS + 2], theta[I_MASS + 3]
+    l1, l2, l3, l4 = (theta[I_COM_DISTANCE], theta[I_COM_DISTANCE + 1],
+                      theta[I_COM_DISTANCE + 2], theta[I_COM_DISTANCE + 3])
+    cg1, cg2, cg3, cg4 = (theta[I_COS_COM_ANGLE], theta[I_COS_COM_ANGLE + 1],
+                          theta[I_COS_COM_ANGLE + 2], theta[I_COS_COM_ANGLE + 3])
+    sg1, sg2, sg3, sg4 = (theta[I_SIN_COM_ANGLE], theta[I_SIN_COM_ANGLE + 1],
+                          theta[I_SIN_COM_ANGLE + 2], theta[I_SIN_COM_ANGLE + 3])
+    i1, i2, i3, i4 = theta[I_INERTIA], theta[I_INERTIA + 1], theta[I_INERTIA + 2], theta[I_INERTIA + 3]
     g = theta[G_INDEX]
     work[W_D11] = m1 * l1 * l1 + i1 + i3 + m3 * (a1 * a1 + l3 * l3)  # d11 = D11 + 2 (A3C c3 - A3S s3)
     work[W_D33] = m3 * l3 * l3 + i3  # d33; d13 = D33 + (A3C c3 - A3S s3)
@@ -496,22 +510,11 @@ def pack_theta(length, mass, com_distance, com_angle, inertia, gains, *, gravity
     """
     length, mass, com_distance, com_angle, inertia, gains = (np.atleast_2d(v) for v in (
         length, mass, com_distance, com_angle, inertia, gains))
-    n = max(len(v) for v in (length, mass, com_distance, com_angle, inertia, gains))
     dtype = np.result_type(*(v.dtype for v in (length, mass, com_distance, com_angle, inertia, gains)), float)
-    theta = np.empty((n, N_THETA), dtype=dtype)
-    theta[:, LENGTH] = length
-    theta[:, MASS] = mass
-    theta[:, COM_DISTANCE] = com_distance
-    theta[:, COS_COM_ANGLE] = np.cos(com_angle)
-    theta[:, SIN_COM_ANGLE] = np.sin(com_angle)
-    theta[:, INERTIA] = inertia
-    theta[:, G_INDEX] = gravity
-    theta[:, ASSEMBLY_INDEX] = assembly
-    theta[:, TOL_INDEX] = singularity_tolerance
-    theta[:, TASK] = np.asarray(task, dtype=float)
-    theta[:, ACTUATOR] = np.asarray(actuator, dtype=float)
-    theta[:, GAINS] = gains
-    return theta
+    return THETA.pack(dtype, length=length, mass=mass, com_distance=com_distance, cos_com_angle=np.cos(com_angle),
+                      sin_com_angle=np.sin(com_angle), inertia=inertia, gravity=gravity, assembly=assembly,
+                      singularity_tolerance=singularity_tolerance, task=np.asarray(task, dtype=float),
+                      actuator=np.asarray(actuator, dtype=float), gains=gains)
 
 
 def _theta(params: Parameters, assembly=1, singularity_tolerance=0.0, ik_mode=(1, -1)) -> np.ndarray:

@@ -42,17 +42,25 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from mechatron.layout import ParameterLayout
+
 GRAVITY = 9.81  # m/s^2
 N_LINKS = 5
 N_JOINTS = 3
 
-# Layout of the flat per-design parameter vector ``theta`` used by the kernels.
-MASS, COM_DISTANCE, COM_ANGLE, INERTIA, LENGTH, COS_ANGLE, SIN_ANGLE = (
-    slice(5 * k, 5 * k + 5) for k in range(7)
-)
-N_PHYSICAL = 35
-GAINS = slice(N_PHYSICAL, N_PHYSICAL + 9)  # kp1, ki1, kd1, kp2, ki2, kd2, kp3, ki3, kd3
-N_THETA = N_PHYSICAL + 9
+THETA = ParameterLayout("serial-parallel-3dof", (
+    ("mass", 5), ("com_distance", 5), ("com_angle", 5), ("inertia", 5), ("length", 5), ("cos_angle", 5),
+    ("sin_angle", 5), ("gains", 9)))
+"""The flat per-design parameter vector ``theta`` the kernels read (SI units), links 1..5 per block:
+masses, centre-of-mass distances l_ci, their angles gamma_i, inertias I_i, kinematic lengths, cos
+and sin of gamma_i; then the PID gains kp1, ki1, kd1, kp2, ki2, kd2, kp3, ki3, kd3."""
+
+MASS, COM_DISTANCE, COM_ANGLE, INERTIA, LENGTH, COS_ANGLE, SIN_ANGLE, GAINS = (THETA.slice(n) for n in THETA.names)
+I_MASS, I_COM_DISTANCE, I_INERTIA, I_LENGTH, I_COS_ANGLE, I_SIN_ANGLE = (
+    THETA.start(n) for n in ("mass", "com_distance", "inertia", "length", "cos_angle", "sin_angle"))
+"""Where each block starts in ``theta`` (ints: numba reads them as constants)."""
+N_PHYSICAL = THETA.start("gains")
+N_THETA = THETA.size
 
 
 @dataclass(frozen=True)
@@ -93,9 +101,8 @@ def pack_theta(mass, com_distance, com_angle, inertia, length, gains) -> np.ndar
     gains = np.atleast_2d(np.asarray(gains, dtype=float))
     with np.errstate(invalid="ignore"):
         cos_angle, sin_angle = np.cos(com_angle), np.sin(com_angle)
-    n = max(len(mass), len(gains))
-    parts = [mass, com_distance, com_angle, inertia, length, cos_angle, sin_angle, gains]
-    return np.ascontiguousarray(np.concatenate([np.broadcast_to(p, (n, p.shape[1])) for p in parts], axis=1))
+    return THETA.pack(mass=mass, com_distance=com_distance, com_angle=com_angle, inertia=inertia, length=length,
+                      cos_angle=cos_angle, sin_angle=sin_angle, gains=gains)
 
 
 def parameters_from_theta(theta: np.ndarray) -> Parameters:
@@ -272,12 +279,17 @@ def sincos(x):
 def prepare_kernel(theta, work):
     """Per-design constants of :func:`dynamics_kernel_v3` (mass-matrix constants, gravity and
     Coriolis coefficients with the link angles folded in by angle addition) into ``work`` (N_WORK,)."""
-    m1, m2, m3, m4, m5 = theta[0], theta[1], theta[2], theta[3], theta[4]
-    lc1, lc2, lc3, lc4, lc5 = theta[5], theta[6], theta[7], theta[8], theta[9]
-    I1, I2, I3, I4, I5 = theta[15], theta[16], theta[17], theta[18], theta[19]
-    l1, l2, l4, l5 = theta[20], theta[21], theta[23], theta[24]
-    cg1, cg2, cg3, cg4, cg5 = theta[25], theta[26], theta[27], theta[28], theta[29]
-    sg1, sg2, sg3, sg4, sg5 = theta[30], theta[31], theta[32], theta[33], theta[34]
+    m1, m2, m3, m4, m5 = (theta[I_MASS], theta[I_MASS + 1], theta[I_MASS + 2], theta[I_MASS + 3],
+                          theta[I_MASS + 4])
+    lc1, lc2, lc3, lc4, lc5 = (theta[I_COM_DISTANCE], theta[I_COM_DISTANCE + 1], theta[I_COM_DISTANCE + 2],
+                               theta[I_COM_DISTANCE + 3], theta[I_COM_DISTANCE + 4])
+    I1, I2, I3, I4, I5 = (theta[I_INERTIA], theta[I_INERTIA + 1], theta[I_INERTIA + 2], theta[I_INERTIA + 3],
+                          theta[I_INERTIA + 4])
+    l1, l2, l4, l5 = theta[I_LENGTH], theta[I_LENGTH + 1], theta[I_LENGTH + 3], theta[I_LENGTH + 4]
+    cg1, cg2, cg3, cg4, cg5 = (theta[I_COS_ANGLE], theta[I_COS_ANGLE + 1], theta[I_COS_ANGLE + 2],
+                               theta[I_COS_ANGLE + 3], theta[I_COS_ANGLE + 4])
+    sg1, sg2, sg3, sg4, sg5 = (theta[I_SIN_ANGLE], theta[I_SIN_ANGLE + 1], theta[I_SIN_ANGLE + 2],
+                               theta[I_SIN_ANGLE + 3], theta[I_SIN_ANGLE + 4])
     k3, k4, k5 = m3 * l2 * lc3, m4 * l1 * lc4, m5 * l1 * l4
     M33 = m5 * lc5 * lc5 + I5
     work[W_M11] = m1 * lc1 * lc1 + I1 + m3 * lc3 * lc3 + I3 + (m4 + m5) * l1 * l1

@@ -137,6 +137,7 @@ class CoDesignProblem(Problem):
     closed_loop: ClosedLoop
     settings: SimulationSettings
     failure_names: dict = FAILURE_NAMES  # outcome code -> why a design failed (a study case may rename)
+    theta_layout = None  # the named blocks of theta (mechatron.layout.ParameterLayout), recorded in run.json
 
     def __init__(self, *, xl, xu, variable_names, objective_names, static_constraint_names,
                  static_constraint_scale, closed_loop, settings, executor=None, objective_labels=None):

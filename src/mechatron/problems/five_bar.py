@@ -191,6 +191,8 @@ class FiveBar(CoDesignProblem):
         (:data:`GRADIENT_METHODS`; "complex-step" for runs recorded before this option)
     """
 
+    theta_layout = plant.THETA
+
     failure_names = {**FAILURE_NAMES, DYNAMICS_FAILED: "singular-or-unassembled"}
 
     def __init__(self, variant: str = "corrected", *, form: str = "weighted-sum", weights=(1.0, 1.0, 1.0),

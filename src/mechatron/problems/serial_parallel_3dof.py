@@ -179,6 +179,8 @@ class SerialParallel3DOF(CoDesignProblem):
         with lanes
     """
 
+    theta_layout = plant.THETA
+
     def __init__(self, variant: str = "corrected", *, integrator: str = "euler", dt: float = 0.005,
                  final_time: float = 10.0, density: float = ALUMINIUM_DENSITY,
                  lumped: Callable | None = None, initial_state=INITIAL_STATE,
