@@ -126,8 +126,8 @@ CLOSED_LOOP = ClosedLoop(
                          dynamics=plant.dynamics_lanes, running_cost=tracking_and_effort_cost_lanes),
 )
 """The loop (kernel v3): the reference tabulated per batch, per-design constants once
-(:func:`~mechatron.plants.serial_parallel_3dof.prepare_kernel`), six sin/cos per state, 16 designs
-at a time (:data:`LANES`) in vector registers (the lane kernel); a design whose state leaves |x| < 1e5 goes on in
+(:func:`~mechatron.plants.serial_parallel_3dof.prepare_kernel`), six sin/cos per state, :data:`LANES`
+designs at a time in vector registers (the lane kernel); a design whose state leaves |x| < 1e5 goes on in
 the one-design kernel. Strict IEEE arithmetic, so that both kernels give every design the same
 result bit for bit (and no design's result depends on its neighbours in the batch or on the thread
 count)."""
@@ -174,7 +174,7 @@ class SerialParallel3DOF(CoDesignProblem):
         seed 000 gives no shaft data)
     initial_state : (9,) ``[q, dq, int e]``; torque_limit : N m
     executor : None or a ``distributed.Client``
-    kernel : "v3" (default: the compiled loop, 16 designs at a time in vector registers) or
+    kernel : "v3" (default: the compiled loop, LANES designs at a time in vector registers) or
         "generated": the plant parts generated from the arm's Lagrangian (:mod:`mechatron.modeling`),
         with lanes
     """
