@@ -106,17 +106,15 @@ LANES = LANE_CHOICE.lanes
 """Designs the loop steps together per thread: four vector registers of doubles (16 on AVX2, 32
 on AVX-512, 8 on SSE2). Results do not depend on it (every count gives the one-design kernel's)."""
 
+_TASK_AND_CONTROL = dict(reference=hypocycloid_reference, control=operational_space_pid,
+                         running_cost=tracking_and_effort_cost, n_joints=3, n_outputs=3, n_inputs=3, n_costs=2,
+                         n_parameters=plant.N_THETA)
+"""What the compiled loop and its clear twin share: the task, the controller, the cost, the sizes."""
+
 CLOSED_LOOP = ClosedLoop(
-    reference=hypocycloid_reference,
+    **_TASK_AND_CONTROL,
     output=plant.output_kernel_v3,
-    control=operational_space_pid,
     dynamics=plant.dynamics_kernel_v3,
-    running_cost=tracking_and_effort_cost,
-    n_joints=3,
-    n_outputs=3,
-    n_inputs=3,
-    n_costs=2,
-    n_parameters=plant.N_THETA,
     reference_is_time_only=True,
     prepare=plant.prepare_kernel,
     n_work=plant.N_WORK,
@@ -132,18 +130,7 @@ the one-design kernel. Strict IEEE arithmetic, so that both kernels give every d
 result bit for bit (and no design's result depends on its neighbours in the batch or on the thread
 count)."""
 
-CLEAR_LOOP = ClosedLoop(
-    reference=hypocycloid_reference,
-    output=plant.output_reference,
-    control=operational_space_pid,
-    dynamics=plant.dynamics_reference,
-    running_cost=tracking_and_effort_cost,
-    n_joints=3,
-    n_outputs=3,
-    n_inputs=3,
-    n_costs=2,
-    n_parameters=plant.N_THETA,
-)
+CLEAR_LOOP = ClosedLoop(**_TASK_AND_CONTROL, output=plant.output_reference, dynamics=plant.dynamics_reference)
 """The clear numpy plant in the same loop, for :func:`mechatron.simulation.simulate_reference` (the oracle)."""
 
 KERNELS = {CURRENT_KERNELS[PROBLEM]: CLOSED_LOOP}
