@@ -533,9 +533,9 @@ def sensitivities(works, settings, final_sample_cost: bool) -> dict:
     n = len(works)
     out = dict(costs=np.empty((n, N_COSTS)), dcosts=np.empty((n, N_COSTS, N_DIR)), peak_value=np.empty((n, 2)),
                dpeak=np.empty((n, 2, N_DIR)), status=np.empty(n, dtype=np.int64))
-    _call_kernel(sensitivity_kernel, works, x0, float(settings.dt), int(settings.n_steps), settings.integrator == "rk4",
-                       bool(final_sample_cost), np.asarray(settings.input_limit, dtype=float),
-                       float(settings.divergence_limit), out["costs"], out["dcosts"], out["peak_value"],
-                       out["dpeak"], out["status"])
+    _call_kernel(sensitivity_kernel, None, works, x0, float(settings.dt), int(settings.n_steps),
+                 settings.integrator == "rk4", bool(final_sample_cost), np.asarray(settings.input_limit, dtype=float),
+                 float(settings.divergence_limit), out["costs"], out["dcosts"], out["peak_value"], out["dpeak"],
+                 out["status"], what="five-bar sensitivity kernel")
     out["dcosts"], out["dpeak"] = out["dcosts"][:, :, :N_PARAMETERS], out["dpeak"][:, :, :N_PARAMETERS]
     return out

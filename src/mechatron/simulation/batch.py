@@ -67,11 +67,11 @@ class _CompileNotice(event.Listener):
             return
         self.done = True
         try:
-            name = _LOOP_NAMES.get(self.loop, "closed-loop")
+            name = "" if self.loop is None else _LOOP_NAMES.get(self.loop, "closed-loop") + " "
         except TypeError:  # a loop whose parts cannot be hashed
-            name = "closed-loop"
+            name = "closed-loop "
         cached = not isinstance(getattr(self.kernel, "_cache", None), caching.NullCache)
-        message = (f"compiling the {name} {self.what} ... (first use, " +
+        message = (f"compiling the {name}{self.what} ... (first use, " +
                    ("cached afterwards)" if cached else "not cached on disk: MECHATRON_CACHE_DIR is off)"))
         hook = _notice[0]
         if hook is None:
@@ -83,10 +83,11 @@ class _CompileNotice(event.Listener):
         pass
 
 
-def _call_kernel(kernel, loop: ClosedLoop, thetas, *args, lanes: bool = False) -> None:
+def _call_kernel(kernel, loop: ClosedLoop | None, thetas, *args, lanes: bool = False, what: str | None = None) -> None:
     """``kernel(thetas, *args)``; its first call per dtype compiles it (or loads it from the disk
     cache): a compile is announced (:func:`set_compile_notice`; "the NAME kernel", "the NAME lane
-    kernel" or "the NAME complex-step kernel"), and numba's
+    kernel" or "the NAME complex-step kernel"; ``loop`` None and ``what``: "the WHAT", for a kernel
+    of no closed loop, such as the five-bar's sensitivities), and numba's
     ``NumbaIRAssumptionWarning`` about our generated code is silenced there, only around that
     compile (users' own numba code keeps its warnings)."""
     key = (id(kernel),) + tuple((a.dtype.str, a.ndim, a.flags.c_contiguous) if isinstance(a, np.ndarray)
@@ -96,7 +97,7 @@ def _call_kernel(kernel, loop: ClosedLoop, thetas, *args, lanes: bool = False) -
         return
     import warnings
 
-    what = ("complex-step " if np.iscomplexobj(thetas) else "") + ("lane kernel" if lanes else "kernel")
+    what = what or ("complex-step " if np.iscomplexobj(thetas) else "") + ("lane kernel" if lanes else "kernel")
     with warnings.catch_warnings(), event.install_listener("numba:compile", _CompileNotice(kernel, loop, what)):
         warnings.filterwarnings("ignore", category=numba.core.errors.NumbaIRAssumptionWarning)
         kernel(thetas, *args)
