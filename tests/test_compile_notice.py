@@ -104,8 +104,10 @@ def test_the_notice_names_the_lane_and_the_complex_step_kernels():
         _call_kernel(fake, None, np.ones((1, 1)), np.zeros(1), lanes=True)
         _call_kernel(fake, None, np.ones((1, 1)), np.zeros(1), lanes=True)  # compiled: silent
         _call_kernel(fake, None, np.ones((1, 1), dtype=complex), np.zeros(1))
+        _call_kernel(fake, None, np.ones((1, 1), dtype=np.float32), np.zeros(1), what="five-bar sensitivity kernel")
     finally:
         set_compile_notice(previous)
     off = "(first use, not cached on disk: MECHATRON_CACHE_DIR is off)"  # a dispatcher without cache=True
     assert notices == [f"compiling the closed-loop lane kernel ... {off}",
-                       f"compiling the closed-loop complex-step kernel ... {off}"]
+                       f"compiling the closed-loop complex-step kernel ... {off}",
+                       f"compiling the five-bar sensitivity kernel ... {off}"]

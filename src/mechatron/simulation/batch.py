@@ -59,15 +59,15 @@ class _CompileNotice(event.Listener):
     """Announces, once, the start of ``kernel``'s compilation (numba's ``numba:compile`` event fires
     only on a cache miss: a kernel loaded from the disk cache stays silent)."""
 
-    def __init__(self, kernel, loop: ClosedLoop, what: str):
-        self.kernel, self.loop, self.what, self.done = kernel, loop, what, False
+    def __init__(self, kernel, loop: ClosedLoop | None, what: str, named: bool = True):
+        self.kernel, self.loop, self.what, self.named, self.done = kernel, loop, what, named, False
 
     def on_start(self, event) -> None:
         if self.done or event.data.get("dispatcher") is not self.kernel:
             return
         self.done = True
         try:
-            name = "" if self.loop is None else _LOOP_NAMES.get(self.loop, "closed-loop") + " "
+            name = _LOOP_NAMES.get(self.loop, "closed-loop") + " " if self.named else ""
         except TypeError:  # a loop whose parts cannot be hashed
             name = "closed-loop "
         cached = not isinstance(getattr(self.kernel, "_cache", None), caching.NullCache)
@@ -86,8 +86,8 @@ class _CompileNotice(event.Listener):
 def _call_kernel(kernel, loop: ClosedLoop | None, thetas, *args, lanes: bool = False, what: str | None = None) -> None:
     """``kernel(thetas, *args)``; its first call per dtype compiles it (or loads it from the disk
     cache): a compile is announced (:func:`set_compile_notice`; "the NAME kernel", "the NAME lane
-    kernel" or "the NAME complex-step kernel"; ``loop`` None and ``what``: "the WHAT", for a kernel
-    of no closed loop, such as the five-bar's sensitivities), and numba's
+    kernel" or "the NAME complex-step kernel"; with ``what``: "the WHAT", for a kernel of no closed
+    loop, such as the five-bar's sensitivities), and numba's
     ``NumbaIRAssumptionWarning`` about our generated code is silenced there, only around that
     compile (users' own numba code keeps its warnings)."""
     key = (id(kernel),) + tuple((a.dtype.str, a.ndim, a.flags.c_contiguous) if isinstance(a, np.ndarray)
@@ -97,8 +97,9 @@ def _call_kernel(kernel, loop: ClosedLoop | None, thetas, *args, lanes: bool = F
         return
     import warnings
 
+    named = what is None  # a kernel of a closed loop: "the NAME ... kernel"; else "the WHAT"
     what = what or ("complex-step " if np.iscomplexobj(thetas) else "") + ("lane kernel" if lanes else "kernel")
-    with warnings.catch_warnings(), event.install_listener("numba:compile", _CompileNotice(kernel, loop, what)):
+    with warnings.catch_warnings(), event.install_listener("numba:compile", _CompileNotice(kernel, loop, what, named)):
         warnings.filterwarnings("ignore", category=numba.core.errors.NumbaIRAssumptionWarning)
         kernel(thetas, *args)
     _CALLED.add(key)
