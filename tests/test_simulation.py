@@ -218,7 +218,9 @@ def test_final_sample_cost(problem, tm_design):
     theta = _theta(tm_design)[0]
     lanes = dataclasses.replace(CLOSED_LOOP, final_sample_cost=True)
     thetas = np.repeat(_theta(tm_design), 21, axis=0)
-    thetas[:, plant.GAINS] *= np.random.default_rng(2).uniform(0.5, 40.0, (21, 9))  # some diverge
+    rng = np.random.default_rng(2)  # rows 0-10: TM's gains +-10% (some complete, some diverge late); 11-20: 20-40x
+    thetas[:, plant.GAINS] *= np.where(np.arange(21)[:, None] < 11, rng.uniform(0.9, 1.1, (21, 9)),
+                                       rng.uniform(20.0, 40.0, (21, 9)))
     longer = dataclasses.replace(settings, final_time=1.0)
     summed = simulate_batch(lanes, thetas, longer)
     one = simulate_batch(dataclasses.replace(lanes, lanes=0), thetas, longer)
