@@ -28,11 +28,7 @@ NUMERICAL_CORE = {"atomic", "geometry", "layout", "metrics", "references", "stat
                   "modeling", "plants", "executors", "problems", "robust", "algorithms"}
 NEVER_FROM_THE_CORE = {"plotting", "explore", "cli"}
 MAX_LINES = 600
-LONG_FILES = {  # path under src/mechatron -> why it may be longer
-    "plants/five_bar.py": "713 lines: the loop's compiled parts and the clear one-state model they are checked "
-                          "against share the layout and the kinematics; splitting them would make the plant "
-                          "a package (left for later)",
-}
+LONG_FILES: dict = {}  # path under src/mechatron -> why it may be longer (none now)
 
 
 def _module_name(path: Path) -> str:
