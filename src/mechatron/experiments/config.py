@@ -34,6 +34,13 @@ RUN_JSON, CHECKPOINT, HISTORY, PARETO, PARETO_PARQUET, LOCK = (
     "run.json", "checkpoint.npz", "history.csv", "pareto.csv", "pareto.parquet", ".lock")
 LEGACY_CHECKPOINT, FRONT_LIVE = "checkpoint.pkl", "front_live.npz"
 BEST, FRONTS = "best.json", "fronts.npz"
+KEPT_DIR = "kept"  # checkpoints kept at chosen generations, for forks (mechatron.experiments.fork)
+
+
+def kept_checkpoint_name(generation: int) -> str:
+    """The kept checkpoint of ``generation``, relative to its run directory."""
+    return f"{KEPT_DIR}/checkpoint_{int(generation)}.npz"
+
 FRONT_SNAPSHOTS = 40  # fronts.npz: the front each time another 1/40 of the budget is spent
 _RUN_FILES = (RUN_JSON, CHECKPOINT, LEGACY_CHECKPOINT, FRONT_LIVE, HISTORY, PARETO, PARETO_PARQUET, BEST, FRONTS)
 _LEGACY_GLOBALS = NUMPY_PICKLE_GLOBALS | PYMOO_PICKLE_GLOBALS | {

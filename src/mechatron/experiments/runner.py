@@ -115,7 +115,7 @@ from mechatron.algorithms.engine import Engine, engine_spec
 from mechatron.experiments.host import host_info
 from mechatron.io import write_bytes_atomic, write_json_atomic
 from mechatron.problems import problem_names
-from mechatron.experiments.config import ALGORITHMS, BEST, CHECKPOINT, CHECKPOINT_VERSION, CheckpointError, FRONTS, FRONT_LIVE, FRONT_SNAPSHOTS, HISTORY, LEGACY_CHECKPOINT, PARETO, PARETO_PARQUET, RUN_JSON, RunConfig, RunError, RunExistsError, RunFileError, RunInUseError, RunSummary, RunWriteError, _STOP, request_stop
+from mechatron.experiments.config import ALGORITHMS, BEST, CHECKPOINT, CHECKPOINT_VERSION, CheckpointError, FRONTS, FRONT_LIVE, FRONT_SNAPSHOTS, HISTORY, KEPT_DIR, LEGACY_CHECKPOINT, PARETO, PARETO_PARQUET, RUN_JSON, RunConfig, RunError, RunExistsError, RunFileError, RunInUseError, RunSummary, RunWriteError, _STOP, kept_checkpoint_name, request_stop
 from mechatron.experiments.lock import _RunLock, _refuse_if_locked
 from mechatron.experiments.recorded import (KERNEL_CHANGES, RECORDED_BEFORE, KernelRetiredError,  # noqa: F401
                                             kernel_change, problem_as_recorded)
@@ -236,6 +236,7 @@ class _Driver:
         self.history, self.elapsed_before, self.progress = history, float(elapsed), progress
         self.started = time.perf_counter()
         self.saved_rows = len(history) if state is not None else -1  # rows in the checkpoint on disk
+        self.keep: frozenset = frozenset()  # generations whose checkpoint is kept for forks (mechatron.experiments.fork)
 
     def elapsed(self) -> float:
         return self.elapsed_before + (time.perf_counter() - self.started)
@@ -265,6 +266,12 @@ class _Driver:
                 (self.out / LEGACY_CHECKPOINT).unlink()
         self.write_live_front()
         self.write_history()
+
+    def keep_checkpoint(self) -> None:
+        """A copy of this generation's checkpoint, ``kept/checkpoint_G.npz``, that forks start from."""
+        (self.out / KEPT_DIR).mkdir(exist_ok=True)
+        self.write(kept_checkpoint_name(int(self.state.generation)),
+                   _checkpoint_bytes(self.config, self.state, self.history, self.elapsed(), self.fronts, self.clock.seconds))
 
     def write_live_front(self) -> None:
         """``front_live.npz``: the front at this checkpoint, data only, for the explorer (module docstring)."""
@@ -297,7 +304,7 @@ class _Driver:
         consistent = True  # state and history agree (between generations)
         try:
             while not engine.finished(state):
-                consistent = False
+                consistent, before = False, int(state.generation)
                 state = self.state = engine.step(state, self.problem)  # a generation (hybrid: or the fine search)
                 self.snapshot()
                 row = engine.history_row(state)
@@ -305,6 +312,8 @@ class _Driver:
                 self.history.append(row)
                 consistent = True
                 since += 1
+                if int(state.generation) != before and int(state.generation) in self.keep:
+                    self.keep_checkpoint()
                 now = time.perf_counter()
                 if (c.checkpoint_generations is not None and since >= c.checkpoint_generations) or \
                         (c.checkpoint_seconds is not None and now - last_time >= c.checkpoint_seconds):
@@ -431,14 +440,15 @@ def _with_executor(problem, executor):
 
 
 def start_run(config: RunConfig, out_dir: str | os.PathLike,
-              progress: Callable[[dict], Any] | None = None, executor=None) -> RunSummary:
+              progress: Callable[[dict], Any] | None = None, executor=None, keep_checkpoints_at=()) -> RunSummary:
     """Run ``config`` to completion in a new run directory ``out_dir`` (created if needed).
 
     ``progress(row)`` is called after each generation with its history row; ``executor`` (a
     ``distributed.Client``) evaluates each generation on a cluster, with the same results. Raises
     ValueError for a problem that cannot be built, :class:`RunExistsError` if ``out_dir``
     already holds a run (nothing is touched: use :func:`resume_run` or another directory),
-    :class:`RunInUseError` if another process runs in it.
+    :class:`RunInUseError` if another process runs in it. ``keep_checkpoints_at``: generations whose
+    checkpoint is also kept as ``kept/checkpoint_G.npz``, for :func:`mechatron.experiments.fork.fork_run`.
     """
     if not isinstance(config, RunConfig):
         raise TypeError(f"config must be a RunConfig, got {type(config).__name__}")
@@ -451,6 +461,7 @@ def start_run(config: RunConfig, out_dir: str | os.PathLike,
         _refuse_existing(out)  # again, now that no one else can be starting here
         info = _initial_info(config, engine_cfg, problem)
         driver = _Driver(out, config, problem, engine_cfg, info, None, [], 0.0, progress)
+        driver.keep = frozenset(int(g) for g in keep_checkpoints_at)
         driver.write_info()
         return driver.run()
 
@@ -488,7 +499,8 @@ def restart_overwrites(out_dir: str | os.PathLike) -> list[str]:
 
 
 def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | None = None,
-               executor=None, restart: bool = False, accept_kernel_change: bool = False) -> RunSummary:
+               executor=None, restart: bool = False, accept_kernel_change: bool = False,
+               keep_checkpoints_at=()) -> RunSummary:
     """Continue the run in ``out_dir`` from its last checkpoint (or from the start if it was
     killed before its first checkpoint) to completion.
 
@@ -500,7 +512,7 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
     file. A run recorded on a retired kernel raises :class:`KernelRetiredError` naming the release
     that resumes it bit for bit; ``accept_kernel_change=True`` continues it on the current kernel and
     appends ``{session, old, new, date}`` to ``run.json``'s ``kernel_changes``. Whatever is refused
-    changes nothing in the directory.
+    changes nothing in the directory. ``keep_checkpoints_at``: as for :func:`start_run`.
     """
     out = Path(out_dir)
     if not out.is_dir():
@@ -579,6 +591,7 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
         _remove_stale_temporaries(out)
         driver = _Driver(out, config, problem, engine_cfg, info, state, history, elapsed, progress, fronts,
                          evaluating)
+        driver.keep = frozenset(int(g) for g in keep_checkpoints_at)
         driver.write_info()
         if state is not None:
             driver.write_history()  # history.csv matches the checkpoint we continue from
