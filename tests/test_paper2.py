@@ -132,6 +132,18 @@ def test_table2_claims_follow_the_shared_rule():
     none = {**t, "hybrid": {"20": infeasible}, "de_evals": {"20": infeasible}, "de_time": {"20": infeasible}}
     assert _claims(none)["the hybrid ends better than DE alone at equal simulations"].reason == \
         "no run found a feasible design"
+    # a seed where neither run is feasible (one trapped DE trajectory) is left out, and said so
+    trapped = {"sweep": {"20": [200]}, "de_time": {},
+               "hybrid": {"20": {**feasible([-0.95, -0.96]), "3": _record(3, None, "infeasible")}},
+               "de_evals": {"20": {**feasible([-0.80, -0.81]), "3": _record(3, None, "infeasible")}}}
+    rows = {claim.split(": ", 1)[1]: (v, ours) for claim, v, ours in paper2.table2_claims(trapped)}
+    v, ours = rows[evals]
+    assert v.status == "confirmed" and "left out: seed 3 (neither run feasible)" in ours
+    v, ours = rows["a larger G_max does not always give a better J*"]
+    assert "left out: seed 3 (no feasible J* at any G_max)" in ours
+    trapped["hybrid"]["20"]["2"] = _record(2, None, "infeasible")
+    trapped["de_evals"]["20"]["2"] = _record(2, None, "infeasible")
+    assert "1 seed(s) where either run found a feasible design" in _claims(trapped)[evals].reason
 
 
 def test_table2_runs_on_disk(tmp_path):
@@ -154,6 +166,13 @@ def test_table2_runs_on_disk(tmp_path):
             de = t["de_evals"][G][seed]
             assert de["algorithm"] == "de" and hybrid["evaluations"] <= de["evaluations"] < hybrid["evaluations"] + 8
             assert t["de_time"][G][seed]["budget"] >= 16
+    # every run of a seed forks one DE trajectory, kept at each G of the sweep
+    for seed in ("1", "2"):
+        trunk = out / "table2" / f"de_trunk_seed{seed}"
+        assert sorted(p.name for p in (trunk / "kept").iterdir()) == ["checkpoint_2.npz", "checkpoint_3.npz"]
+        for name in ("gmax", "de_evals", "de_time"):
+            forked = json.loads((out / "table2" / f"{name}_2_seed{seed}" / "run.json").read_text())["forked_from"]
+            assert forked["generation"] == 2 and forked["run"] == str(trunk)
     rows = paper2.table2_rows(t)
     assert len(rows) == 4 and all((r["J_star"] == "Div.") == (r["feasibility"] == "U" and r["final_status"] != "feasible")
                                   for r in rows)

@@ -228,15 +228,16 @@ def _reproduce_paper2(out: Path, scale: float, runs: int, table2_scale: float | 
     try:
         gmax = paper2.parse_gmax(table2_gmax)
         plan = paper2.planned_table2(out, table2_scale, table2_runs, gmax, table2_pop_size)
-        for label, config, run_dir in plan:  # a generator: DE budgets come from the runs before them
+        for label, config, run_dir, options in plan:  # a generator: DE budgets come from the runs before them
             console.print(f"[bold]table2/{label}[/bold] · {config.algorithm} ({_options_text(config.algorithm_options)}) · "
                           f"{config.evaluations:,} evaluations")
             if client is not None:  # one task at a time: the next budget depends on this run
-                summary = _drive(lambda update: client.submit(paper1.run_one, config, run_dir, pure=False).result(),
+                summary = _drive(lambda update: client.submit(paper1.run_one, config, run_dir, pure=False,
+                                                              **options).result(),
                                  None, label, run_dir, resume_hint=hint, graceful=False)
             else:
-                summary = _drive(lambda update: paper1.run_one(config, run_dir, progress=update), config.evaluations,
-                                 label, run_dir, resume_hint=hint)
+                summary = _drive(lambda update: paper1.run_one(config, run_dir, progress=update, **options),
+                                 config.evaluations, label, run_dir, resume_hint=hint)
             console.print(f"  {summary.status}: {_best_text(summary.best)}, {summary.elapsed_seconds:,.0f} s")
     except ValueError as error:
         raise _fail(str(error)) from None

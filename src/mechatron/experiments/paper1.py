@@ -95,11 +95,13 @@ def planned_runs(out: Path, scale: float = 1.0, runs: int = 5, problem_options=N
             yield name, configs[k], Path(out) / name / f"run{configs[k].seed}"
 
 
-def run_one(config: RunConfig, run_dir: Path, progress=None):
+def run_one(config: RunConfig, run_dir: Path, progress=None, keep_checkpoints_at=(), fork=None):
     """Start the run, or resume it (a finished run is left as it is).
 
     A directory holding a run of another configuration (say, another ``--scale``) is an
-    error naming both, so two budgets never mix in one table.
+    error naming both, so two budgets never mix in one table. ``keep_checkpoints_at``: as for
+    :func:`~mechatron.experiments.runner.start_run`; ``fork=(source, G)``: a new run starts from
+    ``source``'s kept checkpoint at generation ``G`` (:func:`~mechatron.experiments.fork.fork_run`).
     """
     if (run_dir / "run.json").exists():
         stored = RunConfig.from_dict(read_run_info(run_dir)["config"])
@@ -108,8 +110,12 @@ def run_one(config: RunConfig, run_dir: Path, progress=None):
                              f"{stored.algorithm_options}) than planned ({config.evaluations:,}, "
                              f"{config.algorithm_options}); use another --out")
     if any((run_dir / name).exists() for name in ("run.json", "checkpoint.npz", "checkpoint.pkl")):
-        return resume_run(run_dir, progress=progress)
-    return start_run(config, run_dir, progress=progress)
+        return resume_run(run_dir, progress=progress, keep_checkpoints_at=keep_checkpoints_at)
+    if fork is not None:
+        from mechatron.experiments.fork import fork_run
+
+        return fork_run(*fork, config, run_dir, progress=progress)
+    return start_run(config, run_dir, progress=progress, keep_checkpoints_at=keep_checkpoints_at)
 
 
 def run_experiments(out: Path, scale: float = 1.0, runs: int = 5, progress=None, problem_options=None) -> None:

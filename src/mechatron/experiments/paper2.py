@@ -431,6 +431,13 @@ def claims(results: dict) -> list[tuple[str, str, str]]:
     t = results.get("table2")
     if t and t["hybrid"]:
         rows += [(claim, v.markdown(), numbers) for claim, v, numbers in table2_claims(t)]
+        largest = t["hybrid"].get(t["largest"], {})
+        reached = [r["status"] == "feasible" and r["J"] is not None and r["J"] <= syn["J"] for r in largest.values()]
+        rows.append((f"Table 2: the hybrid's J* at the largest G_max (ours {t['largest']}) is at least as good as the "
+                     f"published synergetic design in our model (J = {syn['J']:.6f}), on every seed",
+                     verdict(all(reached) if len(reached) >= 2 else None, f"{len(reached)} seed(s); the rule needs 2"),
+                     ", ".join(f"seed {s}: {_fmt(r['J'])} ({r['status']})"
+                               for s, r in sorted(largest.items(), key=lambda kv: int(kv[0])))))
     else:
         rows.append(("Table 2 / Fig. 6: the hybrid ends better than DE alone (G_max sweep)",
                      verdict(None, "the G_max sweep was not run (--table2-gmax none)"), "not run"))

@@ -103,32 +103,46 @@ def _run_dir(out: Path, name: str) -> Path:
     return Path(out) / "table2" / name
 
 
+def trunk_run_config(generations_: int, seed: int, pop_size: int = TABLE2_POP_SIZE) -> RunConfig:
+    """DE alone for ``generations_`` generations: the trajectory every run of one seed forks from."""
+    return de_run_config(pop_size * (generations_ + 1), seed, pop_size)
+
+
 def planned_table2(out: Path, scale: float, runs: int, gmax=TABLE2_GMAX, pop_size: int = TABLE2_POP_SIZE):
-    """``(label, RunConfig, run directory)`` for every run, seed by seed: the hybrid for each ``G``
-    (``table2/gmax_G_seedR``), each followed by DE alone with the simulations that hybrid spent
-    (``de_evals_G_seedR``) and DE alone for that hybrid's wall time (``de_time_G_seedR``).
+    """``(label, RunConfig, run directory, run_one options)`` for every run, seed by seed.
+
+    First DE alone to the largest ``G`` (``table2/de_trunk_seedR``), keeping its checkpoint at every
+    ``G`` of the sweep. Then, for each ``G``, forks of it (:func:`mechatron.experiments.fork.fork_run`)
+    at generation ``G``: the hybrid (``gmax_G_seedR``: the SQP from that population), DE alone with
+    the simulations that hybrid spent (``de_evals_G_seedR``) and DE alone for that hybrid's wall time
+    (``de_time_G_seedR``). The DE phase does not depend on ``G_max``, so each fork is bit for bit the
+    run its configuration gives from the start (a test says so), and its wall time includes the
+    trunk's up to ``G``; one DE trajectory per seed instead of one per run.
 
     A generator: the DE budgets are read from the finished runs before them, so run each item
-    (e.g. :func:`mechatron.experiments.paper1.run_one`) before asking for the next. A DE run
-    already on disk keeps its stored budget (the wall-time budget is a measurement).
+    (``mechatron.experiments.paper1.run_one(config, run_dir, **options)``) before asking for the
+    next. A DE run already on disk keeps its stored budget (the wall-time budget is a measurement).
     """
     gmax = _check_table2(scale, runs, gmax, pop_size)
     sweep = table2_sweep(scale, gmax)
     if not sweep:
         return
     for seed in range(1, runs + 1):
+        trunk = _run_dir(out, f"de_trunk_seed{seed}")
+        yield f"de_trunk_seed{seed}", trunk_run_config(max(sweep), seed, pop_size), trunk, \
+            {"keep_checkpoints_at": tuple(sweep)}
         for G in sweep:
-            name = f"{G}_seed{seed}"
-            yield f"gmax_{name}", hybrid_run_config(G, seed, pop_size), _run_dir(out, f"gmax_{name}")
+            name, fork = f"{G}_seed{seed}", {"fork": (trunk, G)}
+            yield f"gmax_{name}", hybrid_run_config(G, seed, pop_size), _run_dir(out, f"gmax_{name}"), fork
             hybrid = read_run_info(_run_dir(out, f"gmax_{name}"))
             spent = int(hybrid["summary"]["evaluations"])
             evals_dir = _run_dir(out, f"de_evals_{name}")
-            yield f"de_evals_{name}", _stored_or(evals_dir, de_run_config(spent, seed, pop_size)), evals_dir
+            yield f"de_evals_{name}", _stored_or(evals_dir, de_run_config(spent, seed, pop_size)), evals_dir, fork
             de = read_run_info(evals_dir)
             rate = float(de["summary"]["evaluations"]) / max(float(de["summary"]["elapsed_seconds"]), 1e-9)
             time_dir = _run_dir(out, f"de_time_{name}")
-            budget = int(round(rate * float(hybrid["summary"]["elapsed_seconds"])))
-            yield f"de_time_{name}", _stored_or(time_dir, de_run_config(budget, seed, pop_size)), time_dir
+            budget = max(int(round(rate * float(hybrid["summary"]["elapsed_seconds"]))), pop_size * (G + 1))
+            yield f"de_time_{name}", _stored_or(time_dir, de_run_config(budget, seed, pop_size)), time_dir, fork
 
 
 def _stored_or(run_dir: Path, config: RunConfig) -> RunConfig:
@@ -140,8 +154,8 @@ def _stored_or(run_dir: Path, config: RunConfig) -> RunConfig:
 def run_table2(out: Path, scale: float, runs: int, gmax=TABLE2_GMAX, pop_size: int = TABLE2_POP_SIZE,
                progress=None) -> None:
     """Run (or resume, or skip when complete) every run of :func:`planned_table2`."""
-    for _, config, run_dir in planned_table2(out, scale, runs, gmax, pop_size):
-        run_one(config, run_dir, progress=progress)
+    for _, config, run_dir, options in planned_table2(out, scale, runs, gmax, pop_size):
+        run_one(config, run_dir, progress=progress, **options)
 
 
 def _number(value):
@@ -273,11 +287,26 @@ def _per_seed(records: dict, key: str) -> list:
     return [records[s][key] for s in sorted(records, key=int)]
 
 
+def _neither_feasible(hybrid: dict, de: dict) -> list[str]:
+    """The seeds with both runs where neither found a feasible design: they cannot say which is better
+    (both runs of a seed fork one DE trajectory, so a trajectory trapped outside the feasible region
+    traps both)."""
+    return [s for s in sorted(set(hybrid) & set(de), key=int)
+            if hybrid[s]["status"] != "feasible" and de[s]["status"] != "feasible"]
+
+
 def _better(hybrid: dict, de: dict, what: str) -> Verdict:
-    """Hybrid's final best against DE's over the same seeds (feasible beats infeasible, then J)."""
+    """Hybrid's final best against DE's over the same seeds (feasible beats infeasible, then J),
+    leaving out the seeds where neither run found a feasible design (:func:`_neither_feasible`)."""
     seeds = sorted(set(hybrid) & set(de), key=int)
     if len(seeds) < 2:
         return claim_verdict(None, f"{len(seeds)} seed(s) with both runs; the rule needs at least 2")
+    if any(hybrid[s]["status"] == "feasible" or de[s]["status"] == "feasible" for s in seeds):
+        left_out = set(_neither_feasible(hybrid, de))
+        seeds = [s for s in seeds if s not in left_out]
+        if len(seeds) < 2:
+            return claim_verdict(None, f"{len(seeds)} seed(s) where either run found a feasible design; "
+                                       "the rule needs at least 2")
     h_ok = [hybrid[s]["status"] == "feasible" for s in seeds]
     d_ok = [de[s]["status"] == "feasible" for s in seeds]
     if not any(h_ok) and not any(d_ok):
@@ -303,10 +332,12 @@ def table2_claims(t: dict) -> list[tuple[str, Verdict, str]]:
                      if any(r["status"] == "feasible" for k in ("hybrid", kind) for r in t[k].get(G, {}).values())]
         for G in decidable:
             hybrid = t["hybrid"][G]
+            neither = _neither_feasible(hybrid, t[kind].get(G, {}))
             rows.append((f"Table 2 / issue 6: the hybrid ends better than DE alone at {what} "
                          f"(G_max {'/'.join(map(str, t['sweep'][G]))}, ours {G})",
                          _better(hybrid, t[kind].get(G, {}), what),
-                         f"hybrid {fmt(hybrid)}; DE {fmt(t[kind].get(G, {}))}"))
+                         f"hybrid {fmt(hybrid)}; DE {fmt(t[kind].get(G, {}))}" +
+                         (f"; left out: seed {', '.join(neither)} (neither run feasible)" if neither else "")))
         if not decidable:
             rows.append((f"Table 2 / issue 6: the hybrid ends better than DE alone at {what}",
                          claim_verdict(None, "no run found a feasible design" if t["hybrid"] else "no hybrid run"),
@@ -330,19 +361,25 @@ def table2_claims(t: dict) -> list[tuple[str, Verdict, str]]:
                  "; ".join(f"seed {s} (G_max {a[0]}, all feasible from generation {a[3]}): {a[1]:.1f} FE vs "
                            f"{a[2]:.1f} FNE ({a[4]:.1f} NS) per generation after it"
                            for s, a in sorted(after.items())) or "never"))
-    # a larger G_max does not always give a better J*
-    feasible = [G for G in sorted(t["hybrid"], key=int)
-                if len(t["hybrid"][G]) >= 2 and all(r["status"] == "feasible" for r in t["hybrid"][G].values())]
+    # a larger G_max does not always give a better J*, over the seeds feasible at some G_max (a seed
+    # whose trajectory never reaches the feasible region has no J* to compare)
+    seeds = {s for records in t["hybrid"].values() for s in records}
+    never = sorted((s for s in seeds if not any(records.get(s, {}).get("status") == "feasible"
+                                                for records in t["hybrid"].values())), key=int)
+    hybrid = {G: {s: r for s, r in records.items() if s not in never} for G, records in t["hybrid"].items()}
+    feasible = [G for G in sorted(hybrid, key=int)
+                if len(hybrid[G]) >= 2 and all(r["status"] == "feasible" for r in hybrid[G].values())]
     if len(feasible) >= 2:
-        steps = [compare(_per_seed(t["hybrid"][b], "J"), _per_seed(t["hybrid"][a], "J"), "<",
+        steps = [compare(_per_seed(hybrid[b], "J"), _per_seed(hybrid[a], "J"), "<",
                          names=(f"J*(G={b})", f"J*(G={a})")) for a, b in zip(feasible, feasible[1:])]
         worse = [s for s in steps if s.status == NOT_CONFIRMED]
         v = claim_verdict(True) if worse else (claim_verdict(False) if all(s.status == CONFIRMED for s in steps) else
                                          claim_verdict(None, "; ".join(s.reason for s in steps if s.reason)))
     else:
         v = claim_verdict(None, f"{len(feasible)} G_max value(s) with a feasible J* in every seed (>= 2 seeds); need 2")
-    means = ", ".join(f"G {G}: {np.mean(_per_seed(t['hybrid'][G], 'J')):.5f}" for G in feasible)
-    rows.append(("Section 3.3: a larger G_max does not always give a better J*", v, f"mean J* {means or 'none'}"))
+    means = ", ".join(f"G {G}: {np.mean(_per_seed(hybrid[G], 'J')):.5f}" for G in feasible)
+    rows.append(("Section 3.3: a larger G_max does not always give a better J*", v, f"mean J* {means or 'none'}" +
+                 (f"; left out: seed {', '.join(never)} (no feasible J* at any G_max)" if never else "")))
     # SQP from an infeasible start diverges
     starts = [r for records in t["hybrid"].values() for r in records.values()
               if r["sqp"] is not None and not r["sqp"]["start_feasible"]]
