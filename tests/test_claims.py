@@ -76,3 +76,23 @@ def test_not_reproducible_from_the_printed_data():
     assert all_of([verdict(True), v]).status == NOT_REPRODUCIBLE
     assert all_of([verdict(None, "one seed"), v]).status == NOT_REPRODUCIBLE
     assert all_of([verdict(False), v]).status == NOT_CONFIRMED
+
+
+def test_compare_paired_decides_pair_by_pair():
+    from mechatron.experiments.claims import compare_paired
+
+    # the seed-to-seed spread (0.3) dwarfs the differences, yet every pair agrees
+    hybrid, de = [-0.90, -0.60, -0.30], [-0.89, -0.59, -0.29]
+    assert compare(hybrid, de, "<").status == "inconclusive"
+    v = compare_paired(hybrid, de, "<", names=("hybrid", "DE"))
+    assert v.status == "confirmed" and v.reason == "3 of 3 pairs decide"
+    assert compare_paired(de, hybrid, "<").status == "not confirmed"
+    # a tie (to the relative tie) neither holds nor fails; all ties: inconclusive
+    v = compare_paired([-0.9, -0.5 + 1e-15], [-0.8, -0.5], "<")
+    assert v.status == "confirmed" and "1 tie(s)" in v.reason
+    assert compare_paired([1.0, 2.0], [1.0, 2.0], "<").reason == "a and b are equal in every pair"
+    mixed = compare_paired([1.0, 3.0], [2.0, 2.0], "<", names=("x", "y"))
+    assert mixed.status == "inconclusive" and "in 1 of 2 pairs" in mixed.reason
+    assert compare_paired([1.0, float("nan")], [2.0, 2.0], "<").status == "inconclusive"
+    with pytest.raises(ValueError, match="same length"):
+        compare_paired([1.0, 2.0], [1.0], "<")

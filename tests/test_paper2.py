@@ -161,6 +161,9 @@ def test_table2_runs_on_disk(tmp_path):
         assert small["FE"] + small["FNE"] + small["NS"] == 8 * 3 and large["FE"] + large["FNE"] + large["NS"] == 8 * 4
         q = small["sqp"]
         assert q is not None and small["evaluations"] == 8 * 3 + q["FE"] + q["FNE"] + q["NS"]
+        # a fork's own share: beyond its trunk's generation G (the budget line adds the trunks once)
+        assert small["own_evaluations"] == q["FE"] + q["FNE"] + q["NS"] and 0 < small["own_seconds"] < small["seconds"]
+        assert t["trunks"][seed]["evaluations"] == 8 * 4
         # DE (a): at least the simulations the hybrid spent, less than one generation more
         for G, hybrid in (("2", small), ("3", large)):
             de = t["de_evals"][G][seed]

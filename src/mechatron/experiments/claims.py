@@ -37,7 +37,7 @@ from typing import Iterable, Mapping
 import numpy as np
 
 __all__ = ["CONFIRMED", "NOT_CONFIRMED", "INCONCLUSIVE", "NOT_REPRODUCIBLE", "Verdict", "verdict",
-           "not_reproducible", "missing", "compare", "ordered", "all_of"]
+           "not_reproducible", "missing", "compare", "compare_paired", "ordered", "all_of"]
 
 CONFIRMED, NOT_CONFIRMED, INCONCLUSIVE = "confirmed", "not confirmed", "inconclusive"
 NOT_REPRODUCIBLE = "not reproducible from the printed data"
@@ -137,6 +137,31 @@ def compare(a, b, relation: str, factor: float = 1.0, names: tuple[str, str] = (
         scaled = f"{factor:g} x {names[1]}" if factor != 1 else names[1]
         return verdict(None, f"{names[0]} {ma:.4g} and {scaled} {mb:.4g} are {within}")
     return verdict(bool(_RELATIONS[relation](ma, mb)))
+
+
+def compare_paired(a, b, relation: str, names: tuple[str, str] = ("a", "b")) -> Verdict:
+    """Whether ``a[k] relation b[k]`` holds pair by pair, for paired samples (``a[k]`` and ``b[k]``
+    from one seed and a shared start, say two forks of one run), where the seed-to-seed spread that
+    :func:`compare` weighs is not the yardstick. Pairs equal to within the relative tie are ties:
+    confirmed when every other pair holds, not confirmed when none does, inconclusive when they
+    disagree, when every pair is a tie, or when a value is missing."""
+    if relation not in _RELATIONS:
+        raise ValueError(f"relation must be one of {', '.join(_RELATIONS)}, got {relation!r}")
+    sa, sb = _samples(a), _samples(b)
+    reason = missing(**{names[0]: sa, names[1]: sb})
+    if reason:
+        return verdict(None, reason)
+    if sa.size != sb.size:
+        raise ValueError(f"paired samples need the same length, got {sa.size} and {sb.size}")
+    tie = np.abs(sa - sb) <= _RELATIVE_TIE * np.maximum(np.abs(sa), np.abs(sb))
+    holds = np.array([bool(_RELATIONS[relation](x, y)) for x, y in zip(sa, sb)])[~tie]
+    if holds.size == 0:
+        return verdict(None, f"{names[0]} and {names[1]} are equal in every pair")
+    if holds.all() or not holds.any():
+        ties = f" ({int(tie.sum())} tie(s))" if tie.any() else ""
+        return verdict(bool(holds.all()), f"{holds.size} of {sa.size} pairs decide{ties}")
+    return verdict(None, f"{names[0]} {relation} {names[1]} in {int(holds.sum())} of {holds.size} pairs, "
+                         f"not in the others")
 
 
 def all_of(verdicts: Iterable[Verdict]) -> Verdict:

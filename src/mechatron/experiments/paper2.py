@@ -464,9 +464,12 @@ def _table2_report(t: dict | None, fig6: dict | None, out: Path) -> list[str]:
             "best member's J (— when that design is not simulated: it breaks the dependent bounds), F/U its "
             "feasibility; J*: the final best (F/U/failed), Div. when the SQP started infeasible and stayed so.", ""]
     records = [r for kind in ("hybrid", "de_evals", "de_time") for rs in t[kind].values() for r in rs.values()]
-    head += [f"Budget: {len(records)} runs, {sum(r['evaluations'] for r in records):,} simulations, "
-             f"{sum(r['seconds'] for r in records):,.0f} s of wall time (sum over the runs, on a shared 2-core "
-             "machine).", ""]
+    trunks = list((t.get("trunks") or {}).values())
+    head += [f"Budget: {len(records)} runs forked from {len(trunks)} DE trajectories (one per seed), "
+             f"{sum(r['own_evaluations'] for r in records) + sum(r['evaluations'] for r in trunks):,} simulations, "
+             f"{sum(r['own_seconds'] for r in records) + sum(r['seconds'] for r in trunks):,.0f} s of wall time "
+             "(computed: the trajectories and what each fork ran beyond its generation G; a fork's own figures "
+             "above include its trajectory's up to G; a 2-core machine).", ""]
     if t["missing"]:
         head += [f"Not finished (rerun the command): {', '.join(t['missing'])}.", ""]
     lines = head + lines + [""]

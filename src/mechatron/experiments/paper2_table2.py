@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mechatron.experiments.claims import CONFIRMED, NOT_CONFIRMED, Verdict, compare
+from mechatron.experiments.claims import _RELATIVE_TIE, Verdict, compare, compare_paired
 from mechatron.experiments.claims import verdict as claim_verdict
 from mechatron.experiments.paper1 import run_one
 from mechatron.experiments.runner import RunConfig, RunFileError, read_best, read_history, read_run_info
@@ -233,6 +233,7 @@ def read_hybrid_run(run_dir: Path) -> dict:
         all_feasible_generation=feasible_from,
         evaluations=int(summary["evaluations"]), seconds=float(summary["elapsed_seconds"]),
         J=_simulated_J(best["F"][0]), status=best["status"], found_by=best["found_by"], sqp=None,
+        own_evaluations=int(summary["evaluations"]), own_seconds=float(summary["elapsed_seconds"]),
         history=dict(generation=[int(r["generation"]) for r in de_rows],
                      mean_J=[_number(r["mean_J"]) for r in de_rows],
                      best_J=[_simulated_J(r["best_J"]) for r in de_rows],
@@ -240,6 +241,11 @@ def read_hybrid_run(run_dir: Path) -> dict:
                      FE_generation=[r["FE_generation"] - r["unsimulated_generation"] for r in de_rows],
                      NS_generation=[r["unsimulated_generation"] for r in de_rows],
                      FNE_generation=[r["FNE_generation"] for r in de_rows]))
+    forked = (info.get("forked_from") or {}).get("generation")
+    at_fork = next((r for r in de_rows if r["generation"] == forked), None) if _is_count(forked) else None
+    if at_fork is not None:  # what the fork computed itself; its totals include its trunk's up to the fork
+        record["own_evaluations"] -= int(at_fork["evaluations"])
+        record["own_seconds"] -= float(at_fork["elapsed_seconds"])
     if sqp_rows:
         s = sqp_rows[-1]
         record["sqp"] = dict(seconds=float(s["elapsed_seconds"]) - record["de_seconds"],
@@ -255,8 +261,13 @@ def analyse_table2(out: Path, scale: float, runs: int, gmax=TABLE2_GMAX, pop_siz
     gmax = _check_table2(scale, runs, gmax, pop_size)
     sweep = table2_sweep(scale, gmax)
     result = {"scale": scale, "runs": runs, "pop_size": pop_size, "sweep": {str(G): p for G, p in sweep.items()},
-              "hybrid": {}, "de_evals": {}, "de_time": {}, "missing": []}
+              "hybrid": {}, "de_evals": {}, "de_time": {}, "trunks": {}, "missing": []}
     for seed in range(1, runs + 1):
+        trunk = _run_dir(out, f"de_trunk_seed{seed}")
+        if (trunk / "run.json").exists() and read_run_info(trunk).get("status") == "complete":
+            summary = read_run_info(trunk).get("summary") or {}
+            result["trunks"][str(seed)] = {"evaluations": int(summary.get("evaluations", 0)),
+                                           "seconds": float(summary.get("elapsed_seconds", 0.0))}
         for G in sweep:
             for kind, name in (("hybrid", "gmax"), ("de_evals", "de_evals"), ("de_time", "de_time")):
                 run_dir = _run_dir(out, f"{name}_{G}_seed{seed}")
@@ -297,7 +308,8 @@ def _neither_feasible(hybrid: dict, de: dict) -> list[str]:
 
 def _better(hybrid: dict, de: dict, what: str) -> Verdict:
     """Hybrid's final best against DE's over the same seeds (feasible beats infeasible, then J),
-    leaving out the seeds where neither run found a feasible design (:func:`_neither_feasible`)."""
+    leaving out the seeds where neither run found a feasible design (:func:`_neither_feasible`).
+    Both runs of a seed fork one DE trajectory, so their J are paired (:func:`compare_paired`)."""
     seeds = sorted(set(hybrid) & set(de), key=int)
     if len(seeds) < 2:
         return claim_verdict(None, f"{len(seeds)} seed(s) with both runs; the rule needs at least 2")
@@ -312,8 +324,8 @@ def _better(hybrid: dict, de: dict, what: str) -> Verdict:
     if not any(h_ok) and not any(d_ok):
         return claim_verdict(None, "no run found a feasible design")
     if all(h_ok) and all(d_ok):
-        return compare([hybrid[s]["J"] for s in seeds], [de[s]["J"] for s in seeds], "<",
-                       names=("hybrid J*", f"DE J ({what})"))
+        return compare_paired([hybrid[s]["J"] for s in seeds], [de[s]["J"] for s in seeds], "<",
+                              names=("hybrid J*", f"DE J ({what})"))
     if all(h_ok) and not any(d_ok):
         return claim_verdict(True)  # feasible beats infeasible in every seed
     if all(d_ok) and not any(h_ok):
@@ -369,16 +381,19 @@ def table2_claims(t: dict) -> list[tuple[str, Verdict, str]]:
     hybrid = {G: {s: r for s, r in records.items() if s not in never} for G, records in t["hybrid"].items()}
     feasible = [G for G in sorted(hybrid, key=int)
                 if len(hybrid[G]) >= 2 and all(r["status"] == "feasible" for r in hybrid[G].values())]
-    if len(feasible) >= 2:
-        steps = [compare(_per_seed(hybrid[b], "J"), _per_seed(hybrid[a], "J"), "<",
-                         names=(f"J*(G={b})", f"J*(G={a})")) for a, b in zip(feasible, feasible[1:])]
-        worse = [s for s in steps if s.status == NOT_CONFIRMED]
-        v = claim_verdict(True) if worse else (claim_verdict(False) if all(s.status == CONFIRMED for s in steps) else
-                                         claim_verdict(None, "; ".join(s.reason for s in steps if s.reason)))
+    if len(feasible) >= 2:  # seed by seed (each seed's runs fork one trajectory): any J* worse at a larger G
+        worse = [(a, b, s) for a, b in zip(feasible, feasible[1:]) for s in sorted(hybrid[b], key=int)
+                 if s in hybrid[a] and hybrid[b][s]["J"] - hybrid[a][s]["J"] >
+                 _RELATIVE_TIE * max(abs(hybrid[a][s]["J"]), abs(hybrid[b][s]["J"]))]
+        v = claim_verdict(bool(worse))
     else:
         v = claim_verdict(None, f"{len(feasible)} G_max value(s) with a feasible J* in every seed (>= 2 seeds); need 2")
+        worse = []
     means = ", ".join(f"G {G}: {np.mean(_per_seed(hybrid[G], 'J')):.5f}" for G in feasible)
-    rows.append(("Section 3.3: a larger G_max does not always give a better J*", v, f"mean J* {means or 'none'}" +
+    shown = "; ".join(f"seed {s}: G {a} -> {b}, {hybrid[a][s]['J']:.6f} -> {hybrid[b][s]['J']:.6f}"
+                      for a, b, s in worse[:6]) + (f" (+{len(worse) - 6} more)" if len(worse) > 6 else "")
+    rows.append(("Section 3.3: a larger G_max does not always give a better J*", v,
+                 (f"worse at a larger G_max: {shown}; " if worse else "") + f"mean J* {means or 'none'}" +
                  (f"; left out: seed {', '.join(never)} (no feasible J* at any G_max)" if never else "")))
     # SQP from an infeasible start diverges
     starts = [r for records in t["hybrid"].values() for r in records.values()
