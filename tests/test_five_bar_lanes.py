@@ -80,7 +80,7 @@ def _assert_same(a, b, sums_rtol=1e-15):
 
 def _lane_statuses(loop, thetas, settings):
     """Statuses straight from the lane kernel (a handed-off row reads _HANDED_OFF)."""
-    _, lane_kernel = _compiled_kernels(loop)
+    _, lane_kernel = _compiled_kernels(loop, settings.integrator == "rk4")
     n = len(thetas)
     out = [np.empty((n, loop.n_costs)), np.empty(n, np.int64), np.empty((n, 2)), np.empty((n, 2)),
            np.empty(n, np.int64), np.empty((n, 2))]

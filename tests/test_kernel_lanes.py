@@ -50,7 +50,7 @@ def _assert_same(a, b):
 
 def _lane_statuses(loop, thetas, settings):
     """Statuses straight from the lane kernel (a handed-off row reads _HANDED_OFF)."""
-    _, lane_kernel = _compiled_kernels(loop)
+    _, lane_kernel = _compiled_kernels(loop, settings.integrator == "rk4")
     n = len(thetas)
     out = [np.empty((n, loop.n_costs)), np.empty(n, np.int64), np.empty((n, 3)), np.empty((n, 3)),
            np.empty(n, np.int64), np.empty((n, 3))]
@@ -161,21 +161,25 @@ def test_the_lane_loops_store_without_masks():
 
     from mechatron.simulation import _kernel_module_source
 
-    source = _kernel_module_source(CLOSED_LOOP)[1]
-    assert source.count("\ncache = True\n") == 1
-    source = source.replace("\ncache = True\n", "\ncache = False\n")  # compiled here, inspectable
-    module = types.ModuleType("mechatron_kernel_asm_probe")
-    sys.modules[module.__name__] = module
-    try:
-        exec(compile(source, module.__name__, "exec"), module.__dict__)
-        S = np.zeros(lane_layout(CLOSED_LOOP)[1][-1] * CLOSED_LOOP.lanes)
-        module.lane_stages(S, 0, False, 0.005, 1e5)
-        module.lane_commit(S, 0.005, 400, np.ones(3), 1e100)
-        asm = {name: getattr(module, name).inspect_asm(getattr(module, name).signatures[0])
-               for name in ("lane_stages", "lane_commit")}
-    finally:
-        del sys.modules[module.__name__]
-    vector = re.findall(r"\bv(?:mul|add|sub)pd\s+%[yz]mm", asm["lane_stages"])
-    assert len(vector) > 1000 or LANE_CHOICE.isa == "sse2"  # vectorised over the lanes (about 3,000 here)
-    for name, text in asm.items():
-        assert re.findall(r"\bvmaskmovp[sd]\s+%[xyz]mm\d+, %[xyz]mm\d+, [^%\s]", text) == [], name
+    counts = {}
+    for rk4 in (False, True):  # one rendered module per integrator
+        source = _kernel_module_source(CLOSED_LOOP, rk4)[1]
+        assert source.count("\ncache = True\n") == 1 and f"\nlane_rk4 = {rk4}\n" in source
+        source = source.replace("\ncache = True\n", "\ncache = False\n")  # compiled here, inspectable
+        module = types.ModuleType("mechatron_kernel_asm_probe")
+        sys.modules[module.__name__] = module
+        try:
+            exec(compile(source, module.__name__, "exec"), module.__dict__)
+            S = np.zeros(lane_layout(CLOSED_LOOP)[1][-1] * CLOSED_LOOP.lanes)
+            module.lane_stages(S, 0, 0.005, 1e5)
+            module.lane_commit(S, 0.005, 400, np.ones(3), 1e100)
+            asm = {name: getattr(module, name).inspect_asm(getattr(module, name).signatures[0])
+                   for name in ("lane_stages", "lane_commit")}
+        finally:
+            del sys.modules[module.__name__]
+        counts[rk4] = len(re.findall(r"\bv(?:mul|add|sub)pd\s+%[yz]mm", asm["lane_stages"]))
+        for name, text in asm.items():
+            assert re.findall(r"\bvmaskmovp[sd]\s+%[xyz]mm\d+, %[xyz]mm\d+, [^%\s]", text) == [], (rk4, name)
+    print(counts)
+    # vectorised over the lanes; Euler's module holds one copy of the stage loop, RK4's four
+    assert (counts[False] > 250 and counts[True] > 3 * counts[False]) or LANE_CHOICE.isa == "sse2"

@@ -341,12 +341,12 @@ def test_numba_ir_warnings_of_our_kernel_compile_are_silenced(problem, tm_design
         warnings.warn("something else", UserWarning)
 
     thetas = _theta(tm_design)
-    monkeypatch.setattr(simulation, "_compiled_kernels", lambda loop: (compiling, compiling))
+    monkeypatch.setattr(simulation, "_compiled_kernels", lambda loop, rk4=False: (compiling, compiling))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         simulation.simulate_batch(CLOSED_LOOP, thetas, problem.settings, record=True)
     with pytest.warns(NumbaIRAssumptionWarning):
         warnings.warn(NumbaIRAssumptionWarning("users' own code"))  # not filtered for good
-    monkeypatch.setattr(simulation, "_compiled_kernels", lambda loop: (other, other))
+    monkeypatch.setattr(simulation, "_compiled_kernels", lambda loop, rk4=False: (other, other))
     with pytest.warns(UserWarning, match="something else"):
         simulation.simulate_batch(CLOSED_LOOP, thetas, problem.settings, record=True)

@@ -119,7 +119,7 @@ def simulate_batch(loop: ClosedLoop, thetas, settings: SimulationSettings, recor
     n, n_samples = thetas.shape[0], settings.n_steps + 1
     import mechatron.simulation as simulation  # the package's name: the seam tools and tests replace
 
-    kernel, lane_kernel = simulation._compiled_kernels(loop)
+    kernel, lane_kernel = simulation._compiled_kernels(loop, settings.integrator == "rk4")
     shape_t = (n, n_samples) if record else (1, 1)
     dtype = thetas.dtype
     out = RawSimulation(

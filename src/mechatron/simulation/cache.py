@@ -84,16 +84,17 @@ def kernel_parts(loop: ClosedLoop) -> dict:
             "lane_reference": lane.reference if lane.reference is not None else no_lane_reference}
 
 
-def kernel_constants(loop: ClosedLoop) -> dict:
+def kernel_constants(loop: ClosedLoop, rk4: bool = False) -> dict:
     """The dimensions, flags and lane layout the template reads, as plain values (``at``: a
-    :class:`~mechatron.simulation.loop.LaneLayout`)."""
+    :class:`~mechatron.simulation.loop.LaneLayout`; ``lane_rk4``: the lane kernel's integrator)."""
     at, rows = lane_layout(loop)
     nq, ny = loop.n_joints, loop.n_outputs
     constants = {"nq": nq, "ny": ny, "nu": loop.n_inputs, "nc": loop.n_costs, "nx": 2 * nq + ny,
                  "time_only": bool(loop.reference_is_time_only), "nw": loop.work_size,
                  "n_lanes": max(loop.lanes, 1), "n_theta": loop.n_parameters, "at": at,
                  "fastmath": set(loop.fastmath) or False, "final_cost": bool(loop.final_sample_cost),
-                 "lane_ref": loop.lane_parts is not None and loop.lane_parts.reference is not None}
+                 "lane_ref": loop.lane_parts is not None and loop.lane_parts.reference is not None,
+                 "lane_rk4": bool(rk4)}
     constants.update(zip(_LANE_ROWS, rows))
     return constants
 
@@ -107,12 +108,12 @@ _SHARED = ("COMPLETED", "DIVERGED", "DYNAMICS_FAILED", "INVALID_DESIGN", "OUTPUT
 bound in the namespace)."""
 
 
-def exec_kernel_template(loop: ClosedLoop):
+def exec_kernel_template(loop: ClosedLoop, rk4: bool = False):
     """``(kernel, lane_kernel)`` of ``loop`` from the template run in a namespace holding its parts
-    (compiled in this process only: ``cache = False``)."""
+    (compiled in this process only: ``cache = False``); the lane kernel for RK4 (``rk4``) or Euler."""
     namespace = {"__name__": "mechatron_kernel_template_run", "numba": numba, "np": np, "cache": False,
                  **{name: getattr(loop_module, name) for name in _SHARED},
-                 **kernel_parts(loop), **kernel_constants(loop)}
+                 **kernel_parts(loop), **kernel_constants(loop, rk4)}
     exec(compile(TEMPLATE.read_text(), str(TEMPLATE), "exec"), namespace)
     return namespace["kernel"], namespace["lane_kernel"]
 
@@ -123,7 +124,7 @@ def _literal(value) -> str:
     return repr(value)
 
 
-def _kernel_module_source(loop: ClosedLoop) -> tuple[str, str] | None:
+def _kernel_module_source(loop: ClosedLoop, rk4: bool = False) -> tuple[str, str] | None:
     """``(digest, source)`` of the kernel module of ``loop`` rendered from the template (a header
     importing the parts by name and setting the constants, then the template), or None if a part
     cannot be imported by name. The digest covers the source, the template, the files of the parts
@@ -137,7 +138,7 @@ def _kernel_module_source(loop: ClosedLoop) -> tuple[str, str] | None:
               f"from mechatron.simulation import ({', '.join(_SHARED)})"]
     header += [f"from {module} import {name} as {role}" for role, (module, name) in names.items()]
     header += ["", "cache = True"]
-    header += [f"{name} = {_literal(value)}" for name, value in kernel_constants(loop).items()]
+    header += [f"{name} = {_literal(value)}" for name, value in kernel_constants(loop, rk4).items()]
     source = "\n".join(header) + "\n\n" + TEMPLATE.read_text()
     digest = hashlib.sha256()
     own = [os.path.abspath(f) for f in (__file__, TEMPLATE, inspect.getsourcefile(lane_layout))]
@@ -147,12 +148,12 @@ def _kernel_module_source(loop: ClosedLoop) -> tuple[str, str] | None:
     return digest.hexdigest()[:20], source
 
 
-def _disk_cached_kernel(loop: ClosedLoop):
+def _disk_cached_kernel(loop: ClosedLoop, rk4: bool = False):
     """The kernels compiled from the module rendered under :func:`kernel_cache_dir` (so numba's
     cache on disk serves the next process), or None where that cannot be (no cache directory,
-    parts not importable by name, an unwritable directory)."""
+    parts not importable by name, an unwritable directory); the lane kernel for RK4 or Euler."""
     directory = kernel_cache_dir()
-    generated = _kernel_module_source(loop) if directory is not None else None
+    generated = _kernel_module_source(loop, rk4) if directory is not None else None
     if generated is None:
         return None
     digest, source = generated

@@ -12,7 +12,8 @@ give the same code, hence the same results bit for bit.
 The names it reads: the parts ``reference, output, control, dynamics, running_cost, prepare,
 lane_output, lane_control, lane_dynamics, lane_cost, lane_reference``; the dimensions ``nq, ny,
 nu, nc, nx, nw, n_lanes, n_theta``; the flags ``time_only, lane_ref, final_cost, fastmath,
-cache``; the lane layout ``at`` and ``L_*`` rows (:func:`~mechatron.simulation.loop.lane_layout`);
+cache`` and ``lane_rk4`` (the lane kernel's integrator: a module per integrator, so that the first
+call compiles only the stages it runs); the lane layout ``at`` and ``L_*`` rows (:func:`~mechatron.simulation.loop.lane_layout`);
 and ``numba``, ``np``, the status codes, ``relative_excess``.
 """
 # ruff: noqa: F821 (the names above come from the header or the namespace)
@@ -256,14 +257,14 @@ def lane_stage(S, l, stage, use_rk4, dt, h, weight, limit):
             S[(at.x + k) * n_lanes + l] = S[(L_XX + k) * n_lanes + l] + h * S[(L_DX + k) * n_lanes + l]
 
 @numba.njit(cache=cache, fastmath=fastmath, error_model="numpy")
-def lane_stages(S, stage, use_rk4, dt, limit):
+def lane_stages(S, stage, dt, limit):
     # stage ``stage`` of every lane's sample (Euler: stage 0 only): the derivative at x (stage 0:
     # the sample's state xx; its torques and running cost kept), k summed into ks, the next
     # stage's state (after the last: the next sample's) into x. A function of its own, compiled
     # (and vectorised over the lanes) apart from lane_chunk's bookkeeping.
     # one loop per (integrator, stage), each with them as constants: a loop testing them per
     # lane would be vectorised with masked loads and stores (slow on AVX2), not unswitched
-    if not use_rk4:
+    if not lane_rk4:  # a constant: the other integrator's loops are not compiled
         for l in range(n_lanes):
             lane_stage(S, l, 0, False, dt, 0.5 * dt, 1.0, limit)
     elif stage == 0:
@@ -339,13 +340,13 @@ def lane_commit(S, dt, n_steps, u_max, tol):
     return ended
 
 @numba.njit(cache=cache, fastmath=fastmath, error_model="numpy")
-def lane_chunk(thetas, x0, lo, hi, tables, dt, n_steps, use_rk4, u_max, tol, limit,
+def lane_chunk(thetas, x0, lo, hi, tables, dt, n_steps, u_max, tol, limit,
                costs, status, peak, excess, samples, peak_u):
     # rows lo..hi-1 through n_lanes lanes: entry l of each row of the flat lane buffer S is
     # lane l, which takes the chunk's next design when its own ends
     tab_r, tab_dr, tab_ok = tables
-    sub = 2 if use_rk4 else 1
-    n_stages = 4 if use_rk4 else 1
+    sub = 2 if lane_rk4 else 1
+    n_stages = 4 if lane_rk4 else 1
     S = np.empty(L_ROWS * n_lanes)
     for k in range(L_ROWS * n_lanes):
         S[k] = 0.0
@@ -422,7 +423,7 @@ def lane_chunk(thetas, x0, lo, hi, tables, dt, n_steps, use_rk4, u_max, tol, lim
                         S[(at.dr + k) * n_lanes + l] = tab_dr[row, k]
                     S[L_REF_OK * n_lanes + l] = 1.0 if tab_ok[row] else 0.0
                 S[L_TIME * n_lanes + l] = step * dt
-            lane_stages(S, stage, use_rk4, dt, limit)
+            lane_stages(S, stage, dt, limit)
         ended = lane_commit(S, dt, n_steps, u_max, tol)
 
 @numba.njit(cache=cache, parallel=True, fastmath=fastmath)
@@ -432,9 +433,11 @@ def lane_kernel(thetas, x0, dt, n_steps, use_rk4, u_max, tol, limit, costs, stat
     # reading it here would keep numba from caching the kernel), each through lane_chunk. A row
     # handed off (status _HANDED_OFF) leaves its state in x0[n], its next sample in samples[n]
     # and its accumulators so far.
+    if use_rk4 != lane_rk4:
+        raise ValueError("this lane kernel was rendered for the other integrator")
     N = thetas.shape[0]
-    tables = tabulate(thetas, dt, n_steps, 2 if use_rk4 else 1)
+    tables = tabulate(thetas, dt, n_steps, 2 if lane_rk4 else 1)
     n_chunks = min(n_threads, (N + n_lanes - 1) // n_lanes)
     for chunk in numba.prange(n_chunks):
         lane_chunk(thetas, x0, chunk * N // n_chunks, (chunk + 1) * N // n_chunks, tables, dt, n_steps,
-                   use_rk4, u_max, tol, limit, costs, status, peak, excess, samples, peak_u)
+                   u_max, tol, limit, costs, status, peak, excess, samples, peak_u)

@@ -31,16 +31,25 @@ def compile_closed_loop(loop: ClosedLoop):
     return _compiled_kernels(loop)[0]
 
 
-def _compiled_kernels(loop: ClosedLoop):
-    """``(kernel, lane_kernel)`` of ``loop``, compiled (see :func:`compile_closed_loop`)."""
+def _compiled_kernels(loop: ClosedLoop, rk4: bool = False):
+    """``(kernel, lane_kernel)`` of ``loop``, compiled (see :func:`compile_closed_loop`): the lane
+    kernel for RK4 (``rk4``) or Euler. The template is rendered once per integrator (its constant
+    ``lane_rk4``), so that a first call compiles only the lane stages its integrator runs (RK4: four,
+    Euler: one); the one-design kernel, which takes either integrator, always comes from the Euler
+    module, so it compiles once. numba compiles a function at its first call only."""
+    return _module_kernels(loop, False)[0], _module_kernels(loop, rk4)[1]
+
+
+def _module_kernels(loop: ClosedLoop, rk4: bool):
+    """``(kernel, lane_kernel)`` of the template rendered for ``loop`` and one integrator (cached)."""
     key = (loop.reference, loop.output, loop.control, loop.dynamics, loop.running_cost,
            loop.n_joints, loop.n_outputs, loop.n_inputs, loop.n_costs,
            loop.reference_is_time_only, loop.prepare, loop.work_size, loop.fastmath, loop.lanes, loop.lane_parts,
-           loop.final_sample_cost)
+           loop.final_sample_cost, bool(rk4))
     if key in _KERNELS:
         return _KERNELS[key]
-    cached = _disk_cached_kernel(loop)  # the template as a module numba caches on disk
+    cached = _disk_cached_kernel(loop, rk4)  # the template as a module numba caches on disk
     if cached is None:
-        cached = exec_kernel_template(loop)  # parts that cannot be imported by name: the template run here
+        cached = exec_kernel_template(loop, rk4)  # parts that cannot be imported by name: the template run here
     _KERNELS[key] = cached
     return cached
