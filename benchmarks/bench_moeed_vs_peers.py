@@ -2,7 +2,8 @@
 
     nice python benchmarks/bench_moeed_vs_peers.py --out runs/peers \\
         [--evaluations 20000] [--seeds 3] [--problems zdt1 ... mw14] \\
-        [--codesign-evaluations 90000] [--table docs/compare/peers-benchmark.md] [--csv ...csv]
+        [--codesign-evaluations 90000] [--table docs/compare/peers-benchmark.md] [--csv ...csv] \\
+        [--algorithms "moeed:preset=improved-2,nsga2,gde3"]
 
 Every (problem, algorithm, seed) is a ``mechatron compare`` run (:func:`mechatron.experiments.compare.compare`,
 run directories under ``--out``, a finished one reused), so the indicators are compare's: IGD in the
@@ -42,9 +43,11 @@ def main() -> None:
     parser.add_argument("--codesign-evaluations", type=int, default=90_000)
     parser.add_argument("--table", default=None, help="write the markdown table here")
     parser.add_argument("--csv", default=None, help="write one row per problem and algorithm here")
+    parser.add_argument("--algorithms", default=ALGORITHMS,
+                        help="compare's algorithm list; the first is ours, and nsga2 must be in it")
     args = parser.parse_args()
 
-    specs = parse_algorithms(ALGORITHMS)
+    specs = parse_algorithms(args.algorithms)
     labels = [s.label for s in specs]
     jobs = [(f"pymoo:{p}", args.evaluations) for p in args.problems]
     if args.codesign_evaluations:
