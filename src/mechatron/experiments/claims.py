@@ -37,7 +37,7 @@ from typing import Iterable, Mapping
 import numpy as np
 
 __all__ = ["CONFIRMED", "NOT_CONFIRMED", "INCONCLUSIVE", "NOT_REPRODUCIBLE", "Verdict", "verdict",
-           "not_reproducible", "missing", "compare", "compare_paired", "ordered", "all_of"]
+           "not_reproducible", "missing", "compare", "compare_paired", "within_tie", "ordered", "all_of"]
 
 CONFIRMED, NOT_CONFIRMED, INCONCLUSIVE = "confirmed", "not confirmed", "inconclusive"
 NOT_REPRODUCIBLE = "not reproducible from the printed data"
@@ -139,6 +139,12 @@ def compare(a, b, relation: str, factor: float = 1.0, names: tuple[str, str] = (
     return verdict(bool(_RELATIONS[relation](ma, mb)))
 
 
+def within_tie(a, b) -> np.ndarray:
+    """Where ``a`` and ``b`` (arrays or numbers) are equal to within the relative tie of this module."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return np.abs(a - b) <= _RELATIVE_TIE * np.maximum(np.abs(a), np.abs(b))
+
+
 def compare_paired(a, b, relation: str, names: tuple[str, str] = ("a", "b")) -> Verdict:
     """Whether ``a[k] relation b[k]`` holds pair by pair, for paired samples (``a[k]`` and ``b[k]``
     from one seed and a shared start, say two forks of one run), where the seed-to-seed spread that
@@ -153,7 +159,7 @@ def compare_paired(a, b, relation: str, names: tuple[str, str] = ("a", "b")) -> 
         return verdict(None, reason)
     if sa.size != sb.size:
         raise ValueError(f"paired samples need the same length, got {sa.size} and {sb.size}")
-    tie = np.abs(sa - sb) <= _RELATIVE_TIE * np.maximum(np.abs(sa), np.abs(sb))
+    tie = within_tie(sa, sb)
     holds = np.array([bool(_RELATIONS[relation](x, y)) for x, y in zip(sa, sb)])[~tie]
     if holds.size == 0:
         return verdict(None, f"{names[0]} and {names[1]} are equal in every pair")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mechatron.experiments.claims import _RELATIVE_TIE, Verdict, compare, compare_paired
+from mechatron.experiments.claims import Verdict, compare, compare_paired, within_tie
 from mechatron.experiments.claims import verdict as claim_verdict
 from mechatron.experiments.paper1 import run_one
 from mechatron.experiments.runner import RunConfig, RunFileError, read_best, read_history, read_run_info
@@ -264,8 +264,9 @@ def analyse_table2(out: Path, scale: float, runs: int, gmax=TABLE2_GMAX, pop_siz
               "hybrid": {}, "de_evals": {}, "de_time": {}, "trunks": {}, "missing": []}
     for seed in range(1, runs + 1):
         trunk = _run_dir(out, f"de_trunk_seed{seed}")
-        if (trunk / "run.json").exists() and read_run_info(trunk).get("status") == "complete":
-            summary = read_run_info(trunk).get("summary") or {}
+        info = read_run_info(trunk) if (trunk / "run.json").exists() else {}
+        if info.get("status") == "complete":
+            summary = info.get("summary") or {}
             result["trunks"][str(seed)] = {"evaluations": int(summary.get("evaluations", 0)),
                                            "seconds": float(summary.get("elapsed_seconds", 0.0))}
         for G in sweep:
@@ -383,8 +384,8 @@ def table2_claims(t: dict) -> list[tuple[str, Verdict, str]]:
                 if len(hybrid[G]) >= 2 and all(r["status"] == "feasible" for r in hybrid[G].values())]
     if len(feasible) >= 2:  # seed by seed (each seed's runs fork one trajectory): any J* worse at a larger G
         worse = [(a, b, s) for a, b in zip(feasible, feasible[1:]) for s in sorted(hybrid[b], key=int)
-                 if s in hybrid[a] and hybrid[b][s]["J"] - hybrid[a][s]["J"] >
-                 _RELATIVE_TIE * max(abs(hybrid[a][s]["J"]), abs(hybrid[b][s]["J"]))]
+                 if s in hybrid[a] and hybrid[b][s]["J"] > hybrid[a][s]["J"]
+                 and not within_tie(hybrid[b][s]["J"], hybrid[a][s]["J"])]
         v = claim_verdict(bool(worse))
     else:
         v = claim_verdict(None, f"{len(feasible)} G_max value(s) with a feasible J* in every seed (>= 2 seeds); need 2")

@@ -227,7 +227,7 @@ class _Driver:
     """The generation loop of one process on one run directory (the lock is held)."""
 
     def __init__(self, out_dir: Path, config: RunConfig, problem, engine_cfg, info: dict, state, history: list,
-                 elapsed: float, progress, fronts: list | None = None, evaluation_seconds: float = 0.0):
+                 elapsed: float, progress, fronts: list | None = None, evaluation_seconds: float = 0.0, keep=()):
         self.out, self.config, self.problem, self.info = out_dir, config, problem, info
         self.clock = EvaluationClock(evaluation_seconds)
         self.engine = _engine(config, engine_cfg)
@@ -236,7 +236,7 @@ class _Driver:
         self.history, self.elapsed_before, self.progress = history, float(elapsed), progress
         self.started = time.perf_counter()
         self.saved_rows = len(history) if state is not None else -1  # rows in the checkpoint on disk
-        self.keep: frozenset = frozenset()  # generations whose checkpoint is kept for forks (mechatron.experiments.fork)
+        self.keep = frozenset(int(g) for g in keep)  # generations whose checkpoint is kept, for forks (experiments.fork)
 
     def elapsed(self) -> float:
         return self.elapsed_before + (time.perf_counter() - self.started)
@@ -460,8 +460,7 @@ def start_run(config: RunConfig, out_dir: str | os.PathLike,
     with _RunLock(out):
         _refuse_existing(out)  # again, now that no one else can be starting here
         info = _initial_info(config, engine_cfg, problem)
-        driver = _Driver(out, config, problem, engine_cfg, info, None, [], 0.0, progress)
-        driver.keep = frozenset(int(g) for g in keep_checkpoints_at)
+        driver = _Driver(out, config, problem, engine_cfg, info, None, [], 0.0, progress, keep=keep_checkpoints_at)
         driver.write_info()
         return driver.run()
 
@@ -590,8 +589,7 @@ def resume_run(out_dir: str | os.PathLike, progress: Callable[[dict], Any] | Non
                     "date": timings["last_started"], "mechatron": __version__}]
         _remove_stale_temporaries(out)
         driver = _Driver(out, config, problem, engine_cfg, info, state, history, elapsed, progress, fronts,
-                         evaluating)
-        driver.keep = frozenset(int(g) for g in keep_checkpoints_at)
+                         evaluating, keep=keep_checkpoints_at)
         driver.write_info()
         if state is not None:
             driver.write_history()  # history.csv matches the checkpoint we continue from
