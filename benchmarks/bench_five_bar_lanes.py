@@ -1,4 +1,4 @@
-"""Five-bar lane kernel (CLOSED_LOOP_LANES) against the v2 one-design kernel (the default), in one process.
+"""Five-bar lane kernel (the default loop, kernel v3) against its one-design kernel (lanes=0), in one process.
 
     python benchmarks/bench_five_bar_lanes.py [--population 2000] [--repeats 5] [--threads 2] [--lanes 16]
 
@@ -21,7 +21,6 @@ import numpy as np
 
 from mechatron.io import reference_design, replicate_design
 from mechatron.problems import get_problem
-from mechatron.problems.five_bar import CLOSED_LOOP_LANES
 from mechatron.simulation import simulate_batch
 
 FIELDS = ("status", "samples", "costs", "peak_input", "input_excess", "peak_value")
@@ -40,11 +39,12 @@ def main() -> None:
     design = reference_design(problem, "synergetic")
     X = replicate_design(design, args.population, gain_jitter=1e-3, seed=0, problem=problem)["x"]
     thetas = problem.design_map(X)
-    old = problem.closed_loop  # the default: v2, one design at a time, the paper's index samples
-    new = dataclasses.replace(CLOSED_LOOP_LANES, final_sample_cost=old.final_sample_cost)
+    new = problem.closed_loop  # the default: the paper's index samples, LANES designs at a time
+    old = dataclasses.replace(new, lanes=0)  # one design at a time (bit for bit the same results)
     if args.lanes is not None:
         new = dataclasses.replace(new, lanes=args.lanes)
-    loops = {"one-design (v2, lanes=0)": old, f"lanes (v2, {new.lanes} lanes)": new}
+    kernel = problem.describe()["kernel"]
+    loops = {f"one-design ({kernel}, lanes=0)": old, f"lanes ({kernel}, {new.lanes} lanes)": new}
     start = time.perf_counter()
     for loop in loops.values():
         simulate_batch(loop, thetas[:40], problem.settings)

@@ -1,10 +1,12 @@
-"""The 5R loop (kernel v2, the one compiled loop) against a clear reduced-model loop.
+"""The 5R loop (kernel v3, the one compiled loop) against a clear reduced-model loop.
 
-v2 (``problems.five_bar.CLOSED_LOOP``) computes the per-design constants once (``prepare``), one
+v3 (``problems.five_bar.CLOSED_LOOP``) computes the per-design constants once (``prepare``), one
 sincos per actuated angle per state, shares the pose between the dynamics and the cost and inlines
-every part, under relaxed float flags without ``nnan``/``ninf``/``reassoc``. It must agree with the
-clear loop within 1e-10 relative and fail where it fails, at the same sample. The complex-step
-gradients run through it in ``tests/test_five_bar_problem.py``. (Kernel v1 was retired in 0.2.0.)
+every part, under IEEE float flags, with a branch-free atan2 (so that its lane kernel agrees bit for
+bit: ``tests/test_five_bar_lanes.py``). It must agree with the clear loop (the C library's atan2
+and acos) within 1e-10 relative and fail where it fails, at the same sample. The complex-step
+gradients run through it in ``tests/test_five_bar_problem.py``. (Kernel v1 was retired in 0.2.0,
+v2 in 0.3.0.)
 """
 
 import dataclasses
@@ -53,7 +55,8 @@ def _clear_cost(theta, t, q, dq, e, u, cost):
 
 CLEAR_LOOP = dataclasses.replace(CLOSED_LOOP, output=_clear_output, dynamics=_clear_dynamics,
                                  running_cost=_clear_cost, control=joint_pid_dead_zone.py_func,
-                                 reference=plant.reference_kernel, prepare=None, n_work=0, fastmath=frozenset())
+                                 reference=plant.reference_kernel, prepare=None, n_work=0, fastmath=frozenset(),
+                                 lanes=0, lane_parts=None)
 
 
 @pytest.fixture(scope="module")
@@ -110,14 +113,17 @@ def test_loop_equals_the_clear_loop(problem, thetas, integrator):
 
 
 def test_kernel_option():
-    assert get_problem("five-bar").describe()["kernel"] == "v2"
+    assert get_problem("five-bar").describe()["kernel"] == "v3"
     assert get_problem("five-bar", index_samples="n").closed_loop is CLOSED_LOOP
     # the default sums Fig. 4's n + 1 samples: the same loop with the last sample's cost added
     paper = get_problem("five-bar").closed_loop
     assert paper.final_sample_cost and paper == dataclasses.replace(CLOSED_LOOP, final_sample_cost=True)
     with pytest.raises(ValueError, match="kernel must be one of"):
-        get_problem("five-bar", kernel="v3")
-    with pytest.raises(ValueError, match=r"one of \('v2',\), got 'v1': kernel v1 of five-bar, retired in mechatron "
+        get_problem("five-bar", kernel="v4")
+    with pytest.raises(ValueError, match=r"one of \('v3',\), got 'v1': kernel v1 of five-bar, retired in mechatron "
                                          r"0\.2\.0 \(`pip install mechatron==0\.1\.0` has it\)"):
         get_problem("five-bar", kernel="v1")
+    with pytest.raises(ValueError, match=r"one of \('v3',\), got 'v2': kernel v2 of five-bar, retired in mechatron "
+                                         r"0\.3\.0 \(`pip install mechatron==0\.2\.0` has it\)"):
+        get_problem("five-bar", kernel="v2")
     assert not {"nnan", "ninf", "reassoc"} & CLOSED_LOOP.fastmath

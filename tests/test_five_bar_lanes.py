@@ -1,16 +1,12 @@
-"""The five-bar's lane kernel (``problems.five_bar.CLOSED_LOOP_LANES``: LANES designs stepped
-together per thread, :mod:`mechatron.plants.five_bar_lanes`) against the v2 one-design kernel
-(``CLOSED_LOOP``, the problem's default).
+"""The five-bar's lane kernel (``problems.five_bar.CLOSED_LOOP``, the problem's default since kernel v3:
+LANES designs stepped together per thread, :mod:`mechatron.plants.five_bar_lanes`) against its
+one-design kernel (the same loop with ``lanes=0``, which complex-step runs and handed-off rows use).
 
-To replace the default, every design's result must be equal bit for bit (runs recorded with v2
-must resume the same): full-length, diverging, singular, unreachable and invalid designs, whatever
-its neighbours in the batch, and whether it was handed off to the one-design kernel part way (a
-state leaving ``lane_limit``). Statuses, samples and peaks are held to that; the sums are not yet
-(on an AVX2 + FMA host the input excess differs by 1 ulp in some designs, the lanes multiplying by
-a hoisted reciprocal where the one-design kernel divides, and J3's integral did once; figures in
-docs/benchmarks/five-bar-lanes.md), so they are held within 1e-15 relative here, and the lanes are
-not the problem's default. Full-length designs
-also agree with the clear reduced model (plain Python, numpy matrices) within 1e-10 relative.
+Every design's result must be equal bit for bit (runs resume the same whichever kernel ran a
+batch): full-length, diverging, singular, unreachable and invalid designs, whatever its neighbours
+in the batch, and whether it was handed off to the one-design kernel part way (a state leaving
+``lane_limit``). Full-length designs also agree with the clear reduced model (plain Python, numpy
+matrices, the C library's atan2 and acos) within 1e-10 relative.
 """
 
 import dataclasses
@@ -23,13 +19,14 @@ from test_five_bar_kernel import CLEAR_LOOP
 from mechatron.plants import five_bar as plant
 from mechatron.plants import five_bar_lanes
 from mechatron.problems import get_problem
-from mechatron.problems.five_bar import CLOSED_LOOP, CLOSED_LOOP_LANES, LANES
+from mechatron.problems.five_bar import CLOSED_LOOP, LANES
 from mechatron.simulation import (_HANDED_OFF, COMPLETED, DIVERGED, DYNAMICS_FAILED, INVALID_DESIGN,
                                   REFERENCE_FAILED, ClosedLoop, LaneParts, _compiled_kernels, simulate_batch,
                                   simulate_reference)
 
 pytestmark = pytest.mark.slow
 FIELDS = ("status", "samples", "costs", "peak_input", "input_excess", "peak_value")
+ONE_DESIGN = dataclasses.replace(CLOSED_LOOP, lanes=0)
 
 
 @pytest.fixture(scope="module")
@@ -65,17 +62,10 @@ def thetas(problem):
     return np.ascontiguousarray(theta[rng.permutation(len(theta))])
 
 
-SUMS = ("costs", "input_excess")  # not yet bit for bit (1 ulp): see the module docstring
-
-
-def _assert_same(a, b, sums_rtol=1e-15):
-    """Every field bit for bit, the sums (cost integrals, input excess) within ``sums_rtol`` (0: bit
-    for bit too)."""
+def _assert_same(a, b):
+    """Every field bit for bit."""
     for name in FIELDS:
-        if name in SUMS and sums_rtol:
-            np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=sums_rtol, atol=0, err_msg=name)
-        else:
-            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
 
 
 def _lane_statuses(loop, thetas, settings):
@@ -96,8 +86,8 @@ def _lane_statuses(loop, thetas, settings):
 def test_lanes_equal_the_one_design_kernel(problem, thetas, integrator, index_samples):
     settings = dataclasses.replace(problem.settings, integrator=integrator)
     final = index_samples == "paper"
-    lanes = dataclasses.replace(CLOSED_LOOP_LANES, final_sample_cost=final)
-    one = dataclasses.replace(CLOSED_LOOP, final_sample_cost=final)
+    lanes = dataclasses.replace(CLOSED_LOOP, final_sample_cost=final)
+    one = dataclasses.replace(ONE_DESIGN, final_sample_cost=final)
     a, b = simulate_batch(lanes, thetas, settings), simulate_batch(one, thetas, settings)
     _assert_same(a, b)
     statuses = set(a.status.tolist())
@@ -117,15 +107,17 @@ def test_rows_handed_off_early_agree_too(problem, thetas, integrator):
     """lane_limit 2 (rad, rad/s): the rows leave it at some sample or stage (q1(0) = 1.7453) and
     finish in the one-design kernel; the results do not change."""
     settings = dataclasses.replace(problem.settings, integrator=integrator, final_time=0.25)
-    early = dataclasses.replace(CLOSED_LOOP_LANES, lane_limit=2.0)
+    early = dataclasses.replace(CLOSED_LOOP, lane_limit=2.0)
     handed = _lane_statuses(early, thetas, settings) == _HANDED_OFF
     assert handed.sum() >= len(thetas) // 2
-    _assert_same(simulate_batch(early, thetas, settings), simulate_batch(CLOSED_LOOP, thetas, settings))
+    _assert_same(simulate_batch(early, thetas, settings), simulate_batch(ONE_DESIGN, thetas, settings))
 
 
-def test_the_problem_keeps_the_one_design_kernel(problem):
-    """Until the lanes are bit for bit, the problem's v2 loop is the one-design kernel."""
-    assert problem.closed_loop.lanes == 0 and problem.closed_loop.lane_parts is None
+def test_the_problem_runs_the_lanes(problem):
+    """Kernel v3: the problem's loop is the lane kernel's (the lanes agree with its one-design kernel)."""
+    loop = problem.closed_loop
+    assert loop == dataclasses.replace(CLOSED_LOOP, final_sample_cost=loop.final_sample_cost)
+    assert problem.describe()["kernel"] == "v3" and loop.lanes == LANES > 0 and loop.lane_parts is not None
 
 
 @pytest.mark.parametrize("integrator", ["euler", "rk4"])
@@ -133,7 +125,7 @@ def test_lanes_equal_the_clear_loop(problem, thetas, integrator):
     """Full-length designs: costs (J1, J2, J3 integrals) and peak torques within 1e-10 relative of the
     clear reduced model (plain Python); failing designs fail there at the same sample."""
     settings = dataclasses.replace(problem.settings, integrator=integrator, final_time=0.25)
-    lanes = simulate_batch(CLOSED_LOOP_LANES, thetas, settings)
+    lanes = simulate_batch(CLOSED_LOOP, thetas, settings)
     full = np.flatnonzero(lanes.samples == settings.n_steps + 1)
     failed = np.flatnonzero((lanes.status != COMPLETED) & (lanes.status != INVALID_DESIGN))
     assert len(full) >= 10 and len(failed) >= 3
@@ -146,12 +138,60 @@ def test_lanes_equal_the_clear_loop(problem, thetas, integrator):
 
 
 def test_lane_loop_options():
-    lanes = CLOSED_LOOP_LANES
-    assert lanes.lanes == LANES and lanes.n_work == five_bar_lanes.N_WORK
+    lanes = CLOSED_LOOP
+    assert lanes.lanes == LANES and lanes.n_work == plant.N_WORK
     assert lanes.lane_limit == five_bar_lanes.LANE_LIMIT
-    assert lanes.fastmath == CLOSED_LOOP.fastmath and not lanes.reference_is_time_only
+    assert not lanes.fastmath and not lanes.reference_is_time_only  # IEEE flags: bit for bit by construction
     parts = lanes.lane_parts
     without_reference = LaneParts(parts.output, parts.control, parts.dynamics, parts.running_cost)
     with pytest.raises(ValueError, match="or a lane reference"):
         dataclasses.replace(lanes, lane_parts=without_reference)
     assert isinstance(dataclasses.replace(lanes, lanes=0), ClosedLoop)
+
+
+def test_atan2_lane_within_two_ulp_of_the_c_library():
+    """The v3 loop's branch-free atan2 on every octant, the axes, zero and tiny and huge ratios."""
+    rng = np.random.default_rng(5)
+    angle = rng.uniform(-np.pi, np.pi, 200_000)
+    radius = 10.0 ** rng.uniform(-6, 3, angle.size)
+    y, x = radius * np.sin(angle), radius * np.cos(angle)
+    y = np.concatenate([y, [0.0, 0.0, 1.0, -1.0, 0.0, 1e-300, 1.0, 3.0, -3.0, 1e-20]])
+    x = np.concatenate([x, [1.0, -1.0, 0.0, 0.0, 0.0, 1.0, 1e-300, 3.0, -3.0, -1.0]])
+    ours = np.array([plant.atan2_lane(a, b) for a, b in zip(y[-10:], x[-10:])])
+    np.testing.assert_array_equal(ours[:5], [0.0, np.pi, np.pi / 2, -np.pi / 2, 0.0])
+    vector = _atan2_all(y, x)
+    np.testing.assert_array_equal(vector[-10:], ours)  # vectorised as scalar, bit for bit
+    exact = np.arctan2(y, x)
+    ulps = np.abs(vector - exact) / np.spacing(np.maximum(np.abs(exact), 1e-300))
+    assert ulps.max() <= 2.0 and np.mean(vector == exact) > 0.6
+
+
+@numba.njit(error_model="numpy")
+def _atan2_all(y, x):
+    out = np.empty(y.size)
+    for i in range(y.size):
+        out[i] = plant.atan2_lane(y[i], x[i])
+    return out
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_ik_chain_is_atan2_plus_acos(sign):
+    """One angle for ``atan2(dy, dx) + sign acos(c)`` (unwrapped onto its side of atan2(dy, dx)) and the
+    rate, against the formulas with the C library's atan2 and acos, points all around the motor."""
+    rng = np.random.default_rng(int(sign > 0))
+    angle = rng.uniform(-np.pi, np.pi, 4000)
+    rho = rng.uniform(0.01, 0.8, angle.size)  # reachable for 0.05 < rho < 0.65
+    dx, dy = rho * np.cos(angle), rho * np.sin(angle)
+    a, b = 0.3, 0.35
+    vx, vy = rng.normal(size=(2, angle.size))
+    c = (rho ** 2 + a * a - b * b) / (2 * a * rho)
+    reach = np.abs(c) < 1
+    got = np.array([plant.ik_chain_v3(*v, a, b, sign, *w) for v, w in zip(zip(dx, dy), zip(vx, vy))])
+    assert np.array_equal(got[:, 0].astype(bool), reach) and 0.2 < reach.mean() < 0.95
+    want = np.arctan2(dy, dx) + sign * np.arccos(np.clip(c, -1, 1))
+    np.testing.assert_allclose(got[reach, 1], want[reach], rtol=0, atol=1e-13)
+    root = np.sqrt(1 - c[reach] ** 2)
+    drr = (dx * vx + dy * vy)[reach] / rho[reach]
+    dc = (rho[reach] ** 2 - a * a + b * b) / (2 * a * rho[reach] ** 2) * drr
+    rate = (dx * vy - dy * vx)[reach] / rho[reach] ** 2 - sign * dc / root
+    np.testing.assert_allclose(got[reach, 2], rate, rtol=1e-9, atol=1e-12)

@@ -13,4 +13,4 @@ Layout (numerical core first, leaves last):
 - :mod:`mechatron.plotting`, :mod:`mechatron.cli`   leaves: figures and the command line
 """
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"

@@ -30,6 +30,20 @@ def hypocycloid_reference(theta, t, r, dr):
     return True
 
 
+@numba.njit(cache=True, inline="always")
+def path_point(kind, cx, cy, radius, omega, n, c):
+    """:func:`planar_path` from the sine ``n`` and cosine ``c`` of its angle ``s``: ``(x, y, dx/dt,
+    dy/dt)``, branch-free (``kind`` picks by selects, ``sin 2s = 2 n c`` and ``cos 2s = (c - n)(c +
+    n)``), so that a loop over designs vectorises; real or complex (complex step)."""
+    n2, c2 = 2.0 * n * c, (c - n) * (c + n)
+    lemniscate = kind.real > 0.5
+    x = cx + radius * (n if lemniscate else c)
+    y = cy + (0.5 * radius * n2 if lemniscate else radius * n)
+    vx = radius * omega * c if lemniscate else -radius * omega * n
+    vy = radius * omega * (c2 if lemniscate else c)
+    return x, y, vx, vy
+
+
 @numba.njit(cache=True)
 def planar_path(kind, cx, cy, radius, omega, phase, t):
     """A planar end-effector path at ``t`` (s): ``(x, y, dx/dt, dy/dt)``, m and m/s.
@@ -37,10 +51,7 @@ def planar_path(kind, cx, cy, radius, omega, phase, t):
     ``s = phase + omega t`` (rad; ``omega`` > 0 counter-clockwise). ``kind`` 0: the circle
     ``(cx + R cos s, cy + R sin s)`` (seed 001's task: R = 0.1 m about (0.15, 0.30) m);
     kind 1: a lemniscate of Gerono of the same half-width, ``(cx + R sin s, cy + R sin s cos s)``.
+    Through :func:`path_point` (the five-bar's loop takes the sine and cosine from its own sincos).
     """
     s = phase + omega * t
-    c, n = np.cos(s), np.sin(s)
-    if kind.real < 0.5:
-        return cx + radius * c, cy + radius * n, -radius * omega * n, radius * omega * c
-    c2, n2 = np.cos(2.0 * s), np.sin(2.0 * s)
-    return cx + radius * n, cy + 0.5 * radius * n2, radius * omega * c, radius * omega * c2
+    return path_point(kind, cx, cy, radius, omega, np.sin(s), np.cos(s))

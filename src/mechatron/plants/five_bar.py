@@ -23,8 +23,8 @@ Two layers, one implementation:
   a complex-step perturbation of ``theta`` gives exact derivatives (every decision is taken
   on real parts): the one-state parts :func:`dynamics_kernel`, :func:`reference_kernel`,
   :func:`manipulability_kernel`, and the closed-loop parts of :mod:`mechatron.problems.five_bar`
-  (kernel v2: :func:`prepare_kernel`, :func:`output_kernel_v2`, :func:`dynamics_kernel_v2`,
-  :func:`reference_kernel_v2`, :func:`cost_kernel_v2`);
+  (kernel v3: :func:`prepare_kernel`, :func:`output_kernel_v3`, :func:`dynamics_kernel_v3`,
+  :func:`reference_kernel_v3`, :func:`cost_kernel_v3`);
 - plain functions of one state with :class:`Parameters` (``forward_kinematics``,
   ``inverse_kinematics``, ``passive_angles``, ``rho``, ``jacobian``, ``forward_dynamics``, ...)
   that call the same compiled code; they raise :class:`AssemblyError` where the kernels
@@ -43,12 +43,12 @@ from __future__ import annotations
 import numpy as np
 
 from mechatron.plants.five_bar_kernels import (  # noqa: F401 (re-exported: the compiled parts live there)
-    _abs_real, _atan2, _atan2_overload, _sincos, _sincos_overload, ACTUATOR, ASSEMBLY_INDEX, AssemblyError,
-    cartesian_jacobian, closed_chain, COM_DISTANCE, configuration, COS_COM_ANGLE, cost_kernel_v2,
-    DEAD_ZONE_MODES, dynamics_kernel, dynamics_kernel_v2, FASTMATH, FASTMATH_V2, G_INDEX, GAINS, GRAVITY,
-    I_COM_DISTANCE, I_COS_COM_ANGLE, I_INERTIA, I_LENGTH, I_MASS, I_SIN_COM_ANGLE, IK_MODES, INERTIA,
-    inverse_kinematics_kernel, LENGTH, manipulability_kernel, MASS, N_THETA, N_WORK, output_kernel_v2,
-    Parameters, passive_jacobian, PATHS, prepare_kernel, reference_kernel, reference_kernel_v2, SIN_COM_ANGLE,
+    _abs_real, _atan2, _atan2_overload, _atan2_v3, _sincos, _sincos_overload, ACTUATOR, ASSEMBLY_INDEX, AssemblyError, atan2_lane,
+    cartesian_jacobian, closed_chain, COM_DISTANCE, configuration, COS_COM_ANGLE, cost_kernel_v3,
+    DEAD_ZONE_MODES, dynamics_kernel, dynamics_kernel_v3, FASTMATH, FASTMATH_V3, G_INDEX, GAINS, GRAVITY,
+    I_COM_DISTANCE, I_COS_COM_ANGLE, I_INERTIA, ik_chain_v3, I_LENGTH, I_MASS, I_SIN_COM_ANGLE, IK_MODES, INERTIA,
+    inverse_kinematics_kernel, LENGTH, manipulability_kernel, MASS, N_THETA, N_WORK, output_kernel_v3,
+    Parameters, passive_jacobian, PATHS, prepare_kernel, reference_kernel, reference_kernel_v3, reference_v3, SIN_COM_ANGLE,
     SINGULARITY_TOLERANCE, TASK, THETA, TOL_INDEX, W_A3C, W_A3S, W_A4C, W_A4S, W_D11, W_D22, W_D33, W_D44, W_G1C,
     W_G1S, W_G2C, W_G2S, W_G3C, W_G3S, W_G4C, W_G4S, W_POSE)
 

@@ -16,7 +16,7 @@ from numba import types
 from numba.extending import overload
 
 from mechatron.layout import ParameterLayout
-from mechatron.references import planar_path
+from mechatron.references import path_point, planar_path
 
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 """LLVM's relaxed floating-point flags for the kernels, without ``nnan`` and ``ninf`` so
@@ -83,6 +83,66 @@ def _atan2_overload(y, x):
     return lambda y, x: np.arctan2(y, x)
 
 
+# Cephes' atan (a rational approximation on |t| <= 0.66 after reduction), branch-free
+_AT_P = (-8.750608600031904122785e-1, -1.615753718733365076637e1, -7.500855792314704667340e1,
+         -1.228866684490136173410e2, -6.485021904942025371773e1)
+_AT_Q = (2.485846490142306297962e1, 1.650270098316988542046e2, 4.328810604912902668951e2,
+         4.853903996359136964868e2, 1.945506571482613964425e2)
+_MOREBITS = 6.123233995736765886130e-17  # pi/2 - float(pi/2)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def atan2_lane(y, x):
+    """``atan2(y, x)`` (rad, in [-pi, pi]) of reals without branches (selects only, so that a loop
+    over designs vectorises), within 2 ulp of the C library's: the angle of ``min(|x|, |y|) /
+    max(|x|, |y|)`` reduced by pi/4 above 0.66, Cephes' rational approximation, then the octant.
+    ``atan2(0, 0)`` is 0; the signs of zeros are not told apart (``y < 0`` decides: ``atan2(-0.0, -1)`` is pi)."""
+    ax, ay = abs(x), abs(y)
+    swap = ay > ax
+    big = ay if swap else ax
+    small = ax if swap else ay
+    reduced = small > 0.66 * big
+    num = small - big if reduced else small
+    den = small + big if reduced else big
+    t = num / den if den > 0 else 0.0 * den
+    z = t * t
+    z2 = z * z  # Estrin's scheme: shorter dependency chains than Horner's
+    p = (_AT_P[0] * z2 + (_AT_P[1] * z + _AT_P[2])) * z2 + (_AT_P[3] * z + _AT_P[4])
+    q = ((z + _AT_Q[0]) * z2 + (_AT_Q[1] * z + _AT_Q[2])) * z2 + (_AT_Q[3] * z + _AT_Q[4])
+    a = t + t * (z * p / q)
+    a = np.pi / 4 + (a + 0.5 * _MOREBITS) if reduced else a
+    a = (np.pi / 2 - a) + _MOREBITS if swap else a
+    a = (np.pi - a) + 2.0 * _MOREBITS if x < 0 else a
+    return -a if y < 0 else a
+
+
+def _atan2_imag(y, x):
+    return 0.0
+
+
+@overload(_atan2_imag, inline="always")
+def _atan2_imag_overload(y, x):
+    """0.0 for reals; for complex arguments (complex step) ``i`` times the exact first-order
+    imaginary part of ``atan2(y, x)``, as :func:`_atan2` has it."""
+    if isinstance(y, types.Complex) or isinstance(x, types.Complex):
+        def impl(y, x):
+            yr, xr = y.real, x.real
+            return complex(0.0, (xr * y.imag - yr * x.imag) / (xr * xr + yr * yr))
+        return impl
+
+    def impl_real(y, x):
+        return 0.0
+    return impl_real
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _atan2_v3(y, x):
+    """:func:`atan2_lane` of the real parts, plus the complex step's imaginary part (a real sum is
+    the angle plus 0.0). Not an overload of :func:`atan2_lane` itself: numba's inlining of an
+    overload whose body has conditional expressions fails its own SSA checks (warnings)."""
+    return atan2_lane(y.real, x.real) + _atan2_imag(y, x)
+
+
 @numba.njit(cache=True, inline="always")
 def _abs_real(z):
     """``|z|`` decided on the real part (analytic for the complex step)."""
@@ -111,16 +171,18 @@ def configuration(theta, q1, q2):
     if not l2.real > 0:
         return False, c1, s1, c2, s2, zero, zero, zero, zero, zero, zero, zero, zero, zero, zero, zero
     length = np.sqrt(l2)
-    along = (a3 * a3 - a4 * a4 + l2) / (2.0 * length)
+    inv_length = 1.0 / length  # reciprocals: one division each (v3)
+    along = (a3 * a3 - a4 * a4 + l2) * (0.5 * inv_length)
     h2 = a3 * a3 - along * along
     if not h2.real >= 0:
         return False, c1, s1, c2, s2, zero, zero, zero, zero, zero, zero, zero, zero, zero, zero, zero
     height = theta[ASSEMBLY_INDEX] * np.sqrt(h2)
-    ex, ey = dx / length, dy / length
+    ex, ey = dx * inv_length, dy * inv_length
     px = ax + along * ex - height * ey
     py = ay + along * ey + height * ex
-    c13, s13 = (px - ax) / a3, (py - ay) / a3
-    c24, s24 = (px - bx) / a4, (py - by) / a4
+    inv_a3, inv_a4 = 1.0 / a3, 1.0 / a4
+    c13, s13 = (px - ax) * inv_a3, (py - ay) * inv_a3
+    c24, s24 = (px - bx) * inv_a4, (py - by) * inv_a4
     c3, s3 = c1 * c13 + s1 * s13, c1 * s13 - s1 * c13
     c4, s4 = c2 * c24 + s2 * s24, c2 * s24 - s2 * c24
     S = s13 * c24 - c13 * s24
@@ -140,9 +202,10 @@ def passive_jacobian(theta, c1, s1, c2, s2, c13, s13, c24, s24):
     p21, p22 = a3 * c13, -a4 * c24
     det = p11 * p22 - p12 * p21  # = a3 a4 S
     bx, by = a1 * s1 + a3 * s13, -(a1 * c1 + a3 * c13)
-    r30, r40 = (bx * p22 - p12 * by) / det, (p11 * by - bx * p21) / det
+    inv_det = 1.0 / det
+    r30, r40 = (bx * p22 - p12 * by) * inv_det, (p11 * by - bx * p21) * inv_det
     bx, by = -(a2 * s2 + a4 * s24), a2 * c2 + a4 * c24
-    r31, r41 = (bx * p22 - p12 * by) / det, (p11 * by - bx * p21) / det
+    r31, r41 = (bx * p22 - p12 * by) * inv_det, (p11 * by - bx * p21) * inv_det
     return r30, r31, r40, r41
 
 
@@ -215,8 +278,9 @@ def dynamics_kernel(theta, q, dq, u, ddq):
     vy = -(-a1 * s1 * dq1 * dq1 - a3 * s13 * w13 * w13 + a2 * s2 * dq2 * dq2 + a4 * s24 * w24 * w24)
     p11, p12, p21, p22 = -a3 * s13, a4 * s24, a3 * c13, -a4 * c24
     det = p11 * p22 - p12 * p21
-    bias3 = (vx * p22 - p12 * vy) / det
-    bias4 = (p11 * vy - vx * p21) / det
+    inv_det = 1.0 / det
+    bias3 = (vx * p22 - p12 * vy) * inv_det
+    bias4 = (p11 * vy - vx * p21) * inv_det
     # free-system terms, chain 1 (q1, q3) and chain 2 (q2, q4)
     cos3 = c3 * cg3 - s3 * sg3  # cos(q3 + gamma3)
     sin3 = s3 * cg3 + c3 * sg3
@@ -281,12 +345,15 @@ def manipulability_kernel(theta, q1, q2):
     return _abs_real(det) / norm2
 
 
-# -- v2 closed-loop parts: per-design constants once, one sincos per joint angle -------------
-FASTMATH_V2 = {"contract", "arcp", "nsz", "afn"}
-"""Relaxed float flags of the v2 loop: those of :data:`FASTMATH` without ``reassoc`` (which the
-simulator refuses: it may fold an overflow away, and it would undo :func:`sincos`'s reduction)."""
+# -- v3 closed-loop parts: per-design constants once, one sincos per joint angle -------------
+FASTMATH_V3 = set()
+"""Float flags of the v3 loop: none (IEEE arithmetic). With no contraction into fused multiply-adds
+and no reciprocal for a division, every expression rounds the same compiled one design at a time
+(the one-design kernel, the complex step) or vectorised across lanes (the lane kernel), on any
+host and whatever LLVM decides around it: the two kernels agree bit for bit by construction
+(v2's relaxed flags cost the lanes that, and measured only about 6 % of speed)."""
 
-# v2 work vector (ClosedLoop.prepare): theta itself (so the theta-reading helpers take it), then
+# v3 work vector (ClosedLoop.prepare): theta itself (so the theta-reading helpers take it), then
 # the per-design constants of the dynamics, then the pose the dynamics leaves for the cost.
 (W_D11, W_D33, W_A3C, W_A3S, W_G1C, W_G1S, W_G3C, W_G3S,
  W_D22, W_D44, W_A4C, W_A4S, W_G2C, W_G2S, W_G4C, W_G4S) = range(N_THETA, N_THETA + 16)
@@ -316,7 +383,7 @@ def _sincos_overload(x):
     return impl_real
 
 
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
 def closed_chain(theta, c1, s1, c2, s2):
     """:func:`configuration` from the cosines and sines ``c1, s1, c2, s2`` of ``q1, q2`` (same returns).
 
@@ -334,23 +401,25 @@ def closed_chain(theta, c1, s1, c2, s2):
     if not l2.real > 0:
         return False, c1, s1, c2, s2, zero, zero, zero, zero, zero, zero, zero, zero, zero, zero, zero
     length = np.sqrt(l2)
-    along = (a3 * a3 - a4 * a4 + l2) / (2.0 * length)
+    inv_length = 1.0 / length  # reciprocals: one division each (v3)
+    along = (a3 * a3 - a4 * a4 + l2) * (0.5 * inv_length)
     h2 = a3 * a3 - along * along
     if not h2.real >= 0:
         return False, c1, s1, c2, s2, zero, zero, zero, zero, zero, zero, zero, zero, zero, zero, zero
     height = theta[ASSEMBLY_INDEX] * np.sqrt(h2)
-    ex, ey = dx / length, dy / length
+    ex, ey = dx * inv_length, dy * inv_length
     px = ax + along * ex - height * ey
     py = ay + along * ey + height * ex
-    c13, s13 = (px - ax) / a3, (py - ay) / a3
-    c24, s24 = (px - bx) / a4, (py - by) / a4
+    inv_a3, inv_a4 = 1.0 / a3, 1.0 / a4
+    c13, s13 = (px - ax) * inv_a3, (py - ay) * inv_a3
+    c24, s24 = (px - bx) * inv_a4, (py - by) * inv_a4
     c3, s3 = c1 * c13 + s1 * s13, c1 * s13 - s1 * c13
     c4, s4 = c2 * c24 + s2 * s24, c2 * s24 - s2 * c24
     S = s13 * c24 - c13 * s24
     return True, c1, s1, c2, s2, c13, s13, c24, s24, c3, s3, c4, s4, S, px, py
 
 
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
 def prepare_kernel(theta, work):
     """Work vector (N_WORK,) of one design: ``theta`` (N_THETA,), then the state-independent
     inertia, Coriolis and gravity coefficients of :func:`dynamics_kernel` with the centre-of-mass
@@ -379,9 +448,9 @@ def prepare_kernel(theta, work):
     work[W_G4C], work[W_G4S] = g * m4 * l4 * cg4, g * m4 * l4 * sg4
 
 
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
-def output_kernel_v2(work, q, dq, y, dy, Jy):
-    """Outputs are the actuated angles (joint-space control); :func:`dynamics_kernel_v2` checks the pose."""
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
+def output_kernel_v3(work, q, dq, y, dy, Jy):
+    """Outputs are the actuated angles (joint-space control); :func:`dynamics_kernel_v3` checks the pose."""
     for i in range(2):
         y[i] = q[i]
         dy[i] = dq[i]
@@ -390,11 +459,11 @@ def output_kernel_v2(work, q, dq, y, dy, Jy):
     return True
 
 
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
-def dynamics_kernel_v2(work, q, dq, u, ddq):
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
+def dynamics_kernel_v3(work, q, dq, u, ddq):
     """:func:`dynamics_kernel` on the work vector of :func:`prepare_kernel`: one sincos per
     actuated angle, two square roots; leaves ``c1, s1, c13, s13, r30, r31`` in ``work[W_POSE:]``
-    for :func:`cost_kernel_v2`."""
+    for :func:`cost_kernel_v3`."""
     s1, c1 = _sincos(q[0])
     s2, c2 = _sincos(q[1])
     ok, c1, s1, c2, s2, c13, s13, c24, s24, c3, s3, c4, s4, S, px, py = closed_chain(work, c1, s1, c2, s2)
@@ -412,8 +481,9 @@ def dynamics_kernel_v2(work, q, dq, u, ddq):
     vy = -(-a1 * s1 * dq1 * dq1 - a3 * s13 * w13 * w13 + a2 * s2 * dq2 * dq2 + a4 * s24 * w24 * w24)
     p11, p12, p21, p22 = -a3 * s13, a4 * s24, a3 * c13, -a4 * c24
     det = p11 * p22 - p12 * p21
-    bias3 = (vx * p22 - p12 * vy) / det
-    bias4 = (p11 * vy - vx * p21) / det
+    inv_det = 1.0 / det
+    bias3 = (vx * p22 - p12 * vy) * inv_det
+    bias4 = (p11 * vy - vx * p21) * inv_det
     k3c = work[W_A3C] * c3 - work[W_A3S] * s3  # m3 a1 l3 cos(q3 + gamma3)
     k4c = work[W_A4C] * c4 - work[W_A4S] * s4
     h1 = -(work[W_A3C] * s3 + work[W_A3S] * c3)  # -m3 a1 l3 sin(q3 + gamma3)
@@ -448,18 +518,63 @@ def dynamics_kernel_v2(work, q, dq, u, ddq):
     return True
 
 
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
-def reference_kernel_v2(theta, t, r, dr):
-    """:func:`reference_kernel`, with the inverse kinematics inlined into the loop."""
-    x, y, vx, vy = planar_path(theta[TASK.start], theta[TASK.start + 1], theta[TASK.start + 2],
-                               theta[TASK.start + 3], theta[TASK.start + 4], theta[TASK.start + 5], t)
-    return inverse_kinematics_kernel(theta, x, y, vx, vy, r, dr)
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
+def ik_chain_v3(dx, dy, a, b, sign, vx, vy):
+    """One chain of the inverse kinematics (:func:`inverse_kinematics_kernel`'s angles, SPEC 5),
+    branch-free: ``(ok, r, dr)``, the driven angle (rad) and its rate (rad/s) reaching the point
+    ``(dx, dy)`` seen from the chain's motor at ``(vx, vy)``, links ``a`` (driven) and ``b`` (m),
+    working-mode sign ``sign``; ``ok`` False where the point is out of reach (then r, dr are
+    meaningless).
+
+    ``atan2(dy, dx) + sign acos(c)`` as one angle, that of ``(dx, dy)`` turned by ``sign acos(c)``
+    (:func:`atan2_lane`), unwrapped onto the side of ``atan2(dy, dx)`` that ``sign`` names; the
+    cosine and sine of the chain angle scaled by ``2 a rho`` (``rho = |(dx, dy)|``), ``nc = rho^2 +
+    a^2 - b^2`` and ``ns = sqrt(4 a^2 rho^2 - nc^2)``, so that neither ``rho`` nor a division is on
+    the way to the angle; the rate with one division."""
+    rr2 = dx * dx + dy * dy
+    nc = rr2 + a * a - b * b
+    ns2 = 4.0 * (a * a) * rr2 - nc * nc
+    ok = (rr2.real > 0) & (ns2.real > 0)
+    ns = np.sqrt(ns2)
+    turned = _atan2_v3(dy * nc + sign * (dx * ns), dx * nc - sign * (dy * ns))
+    upper = (dy.real > 0) | ((dy.real == 0) & (dx.real < 0))  # atan2(dy, dx) > 0
+    lift = (sign.real > 0) & upper & (turned.real < 0)
+    drop = (sign.real < 0) & (dy.real < 0) & (turned.real > 0)
+    r = turned + (2.0 * np.pi) * (1.0 * lift - 1.0 * drop)
+    rate = ((dx * vy - dy * vx) * ns - sign * ((rr2 - a * a + b * b) * (dx * vx + dy * vy))) / (rr2 * ns)
+    return ok, r, rate
 
 
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
-def cost_kernel_v2(work, t, q, dq, e, u, cost):
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
+def reference_v3(kind, cx, cy, radius, omega, phase, a1, a2, a3, a4, a5, sign1, sign2, n, c):
+    """The v3 reference from the task's path parameters, the link lengths (m), the IK signs and
+    ``n, c`` = sine and cosine of the path angle ``phase + omega t``: ``(ok, r1, r2, dr1, dr2)``
+    (rad, rad/s), branch-free (the one-design and the lane kernels share it)."""
+    x, y, vx, vy = path_point(kind, cx, cy, radius, omega, n, c)
+    ok1, r1, dr1 = ik_chain_v3(x, y, a1, a3, sign1, vx, vy)
+    ok2, r2, dr2 = ik_chain_v3(x - a5, y, a2, a4, sign2, vx, vy)
+    return ok1 & ok2, r1, r2, dr1, dr2
+
+
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
+def reference_kernel_v3(theta, t, r, dr):
+    """:func:`reference_kernel` as the v3 loop computes it (:func:`reference_v3`: the path's sine and
+    cosine by :func:`_sincos`, the angles by :func:`atan2_lane`)."""
+    task = TASK.start
+    n, c = _sincos(theta[task + 5] + theta[task + 4] * t)
+    ok, r1, r2, dr1, dr2 = reference_v3(theta[task], theta[task + 1], theta[task + 2], theta[task + 3],
+                                        theta[task + 4], theta[task + 5], theta[I_LENGTH], theta[I_LENGTH + 1],
+                                        theta[I_LENGTH + 2], theta[I_LENGTH + 3], theta[I_LENGTH + 4],
+                                        theta[task + 6], theta[task + 7], n, c)
+    if ok:
+        r[0], r[1], dr[0], dr[1] = r1, r2, dr1, dr2
+    return ok
+
+
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
+def cost_kernel_v3(work, t, q, dq, e, u, cost):
     """Running cost ``[e1^2, e2^2, sqrt(det A) / tr A]`` (eq. 15 and 16 integrands, as
-    :func:`manipulability_kernel`) from the pose :func:`dynamics_kernel_v2` left at this state (no trigonometry)."""
+    :func:`manipulability_kernel`) from the pose :func:`dynamics_kernel_v3` left at this state (no trigonometry)."""
     c1, s1, c13 = work[W_POSE], work[W_POSE + 1], work[W_POSE + 2]
     s13, r30, r31 = work[W_POSE + 3], work[W_POSE + 4], work[W_POSE + 5]
     j00, j01, j10, j11 = cartesian_jacobian(work, c1, s1, c13, s13, r30, r31)

@@ -1,130 +1,65 @@
-"""Lane parts of the five-bar's v2 loop (:class:`mechatron.simulation.LaneParts`): the v2 parts of
+"""Lane parts of the five-bar's v3 loop (:class:`mechatron.simulation.LaneParts`): the v3 parts of
 :mod:`mechatron.plants.five_bar` on lane ``l`` of a block of designs stepped together.
 
-Each lane part does the arithmetic of its one-design twin in the same order (same expressions,
-same float flags :data:`~mechatron.plants.five_bar.FASTMATH_V2`), without branches where it is
-vectorised (the failure checks become flags), so that the lane kernel gives every design the v2
-kernel's results bit for bit:
+Each lane part does the arithmetic of its one-design twin in the same order (the same functions
+where they can be shared), without branches (the failure checks become flags), under the v3
+loop's IEEE float flags (:data:`~mechatron.plants.five_bar.FASTMATH_V3`: no fused multiply-adds,
+no reciprocals), so that the lane kernel gives every design the one-design kernel's results bit
+for bit, whatever the vector width:
 
 ==========================  =====================================================================
 lane part                   one-design twin
 ==========================  =====================================================================
-:func:`reference_lanes`     :func:`~mechatron.plants.five_bar.reference_kernel_v2` (path, IK)
-:func:`output_lanes`        :func:`~mechatron.plants.five_bar.output_kernel_v2`
+:func:`reference_lanes`     :func:`~mechatron.plants.five_bar.reference_kernel_v3` (path, IK:
+                            both :func:`~mechatron.plants.five_bar.reference_v3`)
+:func:`output_lanes`        :func:`~mechatron.plants.five_bar.output_kernel_v3`
 :func:`joint_pid_dead_zone_lanes`  :func:`mechatron.controllers.joint_pid_dead_zone`
-:func:`dynamics_lanes`      :func:`~mechatron.plants.five_bar.dynamics_kernel_v2` (loop closure,
+:func:`dynamics_lanes`      :func:`~mechatron.plants.five_bar.dynamics_kernel_v3` (loop closure,
                             singularity check, reduced model)
-:func:`cost_lanes`          :func:`~mechatron.plants.five_bar.cost_kernel_v2` (manipulability)
+:func:`cost_lanes`          :func:`~mechatron.plants.five_bar.cost_kernel_v3` (manipulability)
 ==========================  =====================================================================
 
-The reference reads the link lengths (the inverse kinematics), so the lanes evaluate it
-(not a table): lane by lane, scalar (its two ``atan2`` and two ``acos`` are the C library's, as
-in the one-design kernel), each lane keeping the value of its last time (RK4's two mid-step
-stages share one) and taking the path point and ``atan2(y, x)``, which do not depend on the
-design, from the lane before it where that lane's task and time are the same.
-
-The work vector is v2's (:func:`~mechatron.plants.five_bar.prepare_kernel`) followed by the
-reference's scratch (``W_REF_*``, ``W_PATH_*``), written by :func:`prepare_lanes`.
-A state component at or beyond :data:`LANE_LIMIT` (where the branch-free sincos stops being
-exact) hands the design to the one-design kernel, which goes on from that sample.
+The reference reads the link lengths (the inverse kinematics), so the lanes evaluate it, in the
+vectorised loop over the lanes: the path's sine and cosine by :func:`sincos_lane`, the angles by
+:func:`~mechatron.plants.five_bar.atan2_lane` (the one-design kernel uses the same; the C
+library's ``atan2``/``acos`` cannot be vectorised bit for bit). A state component at or beyond
+:data:`LANE_LIMIT` (where the branch-free sincos stops being exact) hands the design to the
+one-design kernel, which goes on from that sample.
 """
 
 from __future__ import annotations
 
 import numba
 import numpy as np
-from llvmlite import binding as _llvm
-from llvmlite import ir as _ir
-from numba.core import cgutils
-from numba.core import types as _types
-from numba.extending import intrinsic
 
 from mechatron.controllers.pid import _pid_force_lanes
 from mechatron.plants import five_bar as plant
-from mechatron.plants.five_bar import ASSEMBLY_INDEX, FASTMATH_V2, TASK, TOL_INDEX, _abs_real
+from mechatron.plants.five_bar import ASSEMBLY_INDEX, FASTMATH_V3, TASK, TOL_INDEX, _abs_real, reference_v3
 from mechatron.plants.serial_parallel_3dof import LANE_LIMIT, sincos_lane
-from mechatron.references import planar_path
 
-__all__ = ["LANE_LIMIT", "N_WORK", "prepare_lanes", "reference_lanes", "output_lanes",
-           "joint_pid_dead_zone_lanes", "dynamics_lanes", "cost_lanes"]
+__all__ = ["LANE_LIMIT", "reference_lanes", "output_lanes", "joint_pid_dead_zone_lanes", "dynamics_lanes",
+           "cost_lanes"]
 
-# the work vector: v2's, then the reference's scratch
-W_REF_T = plant.N_WORK  # time of the reference held in the lane's r, dr (NaN: none yet)
-W_REF_OK = W_REF_T + 1  # 1.0 where that reference succeeded
-W_PATH_SET = W_REF_T + 2  # 1.0 once the path point below was computed for this design
-W_PATH_T = W_REF_T + 3  # its time
-W_PATH = W_REF_T + 4  # x, y, vx, vy (m, m/s) of the path at W_PATH_T and atan2(y, x)
-N_WORK = W_PATH + 5
-N_TASK_PATH = 6  # kind, cx, cy, radius, omega, phase: the path's parameters in theta[TASK]
-
-
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
-def prepare_lanes(theta, work):
-    """:func:`~mechatron.plants.five_bar.prepare_kernel` into ``work`` (N_WORK,), the reference's
-    scratch cleared (no reference held, no path point)."""
-    plant.prepare_kernel(theta, work)
-    work[W_REF_T] = np.nan
-    work[W_REF_OK] = 0.0
-    work[W_PATH_SET] = 0.0
-    work[W_PATH_T] = np.nan
-
-
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
-def _ik_chain(dx, dy, a, b, sign, vx, vy, angle):
-    """One chain of :func:`~mechatron.plants.five_bar.inverse_kinematics_kernel` (same operations):
-    ``(ok, r, dr)`` for the point ``(dx, dy)`` seen from the chain's motor, ``angle`` its
-    ``atan2(dy, dx)``, links ``a`` (driven) and ``b`` (m), working-mode sign ``sign``."""
-    rr2 = dx * dx + dy * dy
-    if not rr2 > 0:
-        return False, 0.0, 0.0
-    rr = np.sqrt(rr2)
-    c = (rr2 + a * a - b * b) / (2.0 * a * rr)
-    if not (c > -1.0 and c < 1.0):
-        return False, 0.0, 0.0
-    root = np.sqrt(1.0 - c * c)
-    r = angle + sign * np.arccos(c)
-    drr = (dx * vx + dy * vy) / rr
-    dc = (rr2 - a * a + b * b) / (2.0 * a * rr2) * drr
-    return True, r, (dx * vy - dy * vx) / rr2 - sign * dc / root
-
-
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
 def reference_lanes(S, at, t, l):
-    """:func:`~mechatron.plants.five_bar.reference_kernel_v2` of lane ``l`` at ``t`` (s) into its
-    r, dr (actuated angles, rad, rad/s); False where the path point is out of reach. Reuses the
-    lane's own value at the same ``t``, and lane ``l - 1``'s path point where its task and time
-    are the same (the kernel calls the lanes in order, see ``LaneParts.reference``)."""
+    """:func:`~mechatron.plants.five_bar.reference_kernel_v3` of lane ``l`` at ``t`` (s) into its r, dr
+    (actuated angles, rad, rad/s), written whatever the outcome (no masked stores); False where the
+    path point is out of reach."""
     L = at.lanes
-    w = at.work * L + l
-    if S[w + W_REF_T * L] == t:
-        return S[w + W_REF_OK * L] > 0.5
-    task = w + TASK.start * L  # work starts with theta
-    shared = l > 0 and S[w - 1 + W_PATH_SET * L] > 0.5 and S[w - 1 + W_PATH_T * L] == t
-    for k in range(N_TASK_PATH):
-        shared = shared and S[task - 1 + k * L] == S[task + k * L]
-    p = w + W_PATH * L
-    if shared:
-        x, y, vx, vy, angle = S[p - 1], S[p - 1 + L], S[p - 1 + 2 * L], S[p - 1 + 3 * L], S[p - 1 + 4 * L]
-    else:
-        x, y, vx, vy = planar_path(S[task], S[task + L], S[task + 2 * L], S[task + 3 * L], S[task + 4 * L],
-                                   S[task + 5 * L], t)
-        angle = np.arctan2(y, x)
-    S[p], S[p + L], S[p + 2 * L], S[p + 3 * L], S[p + 4 * L] = x, y, vx, vy, angle
-    S[w + W_PATH_SET * L], S[w + W_PATH_T * L] = 1.0, t
-    a1, a2, a3, a4, a5 = S[w], S[w + L], S[w + 2 * L], S[w + 3 * L], S[w + 4 * L]
-    ok, r0, dr0 = _ik_chain(x, y, a1, a3, S[task + 6 * L], vx, vy, angle)
-    if ok:
-        dx = x - a5
-        ok, r1, dr1 = _ik_chain(dx, y, a2, a4, S[task + 7 * L], vx, vy, np.arctan2(y, dx))
-        r, dr = at.r * L + l, at.dr * L + l
-        S[r], S[r + L], S[dr], S[dr + L] = r0, r1, dr0, dr1
-    S[w + W_REF_T * L], S[w + W_REF_OK * L] = t, 1.0 if ok else 0.0
+    w = at.work * L + l  # the work vector starts with theta
+    task = w + TASK.start * L
+    n, c = sincos_lane(S[task + 5 * L] + S[task + 4 * L] * t)
+    ok, r1, r2, dr1, dr2 = reference_v3(S[task], S[task + L], S[task + 2 * L], S[task + 3 * L], S[task + 4 * L],
+                                        S[task + 5 * L], S[w], S[w + L], S[w + 2 * L], S[w + 3 * L], S[w + 4 * L],
+                                        S[task + 6 * L], S[task + 7 * L], n, c)
+    r, dr = at.r * L + l, at.dr * L + l
+    S[r], S[r + L], S[dr], S[dr + L] = r1, r2, dr1, dr2
     return ok
 
 
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
 def output_lanes(S, at, l):
-    """:func:`~mechatron.plants.five_bar.output_kernel_v2` on lane ``l``: the actuated angles."""
+    """:func:`~mechatron.plants.five_bar.output_kernel_v3` on lane ``l``: the actuated angles."""
     L = at.lanes
     for i in range(2):
         S[(at.y + i) * L + l] = S[(at.q + i) * L + l]
@@ -134,7 +69,7 @@ def output_lanes(S, at, l):
     return True
 
 
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
 def joint_pid_dead_zone_lanes(S, at, l):
     """:func:`mechatron.controllers.joint_pid_dead_zone` on lane ``l`` (the dead zone and its
     inverse as selects)."""
@@ -150,7 +85,7 @@ def joint_pid_dead_zone_lanes(S, at, l):
         S[(at.u + i) * L + l] = zone if mode > 0.5 else v
 
 
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
 def _closed_chain(a1, a2, a3, a4, a5, assembly, c1, s1, c2, s2):
     """:func:`~mechatron.plants.five_bar.closed_chain`, branch-free: ``(ok, c13, s13, c24, s24, c3,
     s3, c4, s4, S)``, ``ok`` False where the loop cannot close (then the rest is meaningless)."""
@@ -159,36 +94,39 @@ def _closed_chain(a1, a2, a3, a4, a5, assembly, c1, s1, c2, s2):
     dx, dy = bx - ax, by - ay
     l2 = dx * dx + dy * dy
     length = np.sqrt(l2)
-    along = (a3 * a3 - a4 * a4 + l2) / (2.0 * length)
+    inv_length = 1.0 / length  # reciprocals: one division each (v3)
+    along = (a3 * a3 - a4 * a4 + l2) * (0.5 * inv_length)
     h2 = a3 * a3 - along * along
     ok = (l2 > 0) & (h2 >= 0)
     height = assembly * np.sqrt(h2)
-    ex, ey = dx / length, dy / length
+    ex, ey = dx * inv_length, dy * inv_length
     px = ax + along * ex - height * ey
     py = ay + along * ey + height * ex
-    c13, s13 = (px - ax) / a3, (py - ay) / a3
-    c24, s24 = (px - bx) / a4, (py - by) / a4
+    inv_a3, inv_a4 = 1.0 / a3, 1.0 / a4
+    c13, s13 = (px - ax) * inv_a3, (py - ay) * inv_a3
+    c24, s24 = (px - bx) * inv_a4, (py - by) * inv_a4
     c3, s3 = c1 * c13 + s1 * s13, c1 * s13 - s1 * c13
     c4, s4 = c2 * c24 + s2 * s24, c2 * s24 - s2 * c24
     return ok, c13, s13, c24, s24, c3, s3, c4, s4, s13 * c24 - c13 * s24
 
 
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
 def _passive_jacobian(a1, a2, a3, a4, c1, s1, c2, s2, c13, s13, c24, s24):
     """:func:`~mechatron.plants.five_bar.passive_jacobian` of scalars: ``(r30, r31, r40, r41)``."""
     p11, p12 = -a3 * s13, a4 * s24
     p21, p22 = a3 * c13, -a4 * c24
     det = p11 * p22 - p12 * p21
     bx, by = a1 * s1 + a3 * s13, -(a1 * c1 + a3 * c13)
-    r30, r40 = (bx * p22 - p12 * by) / det, (p11 * by - bx * p21) / det
+    inv_det = 1.0 / det
+    r30, r40 = (bx * p22 - p12 * by) * inv_det, (p11 * by - bx * p21) * inv_det
     bx, by = -(a2 * s2 + a4 * s24), a2 * c2 + a4 * c24
-    r31, r41 = (bx * p22 - p12 * by) / det, (p11 * by - bx * p21) / det
+    r31, r41 = (bx * p22 - p12 * by) * inv_det, (p11 * by - bx * p21) * inv_det
     return r30, r31, r40, r41
 
 
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
 def dynamics_lanes(S, at, l):
-    """:func:`~mechatron.plants.five_bar.dynamics_kernel_v2` on lane ``l``: False where the loop
+    """:func:`~mechatron.plants.five_bar.dynamics_kernel_v3` on lane ``l``: False where the loop
     cannot close, the pose is singular (``|S| < tol``) or the reduced inertia is; leaves the pose
     in the lane's ``work[W_POSE:]`` for :func:`cost_lanes`. Exact for |q| < :data:`LANE_LIMIT`."""
     L = at.lanes
@@ -211,8 +149,9 @@ def dynamics_lanes(S, at, l):
     vy = -(-a1 * s1 * dq1 * dq1 - a3 * s13 * w13 * w13 + a2 * s2 * dq2 * dq2 + a4 * s24 * w24 * w24)
     p11, p12, p21, p22 = -a3 * s13, a4 * s24, a3 * c13, -a4 * c24
     det = p11 * p22 - p12 * p21
-    bias3 = (vx * p22 - p12 * vy) / det
-    bias4 = (p11 * vy - vx * p21) / det
+    inv_det = 1.0 / det
+    bias3 = (vx * p22 - p12 * vy) * inv_det
+    bias4 = (p11 * vy - vx * p21) * inv_det
     k3c = S[w + plant.W_A3C * L] * c3 - S[w + plant.W_A3S * L] * s3  # m3 a1 l3 cos(q3 + gamma3)
     k4c = S[w + plant.W_A4C * L] * c4 - S[w + plant.W_A4S * L] * s4
     h1 = -(S[w + plant.W_A3C * L] * s3 + S[w + plant.W_A3S * L] * c3)  # -m3 a1 l3 sin(q3 + gamma3)
@@ -245,47 +184,18 @@ def dynamics_lanes(S, at, l):
     return ok & (abs(detm) > 0)
 
 
-HOST_FMA = bool(_llvm.get_host_cpu_features().get("fma", False))
-"""Whether the host has fused multiply-adds: then the one-design kernel's ``contract`` flag fuses
-some of :func:`~mechatron.plants.five_bar.cost_kernel_v2`'s products and sums (which ones,
-LLVM decides from the code around them), and :func:`cost_lanes` fuses the same ones explicitly."""
-
-
-@intrinsic
-def _fma(typingctx, a, b, c):
-    """``a * b + c`` rounded once (LLVM's ``llvm.fma``), whatever the float flags around it."""
-    sig = _types.float64(_types.float64, _types.float64, _types.float64)
-
-    def codegen(context, builder, signature, args):
-        double = _ir.DoubleType()
-        fma = cgutils.get_or_insert_function(builder.module, _ir.FunctionType(double, [double] * 3), "llvm.fma.f64")
-        return builder.call(fma, args)
-    return sig, codegen
-
-
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
 def _manipulability(a1, a3, c1, s1, c13, s13, r30, r31):
-    """:func:`~mechatron.plants.five_bar.cost_kernel_v2`'s ``sqrt(det A) / tr A`` (J3's integrand) as
-    the one-design kernel computes it: with FMA, the products and sums it fuses (read off its
-    machine code: ``j00 = fma(-a1, s1, -w1 a3 s13)``, ``j10 = fma(a1, c1, w1 a3 c13)``, the
-    determinant and the squared norm's sums) fused explicitly, so that the lanes' context cannot
-    change which; without FMA, its expressions."""
-    w1 = 1.0 + r30  # cartesian_jacobian
-    if HOST_FMA:
-        j00 = _fma(-a1, s1, -(w1 * (s13 * a3)))
-        j01 = r31 * (s13 * -a3)
-        c13a3 = c13 * a3
-        j10 = _fma(a1, c1, w1 * c13a3)
-        j11 = r31 * c13a3
-        norm2 = _fma(j11, j11, _fma(j10, j10, _fma(j01, j01, j00 * j00)))
-        return _abs_real(_fma(j11, j00, -(j01 * j10))) / norm2
+    """:func:`~mechatron.plants.five_bar.cost_kernel_v3`'s ``sqrt(det A) / tr A`` (J3's integrand),
+    its expressions in its order (:func:`~mechatron.plants.five_bar.cartesian_jacobian` inlined)."""
+    w1 = 1.0 + r30
     j00, j01, j10, j11 = -a1 * s1 - a3 * s13 * w1, -a3 * s13 * r31, a1 * c1 + a3 * c13 * w1, a3 * c13 * r31
     return _abs_real(j00 * j11 - j01 * j10) / (j00 * j00 + j01 * j01 + j10 * j10 + j11 * j11)
 
 
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
 def cost_lanes(S, at, t, l):
-    """:func:`~mechatron.plants.five_bar.cost_kernel_v2` on lane ``l``: ``[e1^2, e2^2,
+    """:func:`~mechatron.plants.five_bar.cost_kernel_v3` on lane ``l``: ``[e1^2, e2^2,
     sqrt(det A) / tr A]`` from the pose :func:`dynamics_lanes` left at this state."""
     L = at.lanes
     w, e, cost = at.work * L + l, at.e * L + l, at.cost * L + l

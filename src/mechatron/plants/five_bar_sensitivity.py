@@ -1,6 +1,6 @@
 """Forward sensitivities of the five-bar closed loop in real arithmetic (exact gradients).
 
-One run per design carries, next to the state ``x`` (6,) of the v2 loop
+One run per design carries, next to the state ``x`` (6,) of the v3 loop
 (:data:`mechatron.problems.five_bar.CLOSED_LOOP`: the reference and inverse kinematics, the
 joint PID through the dead zone, the reduced dynamics, the running cost), its tangents
 ``dx / dp`` (6, 27) with respect to the 27 loop parameters ``p`` the loop
@@ -12,7 +12,7 @@ reads from the work vector of :func:`mechatron.plants.five_bar.prepare_kernel`:
 - directions 21-26: the gains ``kp1, ki1, kd1, kp2, ki2, kd2`` (``work[GAINS]``).
 
 Each closed-loop derivative (:func:`_derivative`, one compiled function called by the kernel at
-every stage, so that it compiles once) is the v2 arithmetic once (the primal), then its
+every stage, so that it compiles once) is the v3 arithmetic once (the primal), then its
 linearisation: the local derivatives of the accelerations along the dynamics' own 9 inputs
 (``q1, q2, dq1, dq2, a1..a5``) and 16 constants, then for every direction the chain rule
 through them and ``d ddq / d u = M^-1`` (straight-line scalar code per direction over a flat
@@ -31,10 +31,11 @@ import numba
 import numpy as np
 
 from mechatron.controllers.pid import dead_zone, dead_zone_inverse
-from mechatron.plants.five_bar import (ACTUATOR, ASSEMBLY_INDEX, FASTMATH_V2, GAINS, N_WORK, TASK, TOL_INDEX,
+from mechatron.plants.five_bar import (ACTUATOR, ASSEMBLY_INDEX, FASTMATH_V3, GAINS, N_WORK, TASK, TOL_INDEX,
                                        W_A3C, W_A3S, W_A4C, W_A4S, W_D11, W_D22, W_D33, W_D44, W_G1C, W_G1S,
-                                       W_G2C, W_G2S, W_G3C, W_G3S, W_G4C, W_G4S, _sincos, prepare_kernel)
-from mechatron.references import planar_path
+                                       W_G2C, W_G2S, W_G3C, W_G3S, W_G4C, W_G4S, _sincos, ik_chain_v3,
+                                       prepare_kernel)
+from mechatron.references import path_point
 from mechatron.simulation import COMPLETED, DIVERGED, DYNAMICS_FAILED, INVALID_DESIGN, REFERENCE_FAILED, _call_kernel
 
 P_INDEX = np.array(list(range(5)) + list(range(W_D11, W_G4S + 1)) + list(range(GAINS.start, GAINS.stop)))
@@ -60,7 +61,7 @@ O_PART = O_CONST + 32
 N_BUFFER = O_PART + 3 * N_DIR
 
 
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy")
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy")
 def prepare_rows(thetas, works):
     """:func:`~mechatron.plants.five_bar.prepare_kernel` of every row: ``works`` (N, N_WORK) from
     ``thetas`` (N, N_THETA), real or complex (complex step of the design map)."""
@@ -68,32 +69,30 @@ def prepare_rows(thetas, works):
         prepare_kernel(thetas[n], works[n])
 
 
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy")
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy")
 def _reference(work, t, r, dr, T):
     """Reference ``r, dr`` (2,) at ``t`` (the inverse kinematics of the path, as
-    :func:`~mechatron.plants.five_bar.reference_kernel_v2`) and their tangents into rows R_R, R_DR of
+    :func:`~mechatron.plants.five_bar.reference_kernel_v3`) and their tangents into rows R_R, R_DR of
     ``T`` (nonzero along ``a1..a5`` only). False where the path point is out of reach."""
-    x, y, vx, vy = planar_path(work[TASK.start], work[TASK.start + 1], work[TASK.start + 2],
-                               work[TASK.start + 3], work[TASK.start + 4], work[TASK.start + 5], t)
+    task = TASK.start
+    sin_s, cos_s = _sincos(work[task + 5] + work[task + 4] * t)
+    x, y, vx, vy = path_point(work[task], work[task + 1], work[task + 2], work[task + 3], work[task + 4], sin_s, cos_s)
     for j in range(2):
         if j == 0:
-            dx, dy, a, b, sign = x, y, work[0], work[2], work[TASK.start + 6]
+            dx, dy, a, b, sign = x, y, work[0], work[2], work[task + 6]
         else:
-            dx, dy, a, b, sign = x - work[4], y, work[1], work[3], work[TASK.start + 7]
-        rr2 = dx * dx + dy * dy
-        if not rr2 > 0:
+            dx, dy, a, b, sign = x - work[4], y, work[1], work[3], work[task + 7]
+        ok, r[j], dr[j] = ik_chain_v3(dx, dy, a, b, sign, vx, vy)  # the primal, as the simulator
+        if not ok:
             return False
+        rr2 = dx * dx + dy * dy
         rr = np.sqrt(rr2)
         c = (rr2 + a * a - b * b) / (2.0 * a * rr)
-        if not (c > -1.0 and c < 1.0):
-            return False
-        root = np.sqrt(1.0 - c * c)
-        r[j] = np.arctan2(dy, dx) + sign * np.arccos(c)
+        root = np.sqrt((1.0 - c) * (1.0 + c))
         vr = (dx * vx + dy * vy) / rr
         qn = (rr2 - a * a + b * b) / (2.0 * a * rr2)
         dcv = qn * vr
         m = (dx * vy - dy * vx) / rr2
-        dr[j] = m - sign * dcv / root
         ia, ib = (0, 2) if j == 0 else (1, 3)
         for k in range(5):  # along a1..a5; the other directions' rows stay 0 (the buffer starts at 0)
             da = 1.0 if k == ia else 0.0
@@ -112,7 +111,7 @@ def _reference(work, t, r, dr, T):
     return True
 
 
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
 def _slope(v, b_r, b_l, m_r, m_l, mode):
     """The delivered torque and d(delivered)/d(PID force) at force ``v`` under dead-zone ``mode``."""
     s = 1.0
@@ -125,7 +124,7 @@ def _slope(v, b_r, b_l, m_r, m_l, mode):
     return v, s
 
 
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy")
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy")
 def _derivative(work, x, r, dr, dx, u, cost, T):
     """The closed loop's derivative ``dx`` (6,) at state ``x`` (6,), the torques ``u`` (2,) and the
     running cost ``cost`` (3,) there, and their tangents into rows R_DX, R_U, R_C of ``T`` from the
@@ -185,7 +184,7 @@ def _derivative(work, x, r, dr, dx, u, cost, T):
     bx2, by2 = -(a2 * s2 + a4 * s24), a2 * c2 + a4 * c24
     n31, n41 = bx2 * p22 - p12 * by2, p11 * by2 - bx2 * p21
     r31, r41 = n31 / det, n41 / det
-    # dynamics (mechatron.plants.five_bar.dynamics_kernel_v2)
+    # dynamics (mechatron.plants.five_bar.dynamics_kernel_v3)
     dq3 = r30 * v1 + r31 * v2
     dq4 = r40 * v1 + r41 * v2
     w13, w24 = v1 + dq3, v2 + dq4
@@ -230,7 +229,7 @@ def _derivative(work, x, r, dr, dx, u, cost, T):
     dd0 = (m11 * f0 - m01 * f1) * inv
     dd1 = (m00 * f1 - m10 * f0) * inv
     dx[0], dx[1], dx[2], dx[3], dx[4], dx[5] = v1, v2, dd0, dd1, e0, e1
-    # running cost (mechatron.plants.five_bar.cost_kernel_v2)
+    # running cost (mechatron.plants.five_bar.cost_kernel_v3)
     wc = 1.0 + r30
     j00 = -a1 * s1 - a3 * s13 * wc
     j01 = -a3 * s13 * r31
@@ -407,7 +406,7 @@ def _derivative(work, x, r, dr, dx, u, cost, T):
     return COMPLETED
 
 
-@numba.njit(cache=True, fastmath=FASTMATH_V2, error_model="numpy", inline="always")
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
 def _fetch(work, t, r, dr, T, ref_t):
     """The reference at ``t``, reusing the held one where ``t`` repeats (as the simulator does)."""
     if t != ref_t[0]:
@@ -417,7 +416,7 @@ def _fetch(work, t, r, dr, T, ref_t):
     return True
 
 
-@numba.njit(cache=True, parallel=True, fastmath=FASTMATH_V2, error_model="numpy")
+@numba.njit(cache=True, parallel=True, fastmath=FASTMATH_V3, error_model="numpy")
 def sensitivity_kernel(works, x0, dt, n_steps, use_rk4, final_cost, u_max, tol,
                        costs, dcosts, peak_u, dpeak, status):
     """Simulate each design of ``works`` (N, N_WORK) with its forward sensitivities.
@@ -486,8 +485,8 @@ def sensitivity_kernel(works, x0, dt, n_steps, use_rk4, final_cost, u_max, tol,
                     T[R_KS * N_DIR + m] = T[R_DX * N_DIR + m]
                     T[R_XS * N_DIR + m] = T[R_X * N_DIR + m] + 0.5 * dt * T[R_DX * N_DIR + m]
                 for stage in range(3):
-                    h = 0.5 * dt if stage < 2 else dt
-                    if not _fetch(work, t + h, r, dr, T, ref_t):
+                    t_stage = t + 0.5 * dt if stage < 2 else (i + 1) * dt  # the simulator's stage times
+                    if not _fetch(work, t_stage, r, dr, T, ref_t):
                         code = REFERENCE_FAILED
                         break
                     code = _derivative(work, xs, r, dr, dx, u, cost, T)

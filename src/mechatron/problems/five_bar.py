@@ -100,12 +100,16 @@ def _fields(X: np.ndarray) -> dict[str, np.ndarray]:
 PROBLEM = "five-bar"
 """The registered name (:mod:`mechatron.problems.kernels` keys its kernels by it)."""
 
+LANES = lane_choice().lanes
+"""Designs the lane kernel steps together per thread: the 3-DOF's count for the instruction set
+numba compiles for (:func:`mechatron.lane_width.lane_choice`: SSE2 8, AVX2 16, AVX-512 32)."""
+
 CLOSED_LOOP = ClosedLoop(
-    reference=plant.reference_kernel_v2,
-    output=plant.output_kernel_v2,
+    reference=plant.reference_kernel_v3,
+    output=plant.output_kernel_v3,
     control=joint_pid_dead_zone,
-    dynamics=plant.dynamics_kernel_v2,
-    running_cost=plant.cost_kernel_v2,
+    dynamics=plant.dynamics_kernel_v3,
+    running_cost=plant.cost_kernel_v3,
     n_joints=2,
     n_outputs=2,
     n_inputs=2,
@@ -113,30 +117,22 @@ CLOSED_LOOP = ClosedLoop(
     n_parameters=plant.N_THETA,
     prepare=plant.prepare_kernel,
     n_work=plant.N_WORK,
-    fastmath=plant.FASTMATH_V2,
-)
-"""The loop (kernel v2): per-design constants once, one sincos per actuated angle per state, the pose
-shared by the dynamics and the cost, every part inlined."""
-
-LANES = lane_choice().lanes
-"""Designs the lane kernel steps together per thread: the 3-DOF's count for the instruction set
-numba compiles for (:func:`mechatron.lane_width.lane_choice`: SSE2 8, AVX2 16, AVX-512 32)."""
-
-CLOSED_LOOP_LANES = dataclasses.replace(
-    CLOSED_LOOP, prepare=lane_plant.prepare_lanes, n_work=lane_plant.N_WORK, lanes=LANES,
+    fastmath=plant.FASTMATH_V3,
+    lanes=LANES,
     lane_limit=lane_plant.LANE_LIMIT,
     lane_parts=LaneParts(output=lane_plant.output_lanes, control=lane_plant.joint_pid_dead_zone_lanes,
                          dynamics=lane_plant.dynamics_lanes, running_cost=lane_plant.cost_lanes,
-                         reference=lane_plant.reference_lanes))
-"""The loop with its lane kernel (:mod:`mechatron.plants.five_bar_lanes`, :data:`LANES` designs
-at a time; a design whose state leaves |x| < 1e5 goes on in the one-design kernel). Not the
-default: on an AVX2 + FMA host its J3 integral and input excess differ from :data:`CLOSED_LOOP`'s
-by up to 1 ulp in some designs (statuses, samples and peaks equal), so runs recorded on the
-one-design kernel would not resume bit for bit (``tests/test_five_bar_lanes.py``)."""
+                         reference=lane_plant.reference_lanes),
+)
+"""The loop (kernel v3): per-design constants once, one sincos per actuated angle per state, the pose
+shared by the dynamics and the cost, every part inlined, IEEE float flags; :data:`LANES` designs at
+a time per thread through the lane parts (:mod:`mechatron.plants.five_bar_lanes`), equal to the
+one-design kernel bit for bit (``tests/test_five_bar_lanes.py``; a design whose state leaves
+|x| < 1e5 goes on in the one-design kernel, complex-step runs use it throughout)."""
 
 DEFAULT_KERNEL = CURRENT_KERNELS[PROBLEM]
 KERNELS = {DEFAULT_KERNEL: CLOSED_LOOP}
-"""Accepted ``kernel`` options (v1 was retired in 0.2.0: :mod:`mechatron.problems.kernels`)."""
+"""Accepted ``kernel`` options (v1 was retired in 0.2.0, v2 in 0.3.0: :mod:`mechatron.problems.kernels`)."""
 
 INDEX_SAMPLES = {"paper": True, "n": False}
 """``index_samples`` -> whether the index integrals take the last sample ``t_n`` too
@@ -184,7 +180,7 @@ class FiveBar(CoDesignProblem):
     dead_zone : "none" (default), "uncompensated" or "compensated" (with the inverse, eq. 28);
     dead_zone_parameters : (b_r, b_l, m_r, m_l), default (0.01, 0.01, 0.4, 0.4)
     initial_state : (6,); torque_limit : N m; density : kg/m^3; executor : None or a Dask client
-    kernel : "v2" (the compiled loop; v1 was retired in 0.2.0)
+    kernel : "v3" (the compiled loop; v1 was retired in 0.2.0, v2 in 0.3.0)
     index_samples : "paper" (default: the index integrals sum t_0 .. t_n, Fig. 4's loop) or "n"
         (t_0 .. t_{n-1}, the left Riemann sum: the results of runs recorded before this option)
     gradient : "sensitivity" (default) or "complex-step": how :meth:`gradients` differentiates

@@ -27,13 +27,14 @@ class RetiredKernel:
         return f"kernel {self.kernel} of {self.problem}, retired in mechatron {self.retired_in}"
 
 
-CURRENT_KERNELS = {"serial-parallel-3dof": "v3", "five-bar": "v2"}
+CURRENT_KERNELS = {"serial-parallel-3dof": "v3", "five-bar": "v3"}
 """Problem name -> its one compiled kernel (the default of its ``kernel`` option)."""
 
 RETIRED_KERNELS = {
     ("serial-parallel-3dof", "v1"): RetiredKernel("serial-parallel-3dof", "v1", "0.2.0", "0.1.0", "v3"),
     ("serial-parallel-3dof", "v2"): RetiredKernel("serial-parallel-3dof", "v2", "0.2.0", "0.1.0", "v3"),
     ("five-bar", "v1"): RetiredKernel("five-bar", "v1", "0.2.0", "0.1.0", "v2"),
+    ("five-bar", "v2"): RetiredKernel("five-bar", "v2", "0.3.0", "0.2.0", "v3"),
 }
 """(problem name, kernel name) -> :class:`RetiredKernel`."""
 

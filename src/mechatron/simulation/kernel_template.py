@@ -167,9 +167,11 @@ def kernel(thetas, x0, dt, n_steps, use_rk4, u_max, tol, record,
                     k_sum[k] = dx[k]
                     x_stage[k] = x[k] + 0.5 * dt * dx[k]
                 for stage in range(3):
-                    h = 0.5 * dt if stage < 2 else dt
+                    # at t_i + dt/2 (twice), then at t_{i+1} = (i + 1) dt, the next sample's time (so
+                    # that its stage 1 reuses it)
+                    t_stage = t + 0.5 * dt if stage < 2 else (i + 1) * dt
                     row = sub * i + 1 if stage < 2 else sub * (i + 1)
-                    if not fetch_reference(theta, t + h, row, r, dr, ref_t, tab_r, tab_dr, tab_ok):
+                    if not fetch_reference(theta, t_stage, row, r, dr, ref_t, tab_r, tab_dr, tab_ok):
                         code = REFERENCE_FAILED
                         break
                     code = derivative(theta, work, x_stage, q, dq, ie, dx, r, dr, y, dy, Jy, e, de, u_stage, ddq)
@@ -231,6 +233,17 @@ def lane_stage(S, l, stage, use_rk4, dt, h, weight, limit):
     inside = True
     for k in range(nx):
         inside = inside & (abs(S[(at.x + k) * n_lanes + l]) < limit)
+    if lane_ref and (stage == 1 or stage == 3 or not use_rk4):
+        # at the one-design kernel's stage times: t_i + dt/2 (stage 2 keeps stage 1's), t_{i+1}
+        # (the next sample's stage 0 keeps it; a lane's first sample has it from lane_chunk), and
+        # Euler's t_i
+        if stage == 1:
+            t = S[(L_TIME) * n_lanes + l] + 0.5 * dt
+        elif stage == 3:
+            t = (S[(L_STEP) * n_lanes + l] + 1.0) * dt
+        else:
+            t = S[(L_TIME) * n_lanes + l]
+        S[(L_REF_OK) * n_lanes + l] = 1.0 if lane_reference(S, at, t, l) else 0.0
     code = lane_derivative(S, l)
     code = code if S[(L_REF_OK) * n_lanes + l] > 0.5 else REFERENCE_FAILED
     if stage == 0:
@@ -402,6 +415,9 @@ def lane_chunk(thetas, x0, lo, hi, tables, dt, n_steps, u_max, tol, limit,
                             S[(at.work + k) * n_lanes + l] = work_n[k]
                         for k in range(nx):
                             S[(L_XX + k) * n_lanes + l] = x0[n, k]
+                        if lane_ref and lane_rk4:  # the first sample's reference (then stage 3's)
+                            ok = lane_reference(S, at, 0.0, l)
+                            S[L_REF_OK * n_lanes + l] = 1.0 if ok else 0.0
                 if S[L_ROW * n_lanes + l] >= 0.0:
                     live += 1
             if live == 0:
@@ -410,13 +426,7 @@ def lane_chunk(thetas, x0, lo, hi, tables, dt, n_steps, u_max, tol, limit,
             row_offset = (stage + 1) // 2  # RK4 stages at t_i, t_i + dt/2 (twice), t_i + dt
             for l in range(n_lanes):  # each lane's reference row (a gather, not vectorised)
                 step = int(S[L_STEP * n_lanes + l])
-                if lane_ref:  # evaluated by the lane part at the one-design kernel's stage times
-                    t = step * dt
-                    ok = True
-                    if S[L_ROW * n_lanes + l] >= 0.0 and (stage == 0 or step < n_steps):
-                        ok = lane_reference(S, at, t if stage == 0 else t + (dt if stage == 3 else 0.5 * dt), l)
-                    S[L_REF_OK * n_lanes + l] = 1.0 if ok else 0.0
-                else:
+                if not lane_ref:  # else the lane part evaluates it in lane_stage, vectorised
                     row = min(sub * step + row_offset, sub * n_steps)
                     for k in range(ny):
                         S[(at.r + k) * n_lanes + l] = tab_r[row, k]

@@ -56,10 +56,11 @@ class LaneParts:
 
     ``reference(S, at, t, l) -> bool`` (optional): the reference of lane ``l`` at time ``t`` into r,
     dr, for a loop whose reference reads ``theta`` (not time-only); False where it fails (the
-    loop's reference failing there). The kernel calls it lane by lane, ``l = 0, 1, ...`` in order,
-    at each stage's time (``i dt``, ``i dt + dt / 2``, ``i dt + dt``, as the one-design kernel),
-    for the live lanes only, so it may keep values in the lane's work vector and reuse what lane
-    ``l - 1`` computed at the same stage. Without it the loop's reference must be time-only (the
+    loop's reference failing there). The kernel calls it in the vectorised loop over the lanes of
+    a stage, on every lane (idle ones too: its result there is ignored), at the one-design
+    kernel's stage times (``i dt``; ``i dt + dt / 2`` once for RK4's two mid-step stages; ``i dt +
+    dt``), so it must be branch-free like the other parts, write r and dr whatever the outcome, and
+    round as the one-design reference does. Without it the loop's reference must be time-only (the
     kernel reads the batch's table).
     """
 
