@@ -624,7 +624,7 @@ def test_a_run_on_a_retired_kernel_is_refused_on_resume_and_continues_when_accep
 
     config, old, whole = _interrupted_3dof_run(tmp_path)
     info = read_run_info(old)
-    assert info["problem"]["kernel"] == "v3" and info["versions"]["mechatron"] == __version__ == "0.2.0"
+    assert info["problem"]["kernel"] == "v3" and info["versions"]["mechatron"] == __version__
     del info["problem"]["kernel"]  # as written before the field existed: kernel v1
     write_json_atomic(old / RUN_JSON, info)
     before = _snapshot(old)
@@ -645,7 +645,7 @@ def test_a_run_on_a_retired_kernel_is_refused_on_resume_and_continues_when_accep
     done = read_run_info(old)
     assert done["status"] == "complete" and done["problem"]["kernel"] == "v3"
     [change] = done["kernel_changes"]
-    assert (change["session"], change["old"], change["new"], change["mechatron"]) == (2, "v1", "v3", "0.2.0")
+    assert (change["session"], change["old"], change["new"], change["mechatron"]) == (2, "v1", "v3", __version__)
     assert change["date"] == done["timings"]["last_started"]
     assert (old / "pareto.csv").read_bytes() == (whole / "pareto.csv").read_bytes()  # it ran v3 all along here
     summary = resume_run(v2, accept_kernel_change=True)
