@@ -47,8 +47,8 @@ from mechatron.plants.five_bar_kernels import (  # noqa: F401 (re-exported: the 
     cartesian_jacobian, closed_chain, COM_DISTANCE, configuration, COS_COM_ANGLE, cost_kernel_v3,
     DEAD_ZONE_MODES, dynamics_kernel, dynamics_kernel_v3, FASTMATH, FASTMATH_V3, G_INDEX, GAINS, GRAVITY,
     I_COM_DISTANCE, I_COS_COM_ANGLE, I_INERTIA, ik_chain_v3, I_LENGTH, I_MASS, I_SIN_COM_ANGLE, IK_MODES, INERTIA,
-    inverse_kinematics_kernel, LENGTH, manipulability_kernel, MASS, N_THETA, N_WORK, output_kernel_v3,
-    Parameters, passive_jacobian, PATHS, prepare_kernel, reference_kernel, reference_kernel_v3, reference_v3, SIN_COM_ANGLE,
+    inverse_kinematics_kernel, LENGTH, manipulability_kernel, manipulability_of, MASS, N_THETA, N_WORK, output_kernel_v3,
+    Parameters, passive_jacobian, passive_rows, PATHS, prepare_kernel, reference_kernel, reference_kernel_v3, reference_v3, SIN_COM_ANGLE,
     SINGULARITY_TOLERANCE, TASK, THETA, TOL_INDEX, W_A3C, W_A3S, W_A4C, W_A4S, W_D11, W_D22, W_D33, W_D44, W_G1C,
     W_G1S, W_G2C, W_G2S, W_G3C, W_G3S, W_G4C, W_G4S, W_POSE)
 

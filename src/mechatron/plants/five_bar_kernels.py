@@ -197,7 +197,14 @@ def passive_jacobian(theta, c1, s1, c2, s2, c13, s13, c24, s24):
     Phi's columns (x row, y row): q1 ``(-a1 s1 - a3 s13, a1 c1 + a3 c13)``, q2 ``(a2 s2 + a4 s24,
     -a2 c2 - a4 c24)``, q3 ``(-a3 s13, a3 c13)``, q4 ``(a4 s24, -a4 c24)``.
     """
-    a1, a2, a3, a4 = theta[I_LENGTH], theta[I_LENGTH + 1], theta[I_LENGTH + 2], theta[I_LENGTH + 3]
+    return passive_rows(theta[I_LENGTH], theta[I_LENGTH + 1], theta[I_LENGTH + 2], theta[I_LENGTH + 3],
+                        c1, s1, c2, s2, c13, s13, c24, s24)
+
+
+@numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def passive_rows(a1, a2, a3, a4, c1, s1, c2, s2, c13, s13, c24, s24):
+    """:func:`passive_jacobian` of the link lengths ``a1..a4`` (m) as scalars, branch-free (the lane
+    kernel's dynamics share it)."""
     p11, p12 = -a3 * s13, a4 * s24
     p21, p22 = a3 * c13, -a4 * c24
     det = p11 * p22 - p12 * p21  # = a3 a4 S
@@ -575,9 +582,17 @@ def reference_kernel_v3(theta, t, r, dr):
 def cost_kernel_v3(work, t, q, dq, e, u, cost):
     """Running cost ``[e1^2, e2^2, sqrt(det A) / tr A]`` (eq. 15 and 16 integrands, as
     :func:`manipulability_kernel`) from the pose :func:`dynamics_kernel_v3` left at this state (no trigonometry)."""
-    c1, s1, c13 = work[W_POSE], work[W_POSE + 1], work[W_POSE + 2]
-    s13, r30, r31 = work[W_POSE + 3], work[W_POSE + 4], work[W_POSE + 5]
-    j00, j01, j10, j11 = cartesian_jacobian(work, c1, s1, c13, s13, r30, r31)
     cost[0] = e[0] * e[0]
     cost[1] = e[1] * e[1]
-    cost[2] = _abs_real(j00 * j11 - j01 * j10) / (j00 * j00 + j01 * j01 + j10 * j10 + j11 * j11)
+    cost[2] = manipulability_of(work[I_LENGTH], work[I_LENGTH + 2], work[W_POSE], work[W_POSE + 1],
+                                work[W_POSE + 2], work[W_POSE + 3], work[W_POSE + 4], work[W_POSE + 5])
+
+
+@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
+def manipulability_of(a1, a3, c1, s1, c13, s13, r30, r31):
+    """``sqrt(det A) / tr A`` (J3's integrand) from the link lengths ``a1, a3`` (m) and the pose
+    :func:`dynamics_kernel_v3` leaves (:func:`cartesian_jacobian`'s expressions), branch-free (the
+    lane kernel's cost shares it)."""
+    w1 = 1.0 + r30
+    j00, j01, j10, j11 = -a1 * s1 - a3 * s13 * w1, -a3 * s13 * r31, a1 * c1 + a3 * c13 * w1, a3 * c13 * r31
+    return _abs_real(j00 * j11 - j01 * j10) / (j00 * j00 + j01 * j01 + j10 * j10 + j11 * j11)

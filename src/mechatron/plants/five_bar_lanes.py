@@ -34,7 +34,7 @@ import numpy as np
 
 from mechatron.controllers.pid import _pid_force_lanes
 from mechatron.plants import five_bar as plant
-from mechatron.plants.five_bar import ASSEMBLY_INDEX, FASTMATH_V3, TASK, TOL_INDEX, _abs_real, reference_v3
+from mechatron.plants.five_bar import ASSEMBLY_INDEX, FASTMATH_V3, TASK, TOL_INDEX, reference_v3
 from mechatron.plants.serial_parallel_3dof import LANE_LIMIT, sincos_lane
 
 __all__ = ["LANE_LIMIT", "reference_lanes", "output_lanes", "joint_pid_dead_zone_lanes", "dynamics_lanes",
@@ -111,20 +111,6 @@ def _closed_chain(a1, a2, a3, a4, a5, assembly, c1, s1, c2, s2):
 
 
 @numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
-def _passive_jacobian(a1, a2, a3, a4, c1, s1, c2, s2, c13, s13, c24, s24):
-    """:func:`~mechatron.plants.five_bar.passive_jacobian` of scalars: ``(r30, r31, r40, r41)``."""
-    p11, p12 = -a3 * s13, a4 * s24
-    p21, p22 = a3 * c13, -a4 * c24
-    det = p11 * p22 - p12 * p21
-    bx, by = a1 * s1 + a3 * s13, -(a1 * c1 + a3 * c13)
-    inv_det = 1.0 / det
-    r30, r40 = (bx * p22 - p12 * by) * inv_det, (p11 * by - bx * p21) * inv_det
-    bx, by = -(a2 * s2 + a4 * s24), a2 * c2 + a4 * c24
-    r31, r41 = (bx * p22 - p12 * by) * inv_det, (p11 * by - bx * p21) * inv_det
-    return r30, r31, r40, r41
-
-
-@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
 def dynamics_lanes(S, at, l):
     """:func:`~mechatron.plants.five_bar.dynamics_kernel_v3` on lane ``l``: False where the loop
     cannot close, the pose is singular (``|S| < tol``) or the reduced inertia is; leaves the pose
@@ -137,7 +123,7 @@ def dynamics_lanes(S, at, l):
     chain_ok, c13, s13, c24, s24, c3, s3, c4, s4, Sn = _closed_chain(
         a1, a2, a3, a4, a5, S[w + ASSEMBLY_INDEX * L], c1, s1, c2, s2)
     ok = chain_ok & (abs(Sn) >= S[w + TOL_INDEX * L])
-    r30, r31, r40, r41 = _passive_jacobian(a1, a2, a3, a4, c1, s1, c2, s2, c13, s13, c24, s24)
+    r30, r31, r40, r41 = plant.passive_rows(a1, a2, a3, a4, c1, s1, c2, s2, c13, s13, c24, s24)
     pose = w + plant.W_POSE * L
     S[pose], S[pose + L], S[pose + 2 * L] = c1, s1, c13
     S[pose + 3 * L], S[pose + 4 * L], S[pose + 5 * L] = s13, r30, r31
@@ -185,15 +171,6 @@ def dynamics_lanes(S, at, l):
 
 
 @numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
-def _manipulability(a1, a3, c1, s1, c13, s13, r30, r31):
-    """:func:`~mechatron.plants.five_bar.cost_kernel_v3`'s ``sqrt(det A) / tr A`` (J3's integrand),
-    its expressions in its order (:func:`~mechatron.plants.five_bar.cartesian_jacobian` inlined)."""
-    w1 = 1.0 + r30
-    j00, j01, j10, j11 = -a1 * s1 - a3 * s13 * w1, -a3 * s13 * r31, a1 * c1 + a3 * c13 * w1, a3 * c13 * r31
-    return _abs_real(j00 * j11 - j01 * j10) / (j00 * j00 + j01 * j01 + j10 * j10 + j11 * j11)
-
-
-@numba.njit(cache=True, fastmath=FASTMATH_V3, error_model="numpy", inline="always")
 def cost_lanes(S, at, t, l):
     """:func:`~mechatron.plants.five_bar.cost_kernel_v3` on lane ``l``: ``[e1^2, e2^2,
     sqrt(det A) / tr A]`` from the pose :func:`dynamics_lanes` left at this state."""
@@ -204,4 +181,4 @@ def cost_lanes(S, at, t, l):
     s13, r30, r31 = S[pose + 3 * L], S[pose + 4 * L], S[pose + 5 * L]
     S[cost] = S[e] * S[e]
     S[cost + L] = S[e + L] * S[e + L]
-    S[cost + 2 * L] = _manipulability(S[w], S[w + 2 * L], c1, s1, c13, s13, r30, r31)
+    S[cost + 2 * L] = plant.manipulability_of(S[w], S[w + 2 * L], c1, s1, c13, s13, r30, r31)

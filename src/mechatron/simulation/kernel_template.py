@@ -168,7 +168,7 @@ def kernel(thetas, x0, dt, n_steps, use_rk4, u_max, tol, record,
                     x_stage[k] = x[k] + 0.5 * dt * dx[k]
                 for stage in range(3):
                     # at t_i + dt/2 (twice), then at t_{i+1} = (i + 1) dt, the next sample's time (so
-                    # that its stage 1 reuses it)
+                    # that its first evaluation reuses it)
                     t_stage = t + 0.5 * dt if stage < 2 else (i + 1) * dt
                     row = sub * i + 1 if stage < 2 else sub * (i + 1)
                     if not fetch_reference(theta, t_stage, row, r, dr, ref_t, tab_r, tab_dr, tab_ok):
