@@ -6,8 +6,8 @@ One process, the same batch (``--designs`` copies of the published synergetic de
 jittered by +-0.1%, ``mechatron.io.replicate_design``: every copy runs the full 5 s, RK4, 1000
 steps): ``problem.simulate`` (an evaluation), ``problem.gradients(method="complex-step")`` (the
 oracle: one complex run per kernel parameter) and ``problem.gradients(method="sensitivity")`` (one
-real run with forward sensitivities). Prints best-of-``--repeats`` seconds, the ratios to the
-evaluation, the largest norm-relative difference of the two gradients and the host's load.
+real run with forward sensitivities; each repeat evaluates then differentiates, so each pair gives
+a ratio). Prints best-of-``--repeats`` seconds, the ratios to the evaluation, the largest norm-relative difference of the two gradients and the host's load.
 """
 
 from __future__ import annotations
@@ -48,15 +48,26 @@ def main() -> None:
         problem.gradients(X[:2], method=method)
     print(f"compilation and warm-up: {time.perf_counter() - start:.1f} s; numba threads {numba.get_num_threads()}; "
           f"load before: {os.getloadavg()}")
-    evaluate = best_of(lambda: problem.simulate(X), args.repeats)
     out = {}
-    seconds = {m: best_of(lambda: out.update({m: problem.gradients(X, method=m)}), args.repeats)
-               for m in ("complex-step", "sensitivity")}
+    complex_step = best_of(lambda: out.update({"complex-step": problem.gradients(X, method="complex-step")}),
+                           args.repeats)
+    # the evaluation and the sensitivity gradient interleaved, repeat by repeat: a drift of the host's
+    # speed moves both, and each pair gives a ratio
+    pairs = []
+    for _ in range(args.repeats):
+        a = time.perf_counter()
+        problem.simulate(X)
+        b = time.perf_counter()
+        out["sensitivity"] = problem.gradients(X, method="sensitivity")
+        pairs.append((b - a, time.perf_counter() - b))
+    evaluate, sensitivity = (min(p[k] for p in pairs) for k in (0, 1))
+    ratios = [g / e for e, g in pairs]
     full = float(np.mean(out["sensitivity"]["result"].failure == ""))
     print(f"{len(X)} designs ({full:.0%} ran the full horizon), best of {args.repeats}:")
     print(f"  evaluate                 {evaluate:8.3f} s")
-    for m, s in seconds.items():
-        print(f"  gradients {m:<14} {s:8.3f} s  = {s / evaluate:6.1f} x evaluate")
+    print(f"  gradients complex-step   {complex_step:8.3f} s  = {complex_step / evaluate:6.1f} x evaluate")
+    print(f"  gradients sensitivity    {sensitivity:8.3f} s  = {sensitivity / evaluate:6.1f} x evaluate "
+          f"(paired, each repeat: median {np.median(ratios):.1f} x, range {min(ratios):.1f}-{max(ratios):.1f} x)")
     for key in ("dF", "dG"):
         a, b = out["sensitivity"][key], out["complex-step"][key]
         scale = np.linalg.norm(b, axis=-1)

@@ -182,6 +182,27 @@ def test_gradients_against_central_differences(problem, designs):
     assert np.all(out["dG"][0][violated] == 0)
 
 
+def test_the_link_by_link_complex_step_is_the_whole_maps(problem, designs):
+    """The gradients' complex step of the design map, each link's geometry on its own 11 columns'
+    rows only (``_stepped_design_map``), against ``design_map`` of every stepped row: the same
+    derivatives (imaginary parts) and values (real parts) to rounding, on the published designs and
+    random ones in the box; and the derivatives are not all zero where a link's column moves them."""
+    rng = np.random.default_rng(3)
+    X = np.vstack([np.stack(list(designs.values())), problem.xl + (problem.xu - problem.xl) * rng.random((6, N_VAR))])
+    h = 1e-30
+    Xc = (X[:, None, :] + 1j * h * np.eye(N_VAR)[None]).reshape(-1, N_VAR)
+    whole, stepped = problem.design_map(Xc), problem._stepped_design_map(X, h)
+    assert stepped.shape == whole.shape and np.iscomplexobj(stepped)
+    np.testing.assert_allclose(stepped.real, whole.real, rtol=1e-13, atol=0)
+    scale = np.max(np.abs(whole.imag), axis=0, keepdims=True)
+    np.testing.assert_allclose(stepped.imag, whole.imag, rtol=1e-12, atol=1e-13 * scale.max())
+    moved = np.abs(stepped.imag[:, plant.MASS]).reshape(len(X), N_VAR, -1) > 0  # (design, column, link)
+    for l in range(4):
+        assert np.all(moved[:, [5 + 4 * k + l for k in range(10)], l].any(axis=1))  # its shape moves it
+        others = [c for c in range(N_VAR) if c != l and not (c >= 5 and c < 45 and (c - 5) % 4 == l)]
+        assert not np.any(moved[:, others, l])  # nothing else does
+
+
 def test_bad_input_is_an_outcome(problem, designs):
     x = designs["synergetic"]
     bad = np.stack([x] * 6)

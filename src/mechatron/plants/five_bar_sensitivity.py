@@ -51,7 +51,9 @@ N_STATES, N_COSTS = 6, 3
 # derivative is taken at, the RK4 sum, the derivative, the reference and its rate, the torques, the
 # running cost, the running cost
 R_X, R_XS, R_KS, R_DX, R_R, R_DR, R_U, R_C = 0, 6, 12, 18, 24, 26, 28, 30
-N_LOCAL = 12  # local inputs of the dynamics: q1, q2, dq1, dq2, a1..a5, and 3 unseeded (whole AVX2 vectors)
+N_LOCAL = 12  # room for the local inputs of the dynamics, in this order: (the positions) q1, q2, a1..a5 and one
+N_POSITION = 8  # unseeded (whole AVX2 vectors), then (the velocities) dq1, dq2 and two unused
+L_Q1, L_Q2, L_A, L_V1 = 0, 1, 2, 8  # where q1, q2, a1 (a1..a5) and dq1 (dq1, dq2) sit
 # then, flat: the local derivatives of ddq0, ddq1, the manipulability (3 x N_LOCAL), of ddq0, ddq1 along
 # the constants (2 x 16), and each direction's own partial of ddq0, ddq1, the manipulability (3 x N_DIR;
 # 0 for the gains, whose effect goes through u, and for the padding)
@@ -87,27 +89,32 @@ def _reference(work, t, r, dr, T):
             return False
         rr2 = dx * dx + dy * dy
         rr = np.sqrt(rr2)
-        c = (rr2 + a * a - b * b) / (2.0 * a * rr)
+        irr, irr2, i2arr = 1.0 / rr, 1.0 / rr2, 1.0 / (2.0 * a * rr)
+        i2arr2 = irr * i2arr
+        c = (rr2 + a * a - b * b) * i2arr
         root = np.sqrt((1.0 - c) * (1.0 + c))
-        vr = (dx * vx + dy * vy) / rr
-        qn = (rr2 - a * a + b * b) / (2.0 * a * rr2)
+        iroot = 1.0 / root
+        vr = (dx * vx + dy * vy) * irr
+        qn = (rr2 - a * a + b * b) * i2arr2
         dcv = qn * vr
-        m = (dx * vy - dy * vx) / rr2
+        m = (dx * vy - dy * vx) * irr2
         ia, ib = (0, 2) if j == 0 else (1, 3)
-        for k in range(5):  # along a1..a5; the other directions' rows stay 0 (the buffer starts at 0)
+        for k in range(5):  # along a1..a5: this chain's two lengths (and a5 for the second); the other
+            if k != ia and k != ib and not (j == 1 and k == 4):  # directions' rows stay 0 (the buffer starts at 0)
+                continue
             da = 1.0 if k == ia else 0.0
             db = 1.0 if k == ib else 0.0
-            ddx = -1.0 if (j == 1 and k == 4) else 0.0
+            ddx = -1.0 if k == 4 else 0.0
             t_rr2 = 2.0 * dx * ddx
-            t_rr = t_rr2 / (2.0 * rr)
-            t_c = (t_rr2 + 2.0 * a * da - 2.0 * b * db - c * 2.0 * (da * rr + a * t_rr)) / (2.0 * a * rr)
-            t_root = -c * t_c / root
-            T[(R_R + j) * N_DIR + k] = -dy * ddx / rr2 - sign * t_c / root
-            t_vr = (ddx * vx - vr * t_rr) / rr
-            t_qn = (t_rr2 - 2.0 * a * da + 2.0 * b * db - qn * (2.0 * da * rr2 + 2.0 * a * t_rr2)) / (2.0 * a * rr2)
+            t_rr = t_rr2 * (0.5 * irr)
+            t_c = (t_rr2 + 2.0 * a * da - 2.0 * b * db - c * 2.0 * (da * rr + a * t_rr)) * i2arr
+            t_root = -c * t_c * iroot
+            T[(R_R + j) * N_DIR + k] = -dy * ddx * irr2 - sign * t_c * iroot
+            t_vr = (ddx * vx - vr * t_rr) * irr
+            t_qn = (t_rr2 - 2.0 * a * da + 2.0 * b * db - qn * (2.0 * da * rr2 + 2.0 * a * t_rr2)) * i2arr2
             t_dcv = t_qn * vr + qn * t_vr
-            t_m = (ddx * vy - m * t_rr2) / rr2
-            T[(R_DR + j) * N_DIR + k] = t_m - sign * (t_dcv - dcv / root * t_root) / root
+            t_m = (ddx * vy - m * t_rr2) * irr2
+            T[(R_DR + j) * N_DIR + k] = t_m - sign * (t_dcv - dcv * iroot * t_root) * iroot
     return True
 
 
@@ -130,8 +137,10 @@ def _derivative(work, x, r, dr, dx, u, cost, T):
     running cost ``cost`` (3,) there, and their tangents into rows R_DX, R_U, R_C of ``T`` from the
     state's (rows R_XS) and the reference's (R_R, R_DR).
 
-    In three loops: (A) the linearised loop along the local inputs ``q1, q2, dq1, dq2, a1..a5``
-    (torques held), (B) along the 16 per-design constants (only the inertia and gravity terms
+    In three loops: (A) the linearised loop along the local inputs (torques held): the positions
+    ``q1, q2, a1..a5`` move the kinematics (its tangent by implicit differentiation of the loop
+    closure, one 2 x 2 solve with the passive Jacobian's matrix), the velocities ``dq1, dq2`` only the
+    velocity terms (a short loop of their own); (B) along the 16 per-design constants (only the inertia and gravity terms
     move), both into ``T[O_LOCAL:]``; (C) for every direction, the chain rule through those local
     derivatives and ``d ddq / d u = M^-1`` (a few multiply-adds per direction, not the whole loop).
     Returns the outcome code (COMPLETED or the failure)."""
@@ -241,78 +250,59 @@ def _derivative(work, x, r, dr, dx, u, cost, T):
     cost[0], cost[1] = e0 * e0, e1 * e1
     cost[2] = sgn * jdet / nrm
     c2v = cost[2]
-    # (A) local derivatives of ddq (u held) and of the manipulability along the local inputs
-    # z = (q1, q2, dq1, dq2, a1..a5): the whole linearised loop, N_LOCAL directions
-    for j in range(N_LOCAL):
-        tq1, tq2, tv1, tv2 = (1.0 if j == 0 else 0.0), (1.0 if j == 1 else 0.0), (1.0 if j == 2 else 0.0), \
-            (1.0 if j == 3 else 0.0)
-        da1, da2, da3, da4, da5 = (1.0 if j == 4 else 0.0), (1.0 if j == 5 else 0.0), (1.0 if j == 6 else 0.0), \
-            (1.0 if j == 7 else 0.0), (1.0 if j == 8 else 0.0)
-        # closed chain
+    # (A) local derivatives of ddq (u held) and of the manipulability along the local inputs, by
+    # implicit differentiation of the loop closure (A + a3 u13 = B + a4 u24: the passive Jacobian's
+    # matrix maps the link angles' rates onto the closure's residual). The position inputs
+    # (q1, q2, a1..a5 and one unseeded: two AVX2 vectors) move the kinematics and not the velocities
+    idet, inrm = 1.0 / det, 1.0 / nrm
+    v1s, v2s, w13s, w24s = v1 * v1, v2 * v2, w13 * w13, w24 * w24
+    k13c, k24c, k13s, k24s = 2.0 * a3 * c13 * w13, 2.0 * a4 * c24 * w24, 2.0 * a3 * s13 * w13, 2.0 * a4 * s24 * w24
+    gam1, gam2 = -(G1C * s1 + G1S * c1), -(G2C * s2 + G2S * c2)
+    gam3, gam4 = -(G3C * s13 + G3S * c13), -(G4C * s24 + G4S * c24)
+    a3s13, a3c13 = a3 * s13, a3 * c13
+    for j in range(N_POSITION):
+        tq1, tq2 = (1.0 if j == L_Q1 else 0.0), (1.0 if j == L_Q2 else 0.0)
+        da1, da2, da3, da4, da5 = (1.0 if j == L_A else 0.0), (1.0 if j == L_A + 1 else 0.0), \
+            (1.0 if j == L_A + 2 else 0.0), (1.0 if j == L_A + 3 else 0.0), (1.0 if j == L_A + 4 else 0.0)
         tc1, ts1, tc2, ts2 = -s1 * tq1, c1 * tq1, -s2 * tq2, c2 * tq2
         tax, tay = da1 * c1 + a1 * tc1, da1 * s1 + a1 * ts1
         tbx, tby = da5 + da2 * c2 + a2 * tc2, da2 * s2 + a2 * ts2
-        tgx, tgy = tbx - tax, tby - tay
-        tl2 = 2.0 * (gx * tgx + gy * tgy)
-        tlen = tl2 / (2.0 * length)
-        talong = (2.0 * a3 * da3 - 2.0 * a4 * da4 + tl2 - along * 2.0 * tlen) / (2.0 * length)
-        th2 = 2.0 * a3 * da3 - 2.0 * along * talong
-        theight = asm * th2 / (2.0 * sq)
-        tex, tey = (tgx - ex * tlen) / length, (tgy - ey * tlen) / length
-        tpx = tax + talong * ex + along * tex - theight * ey - height * tey
-        tpy = tay + talong * ey + along * tey + theight * ex + height * tex
-        tc13, ts13 = (tpx - tax - c13 * da3) / a3, (tpy - tay - s13 * da3) / a3
-        tc24, ts24 = (tpx - tbx - c24 * da4) / a4, (tpy - tby - s24 * da4) / a4
-        tc3 = tc1 * c13 + c1 * tc13 + ts1 * s13 + s1 * ts13
-        ts3 = tc1 * s13 + c1 * ts13 - ts1 * c13 - s1 * tc13
-        tc4 = tc2 * c24 + c2 * tc24 + ts2 * s24 + s2 * ts24
-        ts4 = tc2 * s24 + c2 * ts24 - ts2 * c24 - s2 * tc24
+        # closure: [p11 p12; p21 p22] (dphi13, dphi24) = dB - dA + da4 u24 - da3 u13
+        rx = tbx - tax + da4 * c24 - da3 * c13
+        ry = tby - tay + da4 * s24 - da3 * s13
+        dphi13, dphi24 = (p22 * rx - p12 * ry) * idet, (p11 * ry - p21 * rx) * idet
+        tc13, ts13, tc24, ts24 = -s13 * dphi13, c13 * dphi13, -s24 * dphi24, c24 * dphi24
+        dth3, dth4 = dphi13 - tq1, dphi24 - tq2  # the relative angles q3, q4
         # passive jacobian
         tp11, tp12 = -(da3 * s13 + a3 * ts13), da4 * s24 + a4 * ts24
         tp21, tp22 = da3 * c13 + a3 * tc13, -(da4 * c24 + a4 * tc24)
         tdet = tp11 * p22 + p11 * tp22 - tp12 * p21 - p12 * tp21
-        tbx1 = da1 * s1 + a1 * ts1 + da3 * s13 + a3 * ts13
-        tby1 = -(da1 * c1 + a1 * tc1 + da3 * c13 + a3 * tc13)
-        tr30 = (tbx1 * p22 + bx1 * tp22 - tp12 * by1 - p12 * tby1 - r30 * tdet) / det
-        tr40 = (tp11 * by1 + p11 * tby1 - tbx1 * p21 - bx1 * tp21 - r40 * tdet) / det
-        tbx2 = -(da2 * s2 + a2 * ts2 + da4 * s24 + a4 * ts24)
-        tby2 = da2 * c2 + a2 * tc2 + da4 * c24 + a4 * tc24
-        tr31 = (tbx2 * p22 + bx2 * tp22 - tp12 * by2 - p12 * tby2 - r31 * tdet) / det
-        tr41 = (tp11 * by2 + p11 * tby2 - tbx2 * p21 - bx2 * tp21 - r41 * tdet) / det
+        tbx1, tby1 = tay - tp11, -tax - tp21
+        tr30 = (tbx1 * p22 + bx1 * tp22 - tp12 * by1 - p12 * tby1 - r30 * tdet) * idet
+        tr40 = (tp11 * by1 + p11 * tby1 - tbx1 * p21 - bx1 * tp21 - r40 * tdet) * idet
+        tbx2, tby2 = -tby - tp12, tbx - da5 - tp22
+        tr31 = (tbx2 * p22 + bx2 * tp22 - tp12 * by2 - p12 * tby2 - r31 * tdet) * idet
+        tr41 = (tp11 * by2 + p11 * tby2 - tbx2 * p21 - bx2 * tp21 - r41 * tdet) * idet
         # dynamics
-        tdq3 = tr30 * v1 + r30 * tv1 + tr31 * v2 + r31 * tv2
-        tdq4 = tr40 * v1 + r40 * tv1 + tr41 * v2 + r41 * tv2
-        tw13, tw24 = tv1 + tdq3, tv2 + tdq4
-        tvx = -(-(da1 * c1 + a1 * tc1) * v1 * v1 - 2.0 * a1 * c1 * v1 * tv1
-                - (da3 * c13 + a3 * tc13) * w13 * w13 - 2.0 * a3 * c13 * w13 * tw13
-                + (da2 * c2 + a2 * tc2) * v2 * v2 + 2.0 * a2 * c2 * v2 * tv2
-                + (da4 * c24 + a4 * tc24) * w24 * w24 + 2.0 * a4 * c24 * w24 * tw24)
-        tvy = -(-(da1 * s1 + a1 * ts1) * v1 * v1 - 2.0 * a1 * s1 * v1 * tv1
-                - (da3 * s13 + a3 * ts13) * w13 * w13 - 2.0 * a3 * s13 * w13 * tw13
-                + (da2 * s2 + a2 * ts2) * v2 * v2 + 2.0 * a2 * s2 * v2 * tv2
-                + (da4 * s24 + a4 * ts24) * w24 * w24 + 2.0 * a4 * s24 * w24 * tw24)
-        tbias3 = (tvx * p22 + vx * tp22 - tp12 * vy - p12 * tvy - bias3 * tdet) / det
-        tbias4 = (tp11 * vy + p11 * tvy - tvx * p21 - vx * tp21 - bias4 * tdet) / det
-        tk3c = A3C * tc3 - A3S * ts3
-        tk4c = A4C * tc4 - A4S * ts4
-        th1 = -(A3C * ts3 + A3S * tc3)
-        thh2 = -(A4C * ts4 + A4S * tc4)
-        td11, td13 = 2.0 * tk3c, tk3c
-        td22, td24 = 2.0 * tk4c, tk4c
-        tg3 = G3C * tc13 - G3S * ts13
-        tg4 = G4C * tc24 - G4S * ts24
-        tg1 = G1C * tc1 - G1S * ts1 + tg3
-        tg2 = G2C * tc2 - G2S * ts2 + tg4
-        tz1 = 2.0 * (tv1 * dq3 + v1 * tdq3 + dq3 * tdq3)
-        tz2 = 2.0 * (tv2 * dq4 + v2 * tdq4 + dq4 * tdq4)
-        tw1 = th1 * z1 + h1 * tz1 + td13 * bias3 + d13 * tbias3 + tg1
-        tw3 = -th1 * v1 * v1 - 2.0 * h1 * v1 * tv1 + d33 * tbias3 + tg3
-        tw2 = thh2 * z2 + hh2 * tz2 + td24 * bias4 + d24 * tbias4 + tg2
-        tw4 = -thh2 * v2 * v2 - 2.0 * hh2 * v2 * tv2 + d44 * tbias4 + tg4
-        te10, te11 = td11 + td13 * r30 + d13 * tr30, td13 * r31 + d13 * tr31
-        te30, te31 = td13 + d33 * tr30, d33 * tr31
-        te20, te21 = td24 * r40 + d24 * tr40, td22 + td24 * r41 + d24 * tr41
-        te40, te41 = d44 * tr40, td24 + d44 * tr41
+        tdq3 = tr30 * v1 + tr31 * v2
+        tdq4 = tr40 * v1 + tr41 * v2
+        tvx = tax * v1s + tp21 * w13s + k13c * tdq3 - (tbx - da5) * v2s + tp22 * w24s - k24c * tdq4
+        tvy = tay * v1s - tp11 * w13s + k13s * tdq3 - tby * v2s - tp12 * w24s - k24s * tdq4
+        tbias3 = (tvx * p22 + vx * tp22 - tp12 * vy - p12 * tvy - bias3 * tdet) * idet
+        tbias4 = (tp11 * vy + p11 * tvy - tvx * p21 - vx * tp21 - bias4 * tdet) * idet
+        tk3c, tk4c = h1 * dth3, hh2 * dth4
+        th1, thh2 = -k3c * dth3, -k4c * dth4
+        tg3, tg4 = gam3 * dphi13, gam4 * dphi24
+        tg1, tg2 = gam1 * tq1 + tg3, gam2 * tq2 + tg4
+        tz1, tz2 = 2.0 * w13 * tdq3, 2.0 * w24 * tdq4
+        tw1 = th1 * z1 + h1 * tz1 + tk3c * bias3 + d13 * tbias3 + tg1
+        tw3 = -th1 * v1s + d33 * tbias3 + tg3
+        tw2 = thh2 * z2 + hh2 * tz2 + tk4c * bias4 + d24 * tbias4 + tg2
+        tw4 = -thh2 * v2s + d44 * tbias4 + tg4
+        te10, te11 = 2.0 * tk3c + tk3c * r30 + d13 * tr30, tk3c * r31 + d13 * tr31
+        te30, te31 = tk3c + d33 * tr30, d33 * tr31
+        te20, te21 = tk4c * r40 + d24 * tr40, 2.0 * tk4c + tk4c * r41 + d24 * tr41
+        te40, te41 = d44 * tr40, tk4c + d44 * tr41
         tm00 = te10 + tr30 * e30 + r30 * te30 + tr40 * e40 + r40 * te40
         tm01 = te11 + tr30 * e31 + r30 * te31 + tr40 * e41 + r40 * te41
         tm10 = te20 + tr31 * e30 + r31 * te30 + tr41 * e40 + r41 * te40
@@ -324,14 +314,30 @@ def _derivative(work, x, r, dr, dx, u, cost, T):
         T[O_LOCAL + j] = (m11 * rhs0 - m01 * rhs1) * inv
         T[O_LOCAL + N_LOCAL + j] = (m00 * rhs1 - m10 * rhs0) * inv
         # running cost: the manipulability
-        twc = tr30
-        tj00 = -(da1 * s1 + a1 * ts1) - (da3 * s13 + a3 * ts13) * wc - a3 * s13 * twc
-        tj01 = -(da3 * s13 + a3 * ts13) * r31 - a3 * s13 * tr31
-        tj10 = da1 * c1 + a1 * tc1 + (da3 * c13 + a3 * tc13) * wc + a3 * c13 * twc
-        tj11 = (da3 * c13 + a3 * tc13) * r31 + a3 * c13 * tr31
+        tj00 = -tay + tp11 * wc - a3s13 * tr30
+        tj01 = tp11 * r31 - a3s13 * tr31
+        tj10 = tax + tp21 * wc + a3c13 * tr30
+        tj11 = tp21 * r31 + a3c13 * tr31
         tjdet = tj00 * j11 + j00 * tj11 - tj01 * j10 - j01 * tj10
         tnrm = 2.0 * (j00 * tj00 + j01 * tj01 + j10 * tj10 + j11 * tj11)
-        T[O_LOCAL + 2 * N_LOCAL + j] = (sgn * tjdet - c2v * tnrm) / nrm
+        T[O_LOCAL + 2 * N_LOCAL + j] = (sgn * tjdet - c2v * tnrm) * inrm
+    # the velocity inputs dq1, dq2: the kinematics (and the manipulability) does not move
+    for j in range(2):
+        tv1, tv2 = (1.0 if j == 0 else 0.0), (1.0 if j == 1 else 0.0)
+        tdq3, tdq4 = r30 * tv1 + r31 * tv2, r40 * tv1 + r41 * tv2
+        tvx = 2.0 * a1 * c1 * v1 * tv1 + k13c * (tv1 + tdq3) - 2.0 * a2 * c2 * v2 * tv2 - k24c * (tv2 + tdq4)
+        tvy = 2.0 * a1 * s1 * v1 * tv1 + k13s * (tv1 + tdq3) - 2.0 * a2 * s2 * v2 * tv2 - k24s * (tv2 + tdq4)
+        tbias3 = (tvx * p22 - p12 * tvy) * idet
+        tbias4 = (p11 * tvy - tvx * p21) * idet
+        tz1, tz2 = 2.0 * (tv1 * dq3 + w13 * tdq3), 2.0 * (tv2 * dq4 + w24 * tdq4)
+        tw1 = h1 * tz1 + d13 * tbias3
+        tw3 = -2.0 * h1 * v1 * tv1 + d33 * tbias3
+        tw2 = hh2 * tz2 + d24 * tbias4
+        tw4 = -2.0 * hh2 * v2 * tv2 + d44 * tbias4
+        tf0 = -(tw1 + r30 * tw3 + r40 * tw4)
+        tf1 = -(tw2 + r31 * tw3 + r41 * tw4)
+        T[O_LOCAL + L_V1 + j] = (m11 * tf0 - m01 * tf1) * inv
+        T[O_LOCAL + N_LOCAL + L_V1 + j] = (m00 * tf1 - m10 * tf0) * inv
     # (B) local derivatives of ddq along the 16 per-design constants (the kinematics does not move)
     for c in range(16):
         tD11, tD33, tA3C, tA3S = (1.0 if c == 0 else 0.0), (1.0 if c == 1 else 0.0), (1.0 if c == 2 else 0.0), \
@@ -372,16 +378,16 @@ def _derivative(work, x, r, dr, dx, u, cost, T):
         T[O_CONST + 16 + c] = (m00 * rhs1 - m10 * rhs0) * inv
     # each direction's partial along its own parameter: a1..a5 (A), the constants (B); gains act through u
     for k in range(5):
-        T[O_PART + k] = T[O_LOCAL + 4 + k]
-        T[O_PART + N_DIR + k] = T[O_LOCAL + N_LOCAL + 4 + k]
-        T[O_PART + 2 * N_DIR + k] = T[O_LOCAL + 2 * N_LOCAL + 4 + k]
+        T[O_PART + k] = T[O_LOCAL + L_A + k]
+        T[O_PART + N_DIR + k] = T[O_LOCAL + N_LOCAL + L_A + k]
+        T[O_PART + 2 * N_DIR + k] = T[O_LOCAL + 2 * N_LOCAL + L_A + k]
     for c in range(16):
         T[O_PART + 5 + c] = T[O_CONST + c]
         T[O_PART + N_DIR + 5 + c] = T[O_CONST + 16 + c]
-    J0q1, J0q2, J0v1, J0v2 = T[O_LOCAL], T[O_LOCAL + 1], T[O_LOCAL + 2], T[O_LOCAL + 3]
-    J1q1, J1q2, J1v1, J1v2 = T[O_LOCAL + N_LOCAL], T[O_LOCAL + N_LOCAL + 1], T[O_LOCAL + N_LOCAL + 2], \
-        T[O_LOCAL + N_LOCAL + 3]
-    C2q1, C2q2 = T[O_LOCAL + 2 * N_LOCAL], T[O_LOCAL + 2 * N_LOCAL + 1]
+    J0q1, J0q2, J0v1, J0v2 = T[O_LOCAL + L_Q1], T[O_LOCAL + L_Q2], T[O_LOCAL + L_V1], T[O_LOCAL + L_V1 + 1]
+    b = O_LOCAL + N_LOCAL
+    J1q1, J1q2, J1v1, J1v2 = T[b + L_Q1], T[b + L_Q2], T[b + L_V1], T[b + L_V1 + 1]
+    C2q1, C2q2 = T[O_LOCAL + 2 * N_LOCAL + L_Q1], T[O_LOCAL + 2 * N_LOCAL + L_Q2]
     U00, U01, U10, U11 = m11 * inv, -m01 * inv, -m10 * inv, m00 * inv  # d ddq / d u = M^-1
     # (C) the tangents along every direction: the chain rule through the local derivatives
     for k in range(N_DIR):

@@ -89,6 +89,16 @@ def bounds(variant: str = "corrected") -> tuple[np.ndarray, np.ndarray]:
     return xl.astype(float), xu.astype(float)
 
 
+def _link_shape(fields: dict, l: int) -> LinkShape:
+    """Link ``l + 1``'s :class:`LinkShape` from :func:`_fields` (fields (N,))."""
+    return LinkShape(a=fields["a"][:, l], **{name: fields[name][:, l] for name in SHAPE_FIELDS})
+
+
+_INERTIAL = ("mass", "com_distance", "com_angle", "inertia")
+_LINK_COLUMNS = [[l] + [5 + 4 * k + l for k in range(len(SHAPE_FIELDS))] for l in range(N_LINKS)]
+"""The columns of X that move link l+1's geometry (its length ``a`` and its 10 shape fields)."""
+
+
 def _fields(X: np.ndarray) -> dict[str, np.ndarray]:
     """``a`` (N, 5), each shape row (N, 4) by name, and ``gains`` (N, 6)."""
     out = {"a": X[:, 0:5]}
@@ -259,16 +269,40 @@ class FiveBar(CoDesignProblem):
     def link_shapes(self, X) -> list[LinkShape]:
         """The four :class:`LinkShape` of designs ``X`` (N, 51), fields (N,)."""
         f = _fields(self._designs(X))
-        return [LinkShape(a=f["a"][:, l], **{name: f[name][:, l] for name in SHAPE_FIELDS}) for l in range(N_LINKS)]
+        return [_link_shape(f, l) for l in range(N_LINKS)]
+
+    def _link_parameters(self, X, links=range(N_LINKS)) -> list[dict[str, np.ndarray]]:
+        """Mass, centre-of-mass distance and angle, inertia (N,) of each link in ``links`` (0-based),
+        of designs ``X`` (N, 51)."""
+        f = _fields(X)
+        out = []
+        for l in links:
+            shape = _link_shape(f, l)
+            p = inertial_parameters(shape, five_bar_lumped_masses(l + 1, shape), self.density)
+            out.append({attr: np.broadcast_to(getattr(p, attr), (len(X),)) for attr in _INERTIAL})
+        return out
 
     def physical_parameters(self, X) -> dict[str, np.ndarray]:
         """Masses, centre-of-mass distances and angles, inertias (N, 4), lengths (N, 5), gains (N, 6)."""
         X = self._designs(X)
-        props = [inertial_parameters(shape, five_bar_lumped_masses(l + 1, shape), self.density)
-                 for l, shape in enumerate(self.link_shapes(X))]
-        stack = lambda attr: np.stack([np.broadcast_to(getattr(p, attr), (len(X),)) for p in props], axis=1)
-        return dict(mass=stack("mass"), com_distance=stack("com_distance"), com_angle=stack("com_angle"),
-                    inertia=stack("inertia"), length=X[:, 0:5].copy(), gains=X[:, 45:51].copy())
+        links = self._link_parameters(X)
+        out = {attr: np.stack([link[attr] for link in links], axis=1) for attr in _INERTIAL}
+        return dict(out, length=X[:, 0:5].copy(), gains=X[:, 45:51].copy())
+
+    def _stepped_design_map(self, X, h: float) -> np.ndarray:
+        """:meth:`design_map` of ``X + i h e_c`` for every design and column c ((N * 51, N_THETA), design
+        by design, column by column), computing each link's geometry only on the rows of its own
+        11 columns (its length and shape: no other column moves it), the other rows from ``X`` itself."""
+        n, n_var = X.shape
+        Xc = (X[:, None, :] + 1j * h * np.eye(n_var)[None]).reshape(n * n_var, n_var)
+        out = {attr: np.repeat(np.stack([link[attr] for link in self._link_parameters(X)], axis=1), n_var,
+                               axis=0).astype(complex) for attr in _INERTIAL}
+        for l in range(N_LINKS):
+            rows = (np.arange(n)[:, None] * n_var + np.asarray(_LINK_COLUMNS[l])[None, :]).ravel()
+            moved, = self._link_parameters(Xc[rows], [l])
+            for attr in _INERTIAL:
+                out[attr][rows, l] = moved[attr]
+        return self.pack(**out, length=Xc[:, 0:5].copy(), gains=Xc[:, 45:51].copy())
 
     def pack(self, mass, com_distance, com_angle, inertia, length, gains) -> np.ndarray:
         """Kernel parameters (N, N_THETA) of physical parameters, with this problem's task and actuator."""
@@ -357,12 +391,11 @@ class FiveBar(CoDesignProblem):
         X = self.check_designs(X)
         n, h = len(X), COMPLEX_STEP
         result = self.simulate(X)
-        eye = np.eye(self.n_var)
-        Xc = (X[:, None, :] + 1j * h * eye[None]).reshape(n * self.n_var, self.n_var)
+        Xc = (X[:, None, :] + 1j * h * np.eye(self.n_var)[None]).reshape(n * self.n_var, self.n_var)
         ok = result.failure == ""  # simulated to the end (not failed, not non-physical)
         with np.errstate(all="ignore"):
             theta0 = self.design_map(X)
-            thetac = self.design_map(Xc)
+            thetac = self._stepped_design_map(X, h)  # = design_map(Xc), link by link
             dstatic = (np.asarray(self.static_constraints(Xc)).imag / h).reshape(n, self.n_var, -1)
         if method == "complex-step":
             chain, dcost, dpeak, same, spent = self._complex_step_directions(theta0, thetac, ok)
