@@ -202,6 +202,46 @@ def test_checkpoint_is_data_read_without_pickle(tmp_path):
         assert live["X"].shape == (len(live["F"]), 30) and bool(live["archive"])
 
 
+def test_the_history_is_encoded_once_and_written_as_if_encoded_whole(tmp_path):
+    """Each checkpoint's history.csv and checkpoint.npz are the bytes of encoding the whole history
+    again (runfiles._csv_bytes, the tree's own encoding), while the encoder keeps every row's
+    encoding: a history that grows by a generation at a time, gains a column, holds a numpy scalar
+    (not a plain record: the tree's encoding takes over) and None cells; and a real run's files."""
+    from mechatron.experiments.checkpoints import _checkpoint_bytes
+    from mechatron.experiments.config import CHECKPOINT_FORMAT
+    from mechatron.experiments.historyfiles import HistoryEncoder
+    from mechatron.experiments.runfiles import _csv_bytes
+
+    def whole_csv(history):
+        columns = []
+        for row in history:
+            columns.extend(k for k in row if k not in columns and k != "elapsed_seconds")
+        columns.append("elapsed_seconds")
+        return _csv_bytes(columns, ([row.get(k) for k in columns] for row in history))
+
+    run = _interrupted(ZDT, tmp_path / "run")  # a run checkpointed every 3 generations
+    saved = load_checkpoint(run / "checkpoint.npz")
+    assert (run / "history.csv").read_bytes() == whole_csv(saved["history"]) and len(saved["history"]) == 8
+    state, encoder, history = saved["state"], HistoryEncoder(), []
+    rows = [{"generation": g, "n_evaluations": 100 * g, "phase": 1 + (g > 3), "hv": 0.1 * g, "note": None,
+             "elapsed_seconds": 0.5 * g} for g in range(6)]
+    rows[4]["archive_size"] = 17  # a column appears late: the lines are redone
+    rows[5]["spread"] = np.float64(0.25)  # not a plain value: the tree encodes this history itself
+    for k, row in enumerate(rows):
+        history.append(row)
+        assert encoder.csv_bytes(history) == whole_csv(history)
+        text = encoder.json_text(history)
+        assert (text is None) == (k >= 5)
+        if text is not None:
+            assert text == json.dumps(history, allow_nan=False, separators=(",", ":"))
+        kept = _checkpoint_bytes(ZDT, state, history, 1.5, [], 0.5, history_json=text)
+        again = _checkpoint_bytes(ZDT, state, history, 1.5, [], 0.5)
+        assert read_data_file(kept, CHECKPOINT_FORMAT, 2)["history"] == history
+        with zipfile.ZipFile(io.BytesIO(kept)) as a, zipfile.ZipFile(io.BytesIO(again)) as b:
+            assert a.namelist() == b.namelist() and "tree.npy" in a.namelist()
+            assert all(a.read(name) == b.read(name) for name in a.namelist())  # byte for byte, digest included
+
+
 def test_a_tampered_tree_is_refused_naming_the_field(tmp_path):
     run = _interrupted(ZDT, tmp_path / "run")
     tree = read_data_file((run / "checkpoint.npz").read_bytes(), runner_module.CHECKPOINT_FORMAT, 2)

@@ -26,12 +26,13 @@ import io
 import json
 import math
 import pickle
+import secrets
 import zipfile
 
 import numpy as np
 
 __all__ = ["DataError", "NUMPY_PICKLE_GLOBALS", "array_field", "data_file_bytes", "decode", "encode", "field",
-           "read_data_file", "restricted_loads"]
+           "plain_record_json", "read_data_file", "restricted_loads"]
 
 BIT_GENERATORS = ("PCG64", "PCG64DXSM", "MT19937", "Philox", "SFC64")
 """The ``numpy.random`` bit generators a tree may hold (by name)."""
@@ -211,10 +212,32 @@ def _digest(tree_bytes: bytes, arrays: dict) -> str:
     return h.hexdigest()
 
 
-def data_file_bytes(tree, format: str, version: int) -> bytes:
-    """The ``.npz`` bytes holding ``tree`` (module docstring), stamped with ``format`` and ``version``."""
+def plain_record_json(record: dict) -> str | None:
+    """The JSON text :func:`data_file_bytes` writes for ``record`` inside a tree, where it is a flat
+    record of plain values (its own JSON, no arrays: a history row); None where it is not."""
+    if not all(type(k) is str and not k.startswith("$") for k in record) or not all(map(_plain, record.values())):
+        return None
+    return json.dumps(record, allow_nan=False, separators=(",", ":"))
+
+
+def data_file_bytes(tree, format: str, version: int, encoded: dict[str, str] | None = None) -> bytes:
+    """The ``.npz`` bytes holding ``tree`` (module docstring), stamped with ``format`` and ``version``.
+
+    ``encoded``: top-level entries of the dict ``tree`` given as their JSON text already (the same
+    text the tree's encoding would give: e.g. a list of :func:`plain_record_json`), written as they
+    are, so that a caller can keep a long list's encoding between writes."""
     arrays: dict = {}
-    tree_bytes = json.dumps(encode(tree, arrays), allow_nan=False, separators=(",", ":")).encode("utf-8")
+    tokens = {}
+    if encoded:
+        tree = dict(tree)
+        for key, text in encoded.items():
+            token = f"\x00encoded {key} {secrets.token_hex(16)}\x00"  # a string no tree holds
+            tree[key] = token
+            tokens[json.dumps(token)] = text
+    tree_text = json.dumps(encode(tree, arrays), allow_nan=False, separators=(",", ":"))
+    for token, text in tokens.items():
+        tree_text = tree_text.replace(token, text, 1)
+    tree_bytes = tree_text.encode("utf-8")
     header = {"format": format, "version": int(version), "sha256": _digest(tree_bytes, arrays)}
     members = {"header": np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8),
                "tree": np.frombuffer(tree_bytes, dtype=np.uint8), **arrays}

@@ -33,13 +33,17 @@ def _engine_kind(state) -> str:
 
 
 def _checkpoint_bytes(config: RunConfig, state: EngineState | HybridState | PymooState, history: list,
-                      elapsed: float, fronts: list | None = None, evaluation_seconds: float = 0.0) -> bytes:
+                      elapsed: float, fronts: list | None = None, evaluation_seconds: float = 0.0,
+                      history_json: str | None = None) -> bytes:
     """``checkpoint.npz``: the checkpoint as data (:func:`mechatron.statedata.data_file_bytes`);
-    ``elapsed`` and ``evaluation_seconds``: the run's wall time and the time inside its evaluations (s)."""
+    ``elapsed`` and ``evaluation_seconds``: the run's wall time and the time inside its evaluations (s);
+    ``history_json``: ``history``'s JSON text where the caller keeps it
+    (:meth:`mechatron.experiments.historyfiles.HistoryEncoder.json_text`; the same bytes either way)."""
     tree = {"config": config.to_dict(), "engine": _engine_kind(state), "state": state.to_data(),
             "history": history, "elapsed_seconds": float(elapsed), "evaluation_seconds": float(evaluation_seconds),
             "mechatron_version": __version__, "fronts": list(fronts or [])}
-    return data_file_bytes(tree, CHECKPOINT_FORMAT, CHECKPOINT_VERSION)
+    encoded = None if history_json is None else {"history": history_json}
+    return data_file_bytes(tree, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, encoded=encoded)
 
 
 _CHECKPOINT_HINT = "it was left untouched; restore it from a copy, or start the run again (`mechatron resume RUN --restart`)"

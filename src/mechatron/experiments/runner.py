@@ -121,6 +121,7 @@ from mechatron.experiments.recorded import (KERNEL_CHANGES, RECORDED_BEFORE, Ker
                                             kernel_change, problem_as_recorded)
 from mechatron.experiments.checkpoints import _checkpoint_bytes, load_checkpoint, load_live_front
 from mechatron.experiments.timings import EvaluationClock, recorded_seconds
+from mechatron.experiments.historyfiles import HistoryEncoder
 from mechatron.experiments.runfiles import _csv_bytes, _describe, _existing_run_files, _names, _now, _pareto_table, _remove_stale_temporaries, check_output_file, design_from_pareto, load_front, read_best, read_fronts, read_history, read_pareto, read_run_info, run_design
 
 # The names the runner's parts define, re-exported: ``mechatron.experiments.runner`` stays the one
@@ -237,6 +238,7 @@ class _Driver:
         self.started = time.perf_counter()
         self.saved_rows = len(history) if state is not None else -1  # rows in the checkpoint on disk
         self.keep = frozenset(int(g) for g in keep)  # generations whose checkpoint is kept, for forks (experiments.fork)
+        self.encoder = HistoryEncoder()  # each history row encoded once, for every checkpoint after
 
     def elapsed(self) -> float:
         return self.elapsed_before + (time.perf_counter() - self.started)
@@ -258,8 +260,7 @@ class _Driver:
                                 f"checkpoint is intact: {free}, then `mechatron resume {self.out}`") from None
 
     def checkpoint(self) -> None:
-        self.write(CHECKPOINT, _checkpoint_bytes(self.config, self.state, self.history, self.elapsed(), self.fronts,
-                                                 self.clock.seconds))
+        self.write(CHECKPOINT, self.checkpoint_bytes())
         self.saved_rows = len(self.history)
         if (self.out / LEGACY_CHECKPOINT).exists():  # superseded by the data checkpoint just written
             with contextlib.suppress(OSError):
@@ -270,8 +271,11 @@ class _Driver:
     def keep_checkpoint(self) -> None:
         """A copy of this generation's checkpoint, ``kept/checkpoint_G.npz``, that forks start from."""
         (self.out / KEPT_DIR).mkdir(exist_ok=True)
-        self.write(kept_checkpoint_name(int(self.state.generation)),
-                   _checkpoint_bytes(self.config, self.state, self.history, self.elapsed(), self.fronts, self.clock.seconds))
+        self.write(kept_checkpoint_name(int(self.state.generation)), self.checkpoint_bytes())
+
+    def checkpoint_bytes(self) -> bytes:
+        return _checkpoint_bytes(self.config, self.state, self.history, self.elapsed(), self.fronts, self.clock.seconds,
+                                 history_json=self.encoder.json_text(self.history))
 
     def write_live_front(self) -> None:
         """``front_live.npz``: the front at this checkpoint, data only, for the explorer (module docstring)."""
@@ -285,11 +289,7 @@ class _Driver:
         self.write(FRONT_LIVE, buffer.getvalue())
 
     def write_history(self) -> None:
-        columns: list[str] = []
-        for row in self.history:
-            columns.extend(k for k in row if k not in columns and k != "elapsed_seconds")
-        columns.append("elapsed_seconds")
-        self.write(HISTORY, _csv_bytes(columns, ([row.get(k) for k in columns] for row in self.history)))
+        self.write(HISTORY, self.encoder.csv_bytes(self.history))
 
     def write_info(self) -> None:
         self.write(RUN_JSON, info=self.info)
