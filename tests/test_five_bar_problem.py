@@ -191,7 +191,7 @@ def test_the_link_by_link_complex_step_is_the_whole_maps(problem, designs):
     X = np.vstack([np.stack(list(designs.values())), problem.xl + (problem.xu - problem.xl) * rng.random((6, N_VAR))])
     h = 1e-30
     Xc = (X[:, None, :] + 1j * h * np.eye(N_VAR)[None]).reshape(-1, N_VAR)
-    whole, stepped = problem.design_map(Xc), problem._stepped_design_map(X, h)
+    whole, stepped = problem.design_map(Xc), problem._stepped_design_map(X, Xc)
     assert stepped.shape == whole.shape and np.iscomplexobj(stepped)
     np.testing.assert_allclose(stepped.real, whole.real, rtol=1e-13, atol=0)
     scale = np.max(np.abs(whole.imag), axis=0, keepdims=True)

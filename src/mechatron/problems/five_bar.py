@@ -289,12 +289,11 @@ class FiveBar(CoDesignProblem):
         out = {attr: np.stack([link[attr] for link in links], axis=1) for attr in _INERTIAL}
         return dict(out, length=X[:, 0:5].copy(), gains=X[:, 45:51].copy())
 
-    def _stepped_design_map(self, X, h: float) -> np.ndarray:
-        """:meth:`design_map` of ``X + i h e_c`` for every design and column c ((N * 51, N_THETA), design
-        by design, column by column), computing each link's geometry only on the rows of its own
-        11 columns (its length and shape: no other column moves it), the other rows from ``X`` itself."""
+    def _stepped_design_map(self, X, Xc) -> np.ndarray:
+        """:meth:`design_map` of ``Xc`` (N * 51, 51), the rows ``X + i h e_c`` of designs ``X`` (N, 51),
+        design by design, column by column: each link's geometry is computed only on the rows of its
+        own 11 columns (its length and shape: no other column moves it), the others' from ``X``."""
         n, n_var = X.shape
-        Xc = (X[:, None, :] + 1j * h * np.eye(n_var)[None]).reshape(n * n_var, n_var)
         out = {attr: np.repeat(np.stack([link[attr] for link in self._link_parameters(X)], axis=1), n_var,
                                axis=0).astype(complex) for attr in _INERTIAL}
         for l in range(N_LINKS):
@@ -395,7 +394,7 @@ class FiveBar(CoDesignProblem):
         ok = result.failure == ""  # simulated to the end (not failed, not non-physical)
         with np.errstate(all="ignore"):
             theta0 = self.design_map(X)
-            thetac = self._stepped_design_map(X, h)  # = design_map(Xc), link by link
+            thetac = self._stepped_design_map(X, Xc)  # = design_map(Xc), link by link
             dstatic = (np.asarray(self.static_constraints(Xc)).imag / h).reshape(n, self.n_var, -1)
         if method == "complex-step":
             chain, dcost, dpeak, same, spent = self._complex_step_directions(theta0, thetac, ok)
