@@ -7,7 +7,8 @@ jittered by +-0.1%, ``mechatron.io.replicate_design``: every copy runs the full 
 steps): ``problem.simulate`` (an evaluation), ``problem.gradients(method="complex-step")`` (the
 oracle: one complex run per kernel parameter) and ``problem.gradients(method="sensitivity")`` (one
 real run with forward sensitivities; each repeat evaluates then differentiates, so each pair gives
-a ratio). Prints best-of-``--repeats`` seconds, the ratios to the evaluation, the largest norm-relative difference of the two gradients and the host's load.
+a ratio). Prints best-of-``--repeats`` seconds, the ratios to the evaluation (and the paired ratios'
+median and range), the largest norm-relative difference of the two gradients and the host's load.
 """
 
 from __future__ import annotations

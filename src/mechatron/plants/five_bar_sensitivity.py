@@ -139,10 +139,11 @@ def _derivative(work, x, r, dr, dx, u, cost, T):
 
     In three loops: (A) the linearised loop along the local inputs (torques held): the positions
     ``q1, q2, a1..a5`` move the kinematics (its tangent by implicit differentiation of the loop
-    closure, one 2 x 2 solve with the passive Jacobian's matrix), the velocities ``dq1, dq2`` only the
-    velocity terms (a short loop of their own); (B) along the 16 per-design constants (only the inertia and gravity terms
-    move), both into ``T[O_LOCAL:]``; (C) for every direction, the chain rule through those local
-    derivatives and ``d ddq / d u = M^-1`` (a few multiply-adds per direction, not the whole loop).
+    closure, one 2 x 2 solve with the passive Jacobian's matrix), the velocities ``dq1, dq2`` only
+    the velocity terms (a short loop of their own); (B) along the 16 per-design constants (only the
+    inertia and gravity terms move), both into ``T[O_LOCAL:]``; (C) for every direction, the chain
+    rule through those local derivatives and ``d ddq / d u = M^-1`` (a few multiply-adds per
+    direction, not the whole loop).
     Returns the outcome code (COMPLETED or the failure)."""
     q1, q2, v1, v2, i1, i2 = x[0], x[1], x[2], x[3], x[4], x[5]
     e0, e1 = r[0] - q1, r[1] - q2
