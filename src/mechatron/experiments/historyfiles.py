@@ -8,10 +8,7 @@ those of encoding the whole history again (``tests/test_checkpoint_data.py`` hol
 
 from __future__ import annotations
 
-import csv
-import io
-
-from mechatron.experiments.runfiles import _cell
+from mechatron.experiments.runfiles import _csv_lines
 from mechatron.statedata import plain_record_json
 
 __all__ = ["HistoryEncoder"]
@@ -40,22 +37,16 @@ class HistoryEncoder:
         return grown
 
     def csv_bytes(self, history: list[dict]) -> bytes:
-        """``history.csv`` of ``history``: header and one line per row (:func:`history_columns`)."""
+        """``history.csv`` of ``history``: header (:data:`LAST_COLUMN`) and one line per row."""
         if len(history) < self._csv_rows:  # not the history encoded so far: start again
             self.__init__()
         if self._grow_keys(history[self._csv_rows:]):
             self._lines, self._csv_rows = [], 0
         columns = self._keys + [LAST_COLUMN]
         if self._csv_rows < len(history):
-            buffer = io.StringIO()
-            writer = csv.writer(buffer, lineterminator="\n")
-            for row in history[self._csv_rows:]:
-                writer.writerow([_cell(row.get(k)) for k in columns])
-            self._lines.append(buffer.getvalue())
+            self._lines.append(_csv_lines([row.get(k) for k in columns] for row in history[self._csv_rows:]))
             self._csv_rows = len(history)
-        header = io.StringIO()
-        csv.writer(header, lineterminator="\n").writerow(columns)
-        return (header.getvalue() + "".join(self._lines)).encode("utf-8")
+        return (_csv_lines([columns]) + "".join(self._lines)).encode("utf-8")
 
     def json_text(self, history: list[dict]) -> str | None:
         """The JSON text of ``history`` as a tree's list (for :func:`mechatron.statedata.data_file_bytes`'s

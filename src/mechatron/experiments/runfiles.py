@@ -41,13 +41,17 @@ def _cell(value) -> str:
     return str(value)
 
 
-def _csv_bytes(header: list[str], rows) -> bytes:
+def _csv_lines(rows) -> str:
+    """The CSV lines of ``rows`` (each a sequence of values, written by :func:`_cell`)."""
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(header)
     for row in rows:
         writer.writerow([_cell(v) for v in row])
-    return buffer.getvalue().encode("utf-8")
+    return buffer.getvalue()
+
+
+def _csv_bytes(header: list[str], rows) -> bytes:
+    return (_csv_lines([header]) + _csv_lines(rows)).encode("utf-8")
 
 
 def _now() -> str:
